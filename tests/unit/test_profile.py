@@ -1,0 +1,163 @@
+"""Splines, chain rule, grid and quadrature of the profile, against scipy per individual and finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from trajplan.profile import (
+    Derivatives,
+    compose,
+    motion_derivatives,
+    path_derivatives,
+    profile_derivatives,
+    quadrature_weights,
+    time_scale,
+    xi_grid,
+)
+
+
+def random_population(rng: np.random.Generator, n_pop: int = 7, n_knots: int = 6, n_motion: int = 5, n_dof: int = 3):
+    path = rng.uniform(-2.0, 2.0, size=(n_pop, n_knots, n_dof))
+    inner = np.sort(rng.uniform(size=(n_pop, n_motion - 2)), axis=1)
+    motion = np.concatenate([np.zeros((n_pop, 1)), inner, np.ones((n_pop, 1))], axis=1)
+    return path, motion
+
+
+def as_list(d: Derivatives) -> list[np.ndarray]:
+    return [d.value, d.first, d.second, d.third]
+
+
+@pytest.mark.parametrize("n_xi", [0, 1, 2, 4, 100, 3.0])
+def test_grid_rejects_sizes_simpson_cannot_use(n_xi) -> None:
+    with pytest.raises(ValueError, match="n_xi: expected an odd integer >= 3"):
+        xi_grid(n_xi)
+    with pytest.raises(ValueError, match="n_xi"):
+        quadrature_weights(n_xi)
+
+
+def test_simpson_weights_integrate_cubics_exactly() -> None:
+    xi = xi_grid(11)
+    w = quadrature_weights(11)
+    np.testing.assert_array_equal(xi, np.linspace(0.0, 1.0, 11))
+    # Simpson is exact for cubics: ∫₀¹ ξᵏ dξ = 1/(k+1); only rounding remains.
+    for k in range(4):
+        assert w @ xi**k == pytest.approx(1.0 / (k + 1), rel=1e-14, abs=0)
+    # And O(Δξ⁴) for smooth functions: ∫₀¹ cos(3ξ) dξ = sin(3)/3, error bound Δξ⁴ max|f⁗|/180 = 81e-4/180.
+    assert abs(w @ np.cos(3 * xi) - np.sin(3.0) / 3.0) < 81e-4 / 180
+
+
+def test_path_matches_scipy_per_individual_including_extrapolation() -> None:
+    rng = np.random.default_rng(1)
+    path, _ = random_population(rng)
+    lam = rng.uniform(-0.2, 1.2, size=(7, 33))  # a non-monotone motion overshoots [0, 1]
+    lam[:, :3] = [0.0, 1.0, 0.4]  # ends and an interior knot (λ_k = k/5) exactly
+    got = as_list(path_derivatives(path, lam))
+    knots = np.linspace(0.0, 1.0, 6)
+    for p in range(7):  # loop version: one scipy spline per individual
+        spline = CubicSpline(knots, path[p], bc_type="natural")
+        for nu in range(4):
+            # Same piecewise polynomial, evaluated through a different contraction order: rounding
+            # of values up to ~|P'''| ≈ 1e3, so 1e-11 absolute.
+            np.testing.assert_allclose(got[nu][p], spline(lam[p], nu), rtol=0, atol=1e-11)
+
+
+def test_path_interpolates_and_is_natural_and_c2() -> None:
+    rng = np.random.default_rng(2)
+    path, _ = random_population(rng)
+    knots = np.linspace(0.0, 1.0, 6)
+    at_knots = path_derivatives(path, np.broadcast_to(knots, (7, 6)).copy())
+    np.testing.assert_allclose(at_knots.value, path, rtol=0, atol=1e-13)  # interpolation, to rounding
+    np.testing.assert_allclose(at_knots.second[:, [0, -1]], 0.0, rtol=0, atol=1e-11)  # natural ends
+    eps = 1e-9  # either side of the interior knots: P, P', P'' continuous, jumps O(eps · |P'''|)
+    left = path_derivatives(path, np.broadcast_to(knots[1:-1] - eps, (7, 4)).copy())
+    right = path_derivatives(path, np.broadcast_to(knots[1:-1] + eps, (7, 4)).copy())
+    for a, b in zip(as_list(left)[:3], as_list(right)[:3], strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-5)
+    # The third derivative does jump (it is piecewise constant): a C² spline, not C³.
+    assert np.max(np.abs(left.third - right.third)) > 1.0
+
+
+def test_motion_matches_scipy_and_is_clamped() -> None:
+    rng = np.random.default_rng(3)
+    _, motion = random_population(rng)
+    xi = xi_grid(41)
+    got = as_list(motion_derivatives(motion, xi))
+    knots = np.linspace(0.0, 1.0, 5)
+    for p in range(7):
+        spline = CubicSpline(knots, motion[p], bc_type="clamped")
+        for nu in range(4):
+            np.testing.assert_allclose(got[nu][p], spline(xi, nu), rtol=0, atol=1e-11)  # rounding
+    # λ(0) = 0, λ(1) = 1 and λ'(0) = λ'(1) = 0 hold exactly (so sign(Q') = 0 at rest).
+    assert np.all(got[0][:, 0] == 0.0) and np.all(np.abs(got[0][:, -1] - 1.0) <= 1e-15)
+    assert np.all(got[1][:, [0, -1]] == 0.0)
+    # Interpolation at the knots ξ_k = k/4 (samples 0, 10, 20, 30, 40 of the grid).
+    np.testing.assert_allclose(got[0][:, ::10], motion, rtol=0, atol=1e-14)
+
+
+def test_derivatives_match_finite_differences() -> None:
+    rng = np.random.default_rng(4)
+    path, motion = random_population(rng)
+    xi = rng.uniform(0.01, 0.99, size=40)
+    step = 1e-6
+    Q, lam = profile_derivatives(path, motion, xi)
+    plus, lam_plus = profile_derivatives(path, motion, xi + step)
+    minus, lam_minus = profile_derivatives(path, motion, xi - step)
+    scale = [max(1.0, np.abs(d).max()) for d in as_list(Q)]
+    # Central differences: truncation ~ step²·|Q^(k+3)| and rounding ~ eps·|Q^(k)|/step, both far
+    # below 1e-7 of the scale. Q, Q' and Q'' are continuous (C²), so these hold at every sample.
+    np.testing.assert_allclose((plus.value - minus.value) / (2 * step), Q.first, rtol=0, atol=1e-7 * scale[1])
+    np.testing.assert_allclose((plus.first - minus.first) / (2 * step), Q.second, rtol=0, atol=1e-7 * scale[2])
+    # Q''' jumps where ξ crosses a motion knot or λ(ξ) a path knot: compare elsewhere.
+    path_knots, motion_knots = np.linspace(0.0, 1.0, 6), np.linspace(0.0, 1.0, 5)
+    lo, hi = np.minimum(lam_minus.value, lam_plus.value), np.maximum(lam_minus.value, lam_plus.value)
+    crosses = np.any((lo[..., None] <= path_knots) & (path_knots <= hi[..., None]), axis=-1)
+    crosses |= np.any(np.abs(xi[:, None] - motion_knots) <= step, axis=-1)
+    smooth = ~crosses
+    assert smooth.sum() > 200
+    fd3 = (plus.second - minus.second) / (2 * step)
+    np.testing.assert_allclose(fd3[smooth], Q.third[smooth], rtol=0, atol=1e-7 * scale[3])
+
+
+def test_chain_rule_against_finite_differences_of_a_smooth_composition() -> None:
+    # A smooth (C^∞) path and motion so that third derivatives can be checked everywhere.
+    xi = np.linspace(0.0, 1.0, 21)
+    step = 1e-4
+
+    def lam_of(x):
+        return Derivatives(x**2 * (3 - 2 * x), 6 * x - 6 * x**2, 6 - 12 * x, np.full_like(x, -12.0))
+
+    def path_of(lam):
+        lam = lam[..., np.newaxis]
+        w = np.array([1.0, 2.5])
+        return Derivatives(np.sin(w * lam), w * np.cos(w * lam), -(w**2) * np.sin(w * lam), -(w**3) * np.cos(w * lam))
+
+    Q = compose(path_of(lam_of(xi).value), lam_of(xi))
+    values = [path_of(lam_of(xi + j * step).value).value for j in (-2, -1, 1, 2)]
+    m2, m1, p1, p2 = values
+    fd1 = (p1 - m1) / (2 * step)
+    fd2 = (p1 - 2 * Q.value + m1) / step**2
+    fd3 = (p2 - 2 * p1 + 2 * m1 - m2) / (2 * step**3)
+    # Truncation O(step²) times the next derivatives (|·| < 100): 1e-6; rounding eps/step² ≈ 2e-8 and
+    # eps/step³ ≈ 2e-4 for the third difference.
+    np.testing.assert_allclose(fd1, Q.first, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fd2, Q.second, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fd3, Q.third, rtol=0, atol=2e-3)
+
+
+def test_time_scale_divides_by_powers_of_the_duration() -> None:
+    rng = np.random.default_rng(6)
+    path, motion = random_population(rng, n_pop=3)
+    xi = xi_grid(9)
+    Q, _ = profile_derivatives(path, motion, xi)
+    T = np.array([0.5, 2.0, 4.0])
+    run = time_scale(Q, T)
+    np.testing.assert_array_equal(run.t, xi * T[:, np.newaxis])
+    np.testing.assert_array_equal(run.q, Q.value)
+    # Multiplication by exact powers of two: bit-exact.
+    np.testing.assert_array_equal(run.qd, Q.first / T[:, None, None])
+    np.testing.assert_array_equal(run.qdd, Q.second / T[:, None, None] ** 2)
+    np.testing.assert_array_equal(run.qddd, Q.third / T[:, None, None] ** 3)
+    t, *_ = time_scale(Derivatives(*(a[0] for a in as_list(Q))), 2.0)  # one profile, scalar T
+    np.testing.assert_array_equal(t, 2.0 * xi)

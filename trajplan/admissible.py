@@ -1,0 +1,436 @@
+"""Limits become bounds on the transfer time T: T*, torque bands, the admissible set of T (method §3).
+
+For one profile everything but T is fixed, so each limit is a condition on T (Bendali 2012,
+§3.3.1.1): position limits do not depend on T, the kinematic limits give T ≥ T* (eqs. 3.5-3.6) and the
+torque limits give, at every sample ξ and joint i, a band on u = 1/T,
+
+    -1 ≤ h̄ u² + k̄ u + ḡ ≤ 1,                                   (eqs. 3.10, 3.21)
+
+whose solution on u ≥ 0 is one interval [L, R] minus at most one open hole (table 3.1 without
+friction; with viscous friction the band can split into two intervals, §3.3.1.3.2). The admissible
+set is their intersection with T ≥ T* (eq. 3.13): it can be empty, one interval or a union.
+Everything is batched over a population of profiles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class TorqueBand:
+    """Normalised torque of a profile as a polynomial in u = 1/T: τ/τmax = h̄u² + k̄u + ḡ (eq. 3.21).
+
+    Each array has shape (n_pop, n_xi, n_dof) and is dimensionless (k̄ in s, h̄ in s²).
+    """
+
+    h_bar: np.ndarray  # (M(Q)Q'' + C(Q, Q') + A∘Q'') / τmax
+    k_bar: np.ndarray  # Fv∘Q' / τmax
+    g_bar: np.ndarray  # (G(Q) + Fs∘sign(Q')) / τmax
+
+
+@dataclass(frozen=True, eq=False)
+class AdmissibleSet:
+    """The admissible durations of a population of profiles, as ascending intervals of T (eq. 3.13).
+
+    Row p holds the disjoint closed intervals [lower[p, m], upper[p, m]] in ascending order,
+    padded with nan; ``upper`` may be +inf (T unbounded above). An infeasible profile has an all-nan
+    row and ``violation > 0``.
+    """
+
+    lower: np.ndarray  # s, shape (n_pop, max_intervals)
+    upper: np.ndarray  # s, shape (n_pop, max_intervals)
+    t_star: np.ndarray  # s, shape (n_pop,): the kinematic bound T* (0 without kinematic limits)
+    violation: np.ndarray  # shape (n_pop,): 0 if feasible, else how far from feasible (dimensionless)
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Boolean mask, shape (n_pop,): the profile can be run (some T satisfies every limit)."""
+        return self.violation == 0.0
+
+    @property
+    def n_intervals(self) -> np.ndarray:
+        """Number of intervals of each profile, shape (n_pop,)."""
+        return np.count_nonzero(~np.isnan(self.lower), axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class LimitUsage:
+    """The largest normalised use of each limit along a trajectory, per joint: 1 means "on the limit".
+
+    Each array has shape (..., n_dof); a limit that is absent (+inf) has use 0.
+    """
+
+    position: np.ndarray  # max |q - mid| / half-range (see limit_usage)
+    velocity: np.ndarray  # max |q̇| / v
+    acceleration: np.ndarray  # max |q̈| / a
+    jerk: np.ndarray  # max |q⃛| / j
+    torque: np.ndarray  # max |τ| / τmax
+
+
+def kinematic_bound(
+    Q1: np.ndarray,
+    Q2: np.ndarray,
+    Q3: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    jerk: np.ndarray,
+) -> np.ndarray:
+    """Return T* = max over joints and samples of |Q'|/v, (|Q''|/a)^½, (|Q'''|/j)^⅓ (Bendali 2012, eqs. 3.5-3.6).
+
+    Parameters
+    ----------
+    Q1, Q2, Q3 : array, shape (..., n_xi, n_dof)
+        ξ-derivatives of the profile.
+    velocity, acceleration, jerk : array, shape (n_dof,)
+        Limits in rad/s, rad/s², rad/s³ (or m/…); +inf means no limit and imposes nothing.
+
+    Returns
+    -------
+    array, shape (...)
+        T* in s; 0 when no limit applies.
+    """
+    # Scale by the limits, then one maximum over samples and joints together (a reduction over the
+    # contiguous tail, ~10x faster than per-joint maxima over the middle axis); the roots are
+    # monotone, so they are taken after the maximum.
+    batch = Q1.shape[:-2]
+
+    def largest(x: np.ndarray, limit: np.ndarray) -> np.ndarray:
+        return np.max((np.abs(x) / limit).reshape(*batch, -1), axis=-1)
+
+    return np.maximum(np.maximum(largest(Q1, velocity), np.sqrt(largest(Q2, acceleration))), np.cbrt(largest(Q3, jerk)))
+
+
+def _sample_max(x: np.ndarray) -> np.ndarray:
+    """max over the samples (axis 1) of x, shape (n_pop, n_xi, n_dof) → (n_pop, n_dof).
+
+    By pairwise halving: numpy reduces a middle axis with a 6-long inner loop, ~5x slower.
+    """
+    while x.shape[1] > 1:
+        half = x.shape[1] // 2
+        folded = np.maximum(x[:, :half], x[:, half : 2 * half])
+        if x.shape[1] % 2:
+            folded[:, 0] = np.maximum(folded[:, 0], x[:, -1])
+        x = folded
+    return x[:, 0]
+
+
+def torque_band(
+    Q1: np.ndarray,
+    h: np.ndarray,
+    G: np.ndarray,
+    *,
+    effort: np.ndarray,
+    coulomb: np.ndarray,
+    viscous: np.ndarray,
+) -> TorqueBand:
+    """Normalise the torque terms of a profile: h̄ = h/τmax, k̄ = Fv∘Q'/τmax, ḡ = (G + Fs∘sign(Q'))/τmax (eq. 3.21).
+
+    Parameters
+    ----------
+    Q1 : array, shape (..., n_xi, n_dof)
+        Q', rad or m.
+    h : array, shape (..., n_xi, n_dof)
+        M(Q)Q'' + C(Q, Q') (+ armature ∘ Q''): the torque at T = 1 s without gravity, N·m or N.
+    G : array, shape (..., n_xi, n_dof)
+        Gravity torque G(Q), N·m or N.
+    effort : array, shape (n_dof,)
+        τmax, positive and finite.
+    coulomb, viscous : array, shape (n_dof,)
+        Fs in N·m and Fv in N·m·s/rad (or N, N·s/m); zeros when absent. sign(0) = 0: at rest
+        (Q' = 0, the two ends) the Coulomb term is taken as 0.
+
+    Returns
+    -------
+    TorqueBand
+    """
+    inverse = 1.0 / effort
+    return TorqueBand(
+        h_bar=h * inverse,
+        k_bar=Q1 * (viscous * inverse),
+        g_bar=G * inverse + np.sign(Q1) * (coulomb * inverse),
+    )
+
+
+def admissible_durations(
+    Q: np.ndarray,
+    Q1: np.ndarray,
+    Q2: np.ndarray,
+    Q3: np.ndarray,
+    lam1: np.ndarray,
+    h: np.ndarray,
+    G: np.ndarray,
+    *,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    jerk: np.ndarray,
+    effort: np.ndarray,
+    coulomb: np.ndarray,
+    viscous: np.ndarray,
+    max_intervals: int = 4,
+) -> AdmissibleSet:
+    """Return the set of durations T for which each profile satisfies every limit at its samples (eq. 3.13).
+
+    I_ad = [T*, ∞[ ∩ (∩ over joints and samples of the torque bands), for profiles whose path keeps
+    within the position limits and whose motion has λ' ≥ 0 (eq. 3.3c); T is finite and positive.
+    Without friction each torque band is table 3.1's single interval; with viscous friction it may be
+    two (§3.3.1.3.2), so I_ad may be a union of intervals. When a profile has more than
+    ``max_intervals`` intervals (it needs an odd profile and strong viscous friction), the
+    ``max_intervals`` of lowest T are kept: they hold the fastest motions, and an interval dropped at
+    high T only loses slow candidates.
+
+    Parameters
+    ----------
+    Q, Q1, Q2, Q3 : array, shape (n_pop, n_xi, n_dof)
+        The profile and its ξ-derivatives at the samples.
+    lam1 : array, shape (n_pop, n_xi)
+        λ' at the samples.
+    h, G : array, shape (n_pop, n_xi, n_dof)
+        Velocity-and-acceleration torque at T = 1 s and gravity torque (see :func:`torque_band`).
+    lower, upper : array, shape (n_dof,)
+        Position limits (rad or m); ∓inf where none.
+    velocity, acceleration, jerk : array, shape (n_dof,)
+        Kinematic limits; +inf where none.
+    effort, coulomb, viscous : array, shape (n_dof,)
+        τmax (positive, finite) and friction coefficients (zeros when absent).
+    max_intervals : int
+        Number of interval slots per profile.
+
+    Returns
+    -------
+    AdmissibleSet
+        The intervals, T* and a violation measure. The violation of an infeasible profile is the sum
+        of (a) the position excess, per joint its largest excess over the samples divided by the joint
+        range (by 1 rad or m where the range is unbounded), (b) max(-min λ', 0), and (c) when the set of
+        T is empty, the smallest over a few candidate u = 1/T (u → 0, the largest left end and the
+        smallest right end of the per-sample bands, 1/T*) of the largest limit excess at that u:
+        max(|τ̄| - 1) over joints and samples, and u T* - 1 for the kinematic limits. Each term is
+        dimensionless, continuous in the profile, and shrinks to 0 as the profile approaches
+        feasibility.
+    """
+    n_pop = Q.shape[0]
+    t_star = kinematic_bound(Q1, Q2, Q3, velocity, acceleration, jerk)
+    band = torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)
+    a, b, c = (x.reshape(n_pop, -1) for x in (band.h_bar, band.k_bar, band.g_bar))
+
+    band_lo, band_hi, hole_lo, hole_hi = _band(a, b, c)
+    band_lo = np.maximum(band_lo, 0.0)  # u ≥ 0
+
+    with np.errstate(divide="ignore"):
+        u_kinematic = 1.0 / t_star  # T ≥ T*  ⇔  u ≤ 1/T*; inf when T* = 0
+    u_lo = np.max(band_lo, axis=1)
+    u_hi_band = np.min(band_hi, axis=1)
+    u_hi = np.minimum(u_hi_band, u_kinematic)
+    u_start, u_end = _subtract_holes(u_lo, u_hi, hole_lo, hole_hi)
+    lower_T, upper_T = _as_durations(u_start, u_end, max_intervals)
+
+    position = _position_violation(Q, lower, upper)
+    monotone = np.maximum(-np.min(lam1, axis=1), 0.0)
+    empty = np.isnan(lower_T[:, 0])
+    violation = position + monotone
+    if np.any(empty):
+        torque = _empty_set_violation(a[empty], b[empty], c[empty], band_lo[empty], band_hi[empty], t_star[empty])
+        violation[empty] += torque
+    # Ranking needs "infeasible" to mean "violation > 0", even where the excess underflows to 0.
+    violation = np.where(empty | (violation > 0.0), np.maximum(violation, np.finfo(float).tiny), 0.0)
+    infeasible = violation > 0.0
+    lower_T[infeasible] = np.nan
+    upper_T[infeasible] = np.nan
+    return AdmissibleSet(lower=lower_T, upper=upper_T, t_star=t_star, violation=violation)
+
+
+def limit_usage(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    qddd: np.ndarray,
+    tau: np.ndarray,
+    *,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    jerk: np.ndarray,
+    effort: np.ndarray,
+) -> LimitUsage:
+    """Return the largest normalised use of every limit along a time-domain trajectory (method §1).
+
+    Position use is max |q - mid| / half-range for a joint with both limits (1 on a limit, > 1 beyond
+    it). A joint with one or no position limit has use 0 while inside, and 1 + its excess (rad or m)
+    outside: there is no range to normalise by.
+
+    Parameters
+    ----------
+    q, qd, qdd, qddd, tau : array, shape (..., n_xi, n_dof)
+        Trajectory samples: position, velocity, acceleration, jerk, torque (SI units).
+    lower, upper, velocity, acceleration, jerk, effort : array, shape (n_dof,)
+        Limits; ±inf where absent.
+
+    Returns
+    -------
+    LimitUsage
+        Arrays of shape (..., n_dof).
+    """
+    bounded = np.isfinite(lower) & np.isfinite(upper)
+    lo, up = np.where(bounded, lower, -1.0), np.where(bounded, upper, 1.0)  # no inf - inf
+    mid, half = 0.5 * (lo + up), 0.5 * (up - lo)
+    two_sided = np.max(np.abs(q - mid), axis=-2) / half
+    excess = np.max(np.maximum(q - upper, lower - q), axis=-2)
+    one_sided = np.where(excess > 0.0, 1.0 + excess, 0.0)
+    return LimitUsage(
+        position=np.where(bounded, two_sided, one_sided),
+        velocity=np.max(np.abs(qd), axis=-2) / velocity,
+        acceleration=np.max(np.abs(qdd), axis=-2) / acceleration,
+        jerk=np.max(np.abs(qddd), axis=-2) / jerk,
+        torque=np.max(np.abs(tau), axis=-2) / effort,
+    )
+
+
+def _band(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Solve -1 ≤ a u² + b u + c ≤ 1 over the reals, elementwise (Bendali 2012, table 3.1, §3.3.1.3.2).
+
+    The solution is an interval [lo, hi] minus an open hole (hole_lo, hole_hi). An empty interval is
+    (lo, hi) = (+inf, -inf); no hole is (hole_lo, hole_hi) = (+inf, -inf). For a > 0 the interval lies
+    between the roots of f = 1 and the hole (where f < -1) between those of f = -1; for a < 0 the
+    roles swap; for a = 0 the band is an interval of a line (or all or nothing when b = 0 too).
+    """
+    lo_1, hi_1, disc_1 = _roots(a, b, c - 1.0)
+    lo_2, hi_2, disc_2 = _roots(a, b, c + 1.0)
+    convex = a > 0.0
+    lo = np.where(convex, lo_1, lo_2)
+    hi = np.where(convex, hi_1, hi_2)
+    outside = np.where(convex, disc_1, disc_2) < 0.0  # f never reaches the band
+    np.copyto(lo, np.inf, where=outside)  # copyto(where=) is ~3x faster than boolean indexing
+    np.copyto(hi, -np.inf, where=outside)
+    hole_lo = np.where(convex, lo_2, lo_1)
+    hole_hi = np.where(convex, hi_2, hi_1)
+    # A tangent parabola (Δ = 0) has an empty hole: keep the interval whole, do not split it.
+    whole = np.where(convex, disc_2, disc_1) <= 0.0
+    np.copyto(hole_lo, np.inf, where=whole)
+    np.copyto(hole_hi, -np.inf, where=whole)
+    flat = a == 0.0
+    if np.any(flat):  # h̄ = 0 exactly: a linear (or constant) band, rare enough to patch afterwards
+        bf, cf = b[flat], c[flat]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_plus, r_minus = (1.0 - cf) / bf, (-1.0 - cf) / bf  # where f = 1 and f = -1
+        constant = bf == 0.0
+        inside = np.abs(cf) <= 1.0
+        lo[flat] = np.where(constant, np.where(inside, -np.inf, np.inf), np.minimum(r_plus, r_minus))
+        hi[flat] = np.where(constant, np.where(inside, np.inf, -np.inf), np.maximum(r_plus, r_minus))
+        hole_lo[flat], hole_hi[flat] = np.inf, -np.inf
+    return lo, hi, hole_lo, hole_hi
+
+
+def _roots(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Real roots r₋ ≤ r₊ of a u² + b u + d (a ≠ 0) and the discriminant Δ; roots meaningless where Δ < 0.
+
+    Stable quadratic formula: q = -(b + sign(b)√Δ)/2, roots q/a and d/q, so that neither loses digits
+    to cancellation.
+    """
+    disc = b * b - 4.0 * a * d
+    q = np.sqrt(np.maximum(disc, 0.0))
+    np.copysign(q, b, out=q)
+    q += b
+    q *= -0.5
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = q / a
+        x2 = d / q
+    np.copyto(x2, 0.0, where=q == 0.0)  # q = 0 only with b = 0 and d = 0: a double root at 0
+    return np.minimum(x1, x2), np.maximum(x1, x2), disc
+
+
+def _subtract_holes(
+    u_lo: np.ndarray, u_hi: np.ndarray, hole_lo: np.ndarray, hole_hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return [u_lo, u_hi] minus the union of the open holes, as pieces in ascending u (nan where none).
+
+    u_lo, u_hi have shape (n_pop,), the holes (n_pop, n_holes). Sorting the holes by their left end
+    and taking the running maximum of their right ends gives the gaps between merged holes; piece m
+    runs from the running end before hole m to hole m's left end, and the last piece to u_hi.
+    Returns start and end of shape (n_pop, n_relevant + 1), n_relevant the most holes that meet
+    [u_lo, u_hi] in one row.
+    """
+    # Keep only the holes that meet [u_lo, u_hi], packed to the left (few are relevant, so the sort
+    # below is short): a hole starting at or after u_hi would duplicate the last piece.
+    relevant = (hole_hi > u_lo[:, np.newaxis]) & (hole_lo < u_hi[:, np.newaxis])
+    n_pop = len(u_lo)
+    rows, cols = np.nonzero(relevant)
+    slot = (np.cumsum(relevant, axis=1) - 1)[rows, cols]
+    n_holes = int(slot.max()) + 1 if slot.size else 0
+    packed_lo = np.full((n_pop, n_holes), np.inf)
+    packed_hi = np.full((n_pop, n_holes), -np.inf)
+    packed_lo[rows, slot] = hole_lo[rows, cols]
+    packed_hi[rows, slot] = hole_hi[rows, cols]
+    order = np.argsort(packed_lo, axis=1)
+    hole_lo = np.take_along_axis(packed_lo, order, axis=1)
+    hole_hi = np.take_along_axis(packed_hi, order, axis=1)
+    reached = np.maximum(np.maximum.accumulate(hole_hi, axis=1), u_lo[:, np.newaxis])
+    start = np.concatenate([u_lo[:, np.newaxis], reached], axis=1)
+    end = np.concatenate([hole_lo, u_hi[:, np.newaxis]], axis=1)
+    is_piece = np.concatenate([np.isfinite(hole_lo), np.ones((n_pop, 1), dtype=bool)], axis=1)
+    # end > 0: T must be finite, so a piece reduced to u = 0 is no duration at all.
+    valid = is_piece & (start <= end) & (end > 0.0)
+    return np.where(valid, start, np.nan), np.where(valid, end, np.nan)
+
+
+def _as_durations(u_start: np.ndarray, u_end: np.ndarray, max_intervals: int) -> tuple[np.ndarray, np.ndarray]:
+    """Turn pieces of u (ascending, nan-padded) into at most max_intervals intervals of T = 1/u, ascending.
+
+    The pieces of largest u (lowest T) are kept. u = 0 maps to T = +inf.
+    """
+    n_pop = u_start.shape[0]
+    start, end = u_start[:, ::-1], u_end[:, ::-1]  # descending u = ascending T
+    valid = ~np.isnan(start)
+    slot = np.cumsum(valid, axis=1) - 1
+    keep = valid & (slot < max_intervals)
+    rows = np.broadcast_to(np.arange(n_pop)[:, np.newaxis], keep.shape)[keep]
+    lower = np.full((n_pop, max_intervals), np.nan)
+    upper = np.full((n_pop, max_intervals), np.nan)
+    with np.errstate(divide="ignore"):
+        lower[rows, slot[keep]] = 1.0 / end[keep]
+        upper[rows, slot[keep]] = 1.0 / start[keep]
+    return lower, upper
+
+
+def _position_violation(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Sum over joints of the largest position excess over the samples, divided by the joint range.
+
+    Shape (n_pop,). Joints with an unbounded range are divided by 1 (rad or m).
+    """
+    excess = np.maximum(_sample_max(Q) - upper, lower + _sample_max(-Q))
+    span = upper - lower
+    scale = np.where(np.isfinite(span), span, 1.0)
+    return np.sum(np.maximum(excess, 0.0) / scale, axis=-1)
+
+
+def _empty_set_violation(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, band_lo: np.ndarray, band_hi: np.ndarray, t_star: np.ndarray
+) -> np.ndarray:
+    """For profiles whose set of T is empty, the smallest over candidate u of the largest limit excess.
+
+    a, b, c, band_lo, band_hi: shape (n_bad, n_xi * n_dof), the band coefficients and each band's
+    interval of u; t_star: T*, shape (n_bad,). Candidates: u = 0 (T → ∞, where only gravity and
+    Coulomb friction remain), the largest finite left end and the smallest finite right end of the
+    bands (where the intersection failed), and 1/T*.
+    """
+    with np.errstate(divide="ignore"):
+        candidates = np.stack(
+            [
+                np.zeros(len(t_star)),
+                np.max(np.where(np.isfinite(band_lo), band_lo, 0.0), axis=1),
+                np.min(np.where(np.isfinite(band_hi), band_hi, np.inf), axis=1),
+                1.0 / t_star,
+            ],
+            axis=1,
+        )
+    candidates = np.where(np.isfinite(candidates) & (candidates >= 0.0), candidates, 0.0)
+    u = candidates[:, :, np.newaxis]  # (n_bad, n_candidates, 1)
+    tau_bar = (a[:, np.newaxis] * u + b[:, np.newaxis]) * u + c[:, np.newaxis]
+    torque_excess = np.max(np.abs(tau_bar), axis=2) - 1.0
+    kinematic_excess = candidates * t_star[:, np.newaxis] - 1.0
+    excess = np.maximum(np.maximum(torque_excess, kinematic_excess), 0.0)
+    return np.min(excess, axis=1)

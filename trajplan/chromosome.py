@@ -1,0 +1,189 @@
+"""Genes ↔ control ordinates of the path P(λ) and the motion λ(ξ): gene bounds and seed individuals.
+
+A chromosome holds the free control ordinates of one profile (Bendali 2012, §3.3.3; README §5): the
+interior ordinates of the path spline of every joint, then the interior ordinates of the motion
+spline. The ends of both splines are fixed by the task (``q_start``, ``q_goal``; λ = 0 and 1) and are
+not genes.
+
+Gene order, for ``n_path = n_dof·(path_knots − 2)`` path genes then ``motion_knots − 2`` motion genes::
+
+    genes[..., (k − 1)·n_dof + i]   path ordinate of interior knot k (1 … path_knots − 2), joint i
+    genes[..., n_path + k − 1]      motion ordinate of interior knot k (1 … motion_knots − 2), before sorting
+
+Path genes are knot-major (all joints of knot 1, then of knot 2…), so that a reshape to
+``(path_knots − 2, n_dof)`` gives the ordinates in the shape the path spline takes them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# With no position limit, a path gene may leave the start..goal range by a margin: at least the joint's
+# own travel, at least half the largest travel of any joint (so that a joint whose start equals its goal
+# can still move out of the way), and at least MIN_MARGIN (so that a task where nothing moves still has
+# a non-empty gene range).
+MIN_MARGIN = 0.1  # rad or m
+
+
+@dataclass(frozen=True, eq=False)
+class ChromosomeLayout:
+    """How genes map to the control ordinates of one task's profiles (see the module docstring).
+
+    Path ordinates are in rad (revolute) or m (prismatic); motion ordinates are λ values, in [0, 1].
+    """
+
+    n_dof: int
+    path_knots: int  # control points of each joint's path spline, ends included
+    motion_knots: int  # control points of the motion spline, ends included
+    start: np.ndarray  # (n_dof,) q_start, the first path ordinate
+    goal: np.ndarray  # (n_dof,) q_goal, the last path ordinate
+    gene_lower: np.ndarray  # (n_genes,) finite
+    gene_upper: np.ndarray  # (n_genes,) finite, > gene_lower
+
+    @property
+    def n_path_genes(self) -> int:
+        return self.n_dof * (self.path_knots - 2)
+
+    @property
+    def n_motion_genes(self) -> int:
+        return self.motion_knots - 2
+
+    @property
+    def n_genes(self) -> int:
+        return self.n_path_genes + self.n_motion_genes
+
+
+def chromosome_layout(
+    start: np.ndarray,
+    goal: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    path_knots: int,
+    motion_knots: int,
+) -> ChromosomeLayout:
+    """Lay out the genes of a task's profiles and bound them (Bendali 2012, §3.3.3; README §5).
+
+    Parameters
+    ----------
+    start, goal : array, shape (n_dof,)
+        Joint positions at both ends, rad or m, within ``[lower, upper]``.
+    lower, upper : array, shape (n_dof,)
+        Position limits, rad or m; ``-inf`` / ``+inf`` where a joint has none.
+    path_knots, motion_knots : int
+        Control points of the path and motion splines, ends included (≥ 2).
+
+    Returns
+    -------
+    ChromosomeLayout
+        Path genes of joint ``i`` lie in ``[lower_i, upper_i]`` where that limit is finite and, on a
+        side with no limit, within ``m_i = max(|g_i − s_i|, ½·max_j |g_j − s_j|, MIN_MARGIN)`` of the
+        start..goal range: ``min(s_i, g_i) − m_i`` below, ``max(s_i, g_i) + m_i`` above. Motion genes
+        lie in ``[0, 1]``.
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if path_knots < 2 or motion_knots < 2:
+        raise ValueError(f"expected at least 2 knots per spline, got path {path_knots}, motion {motion_knots}")
+    travel = np.abs(goal - start)
+    margin = np.maximum(np.maximum(travel, 0.5 * travel.max(initial=0.0)), MIN_MARGIN)
+    joint_lower = np.where(np.isfinite(lower), lower, np.minimum(start, goal) - margin)
+    joint_upper = np.where(np.isfinite(upper), upper, np.maximum(start, goal) + margin)
+    n_interior = path_knots - 2
+    n_motion = motion_knots - 2
+    # Knot-major gene order: tiling the per-joint bounds repeats them once per interior knot.
+    gene_lower = np.concatenate([np.tile(joint_lower, n_interior), np.zeros(n_motion)])
+    gene_upper = np.concatenate([np.tile(joint_upper, n_interior), np.ones(n_motion)])
+    for array in (start, goal, gene_lower, gene_upper):
+        array.setflags(write=False)
+    return ChromosomeLayout(
+        n_dof=start.shape[0],
+        path_knots=path_knots,
+        motion_knots=motion_knots,
+        start=start,
+        goal=goal,
+        gene_lower=gene_lower,
+        gene_upper=gene_upper,
+    )
+
+
+def decode(layout: ChromosomeLayout, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Turn genes into the control ordinates of the path and the motion (Bendali 2012, §3.3.3).
+
+    The motion genes are sorted ascending, so the motion control points are monotone: the thesis's
+    coding, which discards at once most profiles with λ' < 0 and so shrinks the search space.
+
+    Parameters
+    ----------
+    layout : ChromosomeLayout
+    genes : array, shape (..., n_genes)
+
+    Returns
+    -------
+    path_ordinates : array, shape (..., path_knots, n_dof)
+        ``q_start``, the interior ordinates, ``q_goal``; rad or m.
+    motion_ordinates : array, shape (..., motion_knots)
+        0, the sorted interior ordinates, 1.
+    """
+    genes = np.asarray(genes, dtype=float)
+    batch = genes.shape[:-1]
+    n_path = layout.n_path_genes
+    interior = genes[..., :n_path].reshape(*batch, layout.path_knots - 2, layout.n_dof)
+    ends_shape = (*batch, 1, layout.n_dof)
+    path_ordinates = np.concatenate(
+        [np.broadcast_to(layout.start, ends_shape), interior, np.broadcast_to(layout.goal, ends_shape)], axis=-2
+    )
+    motion = np.sort(genes[..., n_path:], axis=-1)
+    motion_ordinates = np.concatenate([np.zeros((*batch, 1)), motion, np.ones((*batch, 1))], axis=-1)
+    return path_ordinates, motion_ordinates
+
+
+def encode(layout: ChromosomeLayout, path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> np.ndarray:
+    """Turn control ordinates into genes: the inverse of `decode` for ascending motion ordinates.
+
+    Parameters
+    ----------
+    layout : ChromosomeLayout
+    path_ordinates : array, shape (..., path_knots, n_dof)
+        Ends included (they are dropped: the layout fixes them), rad or m.
+    motion_ordinates : array, shape (..., motion_knots)
+        Ends included (dropped), ascending.
+
+    Returns
+    -------
+    array, shape (..., n_genes)
+    """
+    path_ordinates = np.asarray(path_ordinates, dtype=float)
+    motion_ordinates = np.asarray(motion_ordinates, dtype=float)
+    batch = path_ordinates.shape[:-2]
+    path_genes = path_ordinates[..., 1:-1, :].reshape(*batch, layout.n_path_genes)
+    return np.concatenate([path_genes, motion_ordinates[..., 1:-1]], axis=-1)
+
+
+def seed_individuals(layout: ChromosomeLayout) -> np.ndarray:
+    """Return the seed chromosomes: the straight-line path with two symmetric motions (README §5).
+
+    The path's interior ordinates lie on the segment from ``q_start`` to ``q_goal`` at
+    ``λ_k = k/(path_knots − 1)``. The first seed's motion is ``λ = 3ξ² − 2ξ³`` at
+    ``ξ_k = k/(motion_knots − 1)``: a cubic with λ'(0) = λ'(1) = 0, which the clamped motion spline
+    reproduces exactly, so that profile is the classic rest-to-rest cubic. The second seed's motion
+    ordinates are ``λ_k = ξ_k`` (as uniform as the clamped ends allow). Genes are clipped to their bounds.
+
+    Returns
+    -------
+    array, shape (n_seeds, n_genes)
+        Two rows, or one when both seeds are the same (at most one motion gene).
+    """
+    lam = np.linspace(0.0, 1.0, layout.path_knots)[:, None]
+    path = layout.start + lam * (layout.goal - layout.start)  # (path_knots, n_dof)
+    xi = np.linspace(0.0, 1.0, layout.motion_knots)
+    motions = np.stack([3.0 * xi**2 - 2.0 * xi**3, xi])
+    genes = np.clip(
+        encode(layout, np.broadcast_to(path, (2, *path.shape)), motions), layout.gene_lower, layout.gene_upper
+    )
+    # With at most one motion gene (at ξ = ½, where both motions give ½) the two seeds coincide.
+    _, first = np.unique(genes, axis=0, return_index=True)
+    return genes[np.sort(first)]

@@ -1,0 +1,36 @@
+"""The errors trajplan raises: the CLI catches `TrajplanError` and nothing else."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_MISSING = object()
+
+
+class TrajplanError(Exception):
+    """Base of every error that trajplan reports to its user (anything else is a bug)."""
+
+
+class InputError(TrajplanError):
+    """A task or robot file is wrong; the message names the file, the field and what was expected."""
+
+    def __init__(self, path: Path | str, field: str, expected: str, got: object = _MISSING) -> None:
+        self.path, self.field, self.expected, self.got = Path(path), field, expected, got
+        detail = "" if got is _MISSING else f", got {got!r}"
+        super().__init__(f"{path}: {field}: expected {expected}{detail}")
+
+
+class TaskError(InputError):
+    """A task file (TOML) is wrong."""
+
+
+class RobotError(InputError):
+    """A robot file (URDF) is wrong."""
+
+
+class InfeasibleTaskError(TrajplanError):
+    """No profile satisfies every limit; the message names the limit that binds."""
+
+    def __init__(self, message: str, binding: str = "") -> None:
+        self.binding = binding
+        super().__init__(message)

@@ -1,0 +1,263 @@
+"""The trajectory profile Q(ξ) = P(λ(ξ)): path, motion, chain rule, ξ grid and quadrature (method §2).
+
+A profile is a natural cubic spline path P(λ) per joint composed with one clamped cubic spline motion
+λ(ξ) (Bendali 2012, eqs. 3.1-3.3 and §3.3.2). Everything is batched over a population of profiles:
+a spline is linear in its ordinates, so each spline family is a cardinal basis evaluated once and
+contracted with every individual's ordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+
+@dataclass(frozen=True, eq=False)
+class Derivatives:
+    """A function and its first three derivatives, sampled (e.g. P, P', P'', P''' or Q, Q', Q'', Q''').
+
+    All four arrays have the same shape, e.g. (n_pop, n_xi, n_dof) for a path or profile and
+    (n_pop, n_xi) for a motion.
+    """
+
+    value: np.ndarray
+    first: np.ndarray
+    second: np.ndarray
+    third: np.ndarray
+
+
+class TimeSamples(NamedTuple):
+    """A profile run in a duration T: t = ξT, q = Q, q̇ = Q'/T, q̈ = Q''/T², q⃛ = Q'''/T³ (eq. 3.4)."""
+
+    t: np.ndarray  # s, shape (..., n_xi)
+    q: np.ndarray  # rad or m, shape (..., n_xi, n_dof)
+    qd: np.ndarray  # rad/s or m/s
+    qdd: np.ndarray  # rad/s² or m/s²
+    qddd: np.ndarray  # rad/s³ or m/s³
+
+
+def xi_grid(n_xi: int) -> np.ndarray:
+    """Return the uniform normalised-time grid ξ_0 = 0 < … < ξ_{n_xi-1} = 1 (method §4).
+
+    Parameters
+    ----------
+    n_xi : int
+        Number of samples, odd and at least 3 (composite Simpson needs an even number of panels).
+
+    Returns
+    -------
+    array, shape (n_xi,)
+
+    Raises
+    ------
+    ValueError
+        If ``n_xi`` is not an odd integer ≥ 3.
+    """
+    _check_n_xi(n_xi)
+    return np.linspace(0.0, 1.0, n_xi)
+
+
+def quadrature_weights(n_xi: int) -> np.ndarray:
+    """Return composite Simpson weights on :func:`xi_grid`: ∫₀¹ f dξ ≈ w · f(ξ) (method §4).
+
+    This is the one quadrature rule of trajplan (the integrals of Bendali 2012, eqs. 3.14 and 3.23):
+    w = (Δξ/3) [1, 4, 2, 4, …, 2, 4, 1] with Δξ = 1/(n_xi - 1). It is exact for cubics and its
+    error is O(Δξ⁴) for smooth integrands.
+
+    Parameters
+    ----------
+    n_xi : int
+        Number of samples, odd and at least 3.
+
+    Returns
+    -------
+    array, shape (n_xi,)
+        Positive weights summing to 1.
+
+    Raises
+    ------
+    ValueError
+        If ``n_xi`` is not an odd integer ≥ 3.
+    """
+    _check_n_xi(n_xi)
+    weights = np.full(n_xi, 2.0)
+    weights[1::2] = 4.0
+    weights[0] = weights[-1] = 1.0
+    return weights / (3.0 * (n_xi - 1))
+
+
+def path_derivatives(ordinates: np.ndarray, lam: np.ndarray) -> Derivatives:
+    """Evaluate P, P', P'', P''' at λ for a whole population (natural spline, uniform knots; thesis §3.3.2).
+
+    Parameters
+    ----------
+    ordinates : array, shape (n_pop, n_knots, n_dof)
+        Control ordinates at λ_k = k/(n_knots - 1), ends (q_start, q_goal) included; rad or m.
+    lam : array, shape (n_pop, n_xi)
+        Where to evaluate, normally in [0, 1]. Values outside (a non-monotone motion can overshoot)
+        extrapolate the end cubics; such profiles are rejected later (λ' < 0).
+
+    Returns
+    -------
+    Derivatives
+        P and its λ-derivatives, each of shape (n_pop, n_xi, n_dof).
+    """
+    n_pop, n_knots, n_dof = ordinates.shape
+    breaks, coefficients = _natural_basis(n_knots)
+    # The spline is linear in its ordinates, so each individual's piecewise-cubic coefficients are
+    # the cardinal basis's coefficients contracted with its ordinates: one small matmul for the
+    # population, then one gather per sample and Horner's rule (no loop over individuals). This is
+    # CubicSpline's own evaluation (same interval choice, end cubics extrapolated), about four
+    # times faster than evaluating the basis at every λ and contracting four times.
+    n_pieces = n_knots - 1
+    own = np.matmul(coefficients, ordinates[:, np.newaxis])  # (n_pop, n_pieces, 4, n_dof)
+    piece = np.clip(np.searchsorted(breaks, lam, side="right") - 1, 0, n_pieces - 1)
+    s = (lam - breaks[piece])[..., np.newaxis]
+    # One flat np.take is ~15x faster than take_along_axis with broadcast indices.
+    rows = (piece + n_pieces * np.arange(n_pop)[:, np.newaxis]).reshape(-1)
+    c = np.take(own.reshape(n_pop * n_pieces, 4 * n_dof), rows, axis=0).reshape(n_pop, -1, 4, n_dof)
+    c3, c2, c1, c0 = np.moveaxis(c, 2, 0).copy()  # contiguous; c3 multiplies s³
+    return Derivatives(
+        value=((c3 * s + c2) * s + c1) * s + c0,
+        first=(3.0 * c3 * s + 2.0 * c2) * s + c1,
+        second=6.0 * c3 * s + 2.0 * c2,
+        third=np.broadcast_to(6.0 * c3, c0.shape).copy(),
+    )
+
+
+def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivatives:
+    """Evaluate λ, λ', λ'', λ''' on the ξ grid for a population (clamped spline; Bendali 2012, eq. 3.3).
+
+    Parameters
+    ----------
+    ordinates : array, shape (n_pop, n_knots)
+        Motion ordinates at ξ_k = k/(n_knots - 1), ends included (λ(0) = 0, λ(1) = 1).
+    xi : array, shape (n_xi,)
+        Normalised times in [0, 1].
+
+    Returns
+    -------
+    Derivatives
+        λ and its ξ-derivatives, each of shape (n_pop, n_xi). λ'(0) = λ'(1) = 0 hold exactly
+        (eq. 3.3d), not to rounding, where ξ = 0 or 1 is a sample.
+    """
+    basis = _clamped_basis(ordinates.shape[1], xi.tobytes())
+    return Derivatives(*(ordinates @ basis[nu].T for nu in range(4)))
+
+
+def compose(path: Derivatives, motion: Derivatives) -> Derivatives:
+    """Return Q, Q', Q'', Q''' of Q(ξ) = P(λ(ξ)) by the chain rule (Bendali 2012, eq. 3.2; method §2).
+
+    Q' = P'λ',  Q'' = P''λ'² + P'λ'',  Q''' = P'''λ'³ + 3P''λ'λ'' + P'λ'''.
+
+    Parameters
+    ----------
+    path : Derivatives
+        P and its λ-derivatives at λ(ξ), shape (..., n_xi, n_dof).
+    motion : Derivatives
+        λ and its ξ-derivatives, shape (..., n_xi).
+
+    Returns
+    -------
+    Derivatives
+        Q and its ξ-derivatives, shape (..., n_xi, n_dof).
+    """
+    lam1, lam2, lam3 = (d[..., np.newaxis] for d in (motion.first, motion.second, motion.third))
+    P1, P2, P3 = path.first, path.second, path.third
+    # Products, not powers: numpy's float ** 3 calls pow() and costs ten multiplications.
+    lam1_sq = lam1 * lam1
+    return Derivatives(
+        value=path.value,
+        first=P1 * lam1,
+        second=P2 * lam1_sq + P1 * lam2,
+        third=P3 * (lam1_sq * lam1) + P2 * (3.0 * lam1 * lam2) + P1 * lam3,
+    )
+
+
+def profile_derivatives(
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, xi: np.ndarray
+) -> tuple[Derivatives, Derivatives]:
+    """Sample a population of profiles: motion λ(ξ), path P at λ, and their composition (method §2).
+
+    Parameters
+    ----------
+    path_ordinates : array, shape (n_pop, n_knots, n_dof)
+        Path control ordinates, ends included; rad or m.
+    motion_ordinates : array, shape (n_pop, n_knots_motion)
+        Motion control ordinates, ends (0 and 1) included.
+    xi : array, shape (n_xi,)
+        Normalised times.
+
+    Returns
+    -------
+    Q : Derivatives
+        Q, Q', Q'', Q''', shape (n_pop, n_xi, n_dof).
+    lam : Derivatives
+        λ, λ', λ'', λ''', shape (n_pop, n_xi).
+    """
+    lam = motion_derivatives(motion_ordinates, xi)
+    return compose(path_derivatives(path_ordinates, lam.value), lam), lam
+
+
+def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | None = None) -> TimeSamples:
+    """Run a profile in a duration T: t = ξT, q = Q, q̇ = Q'/T, q̈ = Q''/T², q⃛ = Q'''/T³ (Bendali 2012, eq. 3.4).
+
+    Parameters
+    ----------
+    Q : Derivatives
+        Profile samples, shape (..., n_xi, n_dof).
+    duration : float or array, shape (...)
+        Transfer time T in s, one per profile.
+    xi : array, shape (n_xi,), optional
+        The samples' normalised times; default the uniform grid on [0, 1].
+
+    Returns
+    -------
+    TimeSamples
+        t of shape (..., n_xi) and q, qd, qdd, qddd of shape (..., n_xi, n_dof).
+    """
+    n_xi = Q.value.shape[-2]
+    xi = np.linspace(0.0, 1.0, n_xi) if xi is None else xi
+    T = np.asarray(duration, dtype=float)[..., np.newaxis]
+    u = (1.0 / T)[..., np.newaxis]
+    return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
+
+
+def _check_n_xi(n_xi: int) -> None:
+    if not (isinstance(n_xi, int | np.integer) and n_xi >= 3 and n_xi % 2 == 1):
+        raise ValueError(f"n_xi: expected an odd integer >= 3, got {n_xi!r}")
+
+
+@lru_cache(maxsize=16)
+def _natural_basis(n_knots: int) -> tuple[np.ndarray, np.ndarray]:
+    """The cardinal natural-spline basis on n_knots uniform knots, as (breaks, coefficients), read-only.
+
+    coefficients has shape (n_knots - 1, 4, n_knots): piece, power (s³, s², s, 1 with s = λ - break)
+    and basis function, from scipy's CubicSpline. Cached: the GA reuses the sizes every generation.
+    """
+    spline = CubicSpline(np.linspace(0.0, 1.0, n_knots), np.eye(n_knots), bc_type="natural")
+    breaks = np.array(spline.x)
+    coefficients = np.ascontiguousarray(np.moveaxis(spline.c, 0, 1))
+    breaks.setflags(write=False)
+    coefficients.setflags(write=False)
+    return breaks, coefficients
+
+
+@lru_cache(maxsize=16)
+def _clamped_basis(n_knots: int, xi_bytes: bytes) -> np.ndarray:
+    """The cardinal clamped-spline basis and its derivatives on a ξ grid, shape (4, n_xi, n_knots), read-only.
+
+    Keyed on the grid's bytes so that the same grid, every generation, reuses one evaluation.
+    """
+    xi = np.frombuffer(xi_bytes, dtype=float)
+    spline = CubicSpline(np.linspace(0.0, 1.0, n_knots), np.eye(n_knots), bc_type="clamped")
+    basis = np.stack([spline(xi, nu) for nu in range(4)])
+    # The end slopes are zero by construction; evaluating the last cubic at ξ = 1 leaves ~1e-16 of
+    # rounding, which would give sign(Q') (Coulomb friction at rest) a random sign there.
+    basis[1, (xi == 0.0) | (xi == 1.0)] = 0.0
+    basis.setflags(write=False)
+    return basis

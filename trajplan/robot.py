@@ -1,0 +1,540 @@
+"""URDF → `RobotModel`: the actuated chain from the root link to the tip link (method §6 of the README).
+
+The chain and its bodies
+------------------------
+The URDF's kinematic tree is cut into rigid *bodies*: body 0 is the root link, body ``i`` is the child
+link of the ``i``-th actuated joint (revolute, continuous or prismatic) on the way from the root to the
+tip link, and every other link belongs to the body it hangs from, rigidly. That covers links behind
+fixed joints and links behind *locked* joints: movable joints that are not on the root → tip path
+(gripper fingers, mimic joints, side branches, anything after the tip link) are held at ``q = 0``.
+Masses, centres of mass and inertias are combined exactly (parallel-axis theorem) and fixed transforms
+are folded into the next actuated joint's origin.
+
+The default tip link
+--------------------
+Without ``tip_link``, the chain is walked from the root: from the current body, the next joint is the
+single actuated joint leaving it. The walk stops at a body that no actuated joint leaves, or that two
+or more actuated joints leave which each end the tree (no actuated joint further down: the fingers of
+a gripper, which are then locked). Any other branching is ambiguous and is an error that lists the
+leaf links to choose from. The tip link is then the single leaf of the URDF tree inside the last body
+(e.g. a tool or TCP frame behind fixed joints); when the last body holds several leaves, or none, it is
+the child link of the last actuated joint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import yourdfpy
+from lxml import etree
+
+from trajplan.errors import RobotError
+
+JointType = Literal["revolute", "continuous", "prismatic"]
+
+_LOGGER = logging.getLogger(__name__)
+_ACTUATED = ("revolute", "continuous", "prismatic")
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+# Relative tolerance on principal moments for the realisability check: CAD exports and decimal tables
+# round to ~1e-6 relative, so only a clear violation, not rounding at 1e-12, is worth a warning.
+_INERTIA_RTOL = 1e-9
+# An axis shorter than this is zero: URDF axes are unit vectors written with a few decimals.
+_AXIS_MIN_NORM = 1e-9
+
+
+class InertiaWarning(UserWarning):
+    """A link's inertia is not physically realisable (not positive semi-definite, or triangle inequality broken)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A constant model of a serial chain, like Pinocchio's Model: functions take it as first argument.
+
+    Body ``i`` is the child link of actuated joint ``i`` with every link rigidly attached to it
+    (fixed joints, locked side branches) merged in; its frame is that link's frame. Body 0 of the
+    recursion is the root link (fixed base). Arrays are read-only: the constructor stores read-only
+    float copies, so ``dataclasses.replace`` keeps that guarantee.
+    """
+
+    name: str  # the URDF's <robot name>
+    path: Path  # the URDF file it was read from
+    root_link: str
+    tip_link: str
+    joint_names: tuple[str, ...]  # actuated joints, base to tip
+    joint_types: tuple[JointType, ...]
+    link_names: tuple[str, ...]  # child link of each actuated joint
+    origins: np.ndarray  # (n_dof, 4, 4): pose of joint i's frame in body i-1's frame (fixed joints folded in)
+    axes: np.ndarray  # (n_dof, 3): unit joint axis in joint i's frame
+    masses: np.ndarray  # (n_dof,) kg, body i
+    coms: np.ndarray  # (n_dof, 3) m, centre of mass of body i in its frame
+    inertias: np.ndarray  # (n_dof, 3, 3) kg·m², body i about its centre of mass, in its frame's axes
+    lower: np.ndarray  # (n_dof,) rad or m; -inf when the joint has no lower limit
+    upper: np.ndarray  # (n_dof,) rad or m; +inf when none
+    velocity: np.ndarray  # (n_dof,) rad/s or m/s; +inf when none (or a placeholder 0)
+    effort: np.ndarray  # (n_dof,) N·m or N; +inf when none (or a placeholder 0)
+    coulomb: np.ndarray  # (n_dof,) N·m or N, <dynamics friction>
+    viscous: np.ndarray  # (n_dof,) N·m·s/rad or N·s/m, <dynamics damping>
+    armature: np.ndarray  # (n_dof,) kg·m² or kg, reflected rotor inertia (0 from a URDF)
+    tip_offset: np.ndarray  # (4, 4): pose of the tip link's frame in the last body's frame
+    massless_links: tuple[str, ...]  # links of bodies 1..n without <inertial> (massless, as URDF defines)
+    unset_limits: tuple[str, ...]  # placeholder or absent limits, e.g. "joint 'j1' <limit velocity=\"0\">"
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, np.ndarray):
+                frozen = np.array(value, dtype=float)  # a copy: the caller's array stays the caller's
+                frozen.setflags(write=False)
+                object.__setattr__(self, field.name, frozen)
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.joint_names)
+
+
+_JOINT_FIELDS = ("lower", "upper", "velocity", "effort", "coulomb", "viscous", "armature")
+
+
+def replace_joint_data(model: RobotModel, **fields: np.ndarray) -> RobotModel:
+    """Return a copy of ``model`` with per-joint arrays replaced (limits, friction, armature).
+
+    Parameters
+    ----------
+    model : RobotModel
+    **fields : array_like, shape (n_dof,)
+        Any of ``lower, upper, velocity, effort, coulomb, viscous, armature`` in SI units.
+
+    Raises
+    ------
+    ValueError
+        On an unknown field or a wrong shape: a programming error, since the task layer validates
+        user input before calling this.
+    """
+    arrays = {}
+    for key, value in fields.items():
+        if key not in _JOINT_FIELDS:
+            raise ValueError(f"replace_joint_data: expected one of {_JOINT_FIELDS}, got {key!r}")
+        array = np.asarray(value, dtype=float)
+        if array.shape != (model.n_dof,):
+            raise ValueError(f"replace_joint_data: {key}: expected shape ({model.n_dof},), got {array.shape}")
+        arrays[key] = array
+    return dataclasses.replace(model, **arrays)
+
+
+def attach_payload(model: RobotModel, mass: float, com: np.ndarray, inertia: np.ndarray) -> RobotModel:
+    """Return a copy of ``model`` with a rigid payload merged exactly into the last body.
+
+    Parameters
+    ----------
+    model : RobotModel
+    mass : float
+        kg, ≥ 0.
+    com : array_like, shape (3,)
+        m, the payload's centre of mass in the tip link's frame.
+    inertia : array_like, shape (3, 3)
+        kg·m², about the payload's centre of mass, in the tip link's axes.
+
+    Notes
+    -----
+    Masses add; the centre of mass is the mass-weighted mean; inertias are shifted to the common
+    centre of mass by the parallel-axis theorem (method §6 of the README).
+    """
+    rotation, offset = model.tip_offset[:3, :3], model.tip_offset[:3, 3]
+    payload_com = rotation @ np.asarray(com, dtype=float).reshape(3) + offset
+    payload_inertia = rotation @ np.asarray(inertia, dtype=float).reshape(3, 3) @ rotation.T
+    m, c, inertia_c = _combine(
+        [model.masses[-1], float(mass)], [model.coms[-1], payload_com], [model.inertias[-1], payload_inertia]
+    )
+    masses, coms, inertias = model.masses.copy(), model.coms.copy(), model.inertias.copy()
+    masses[-1], coms[-1], inertias[-1] = m, c, inertia_c
+    return dataclasses.replace(model, masses=masses, coms=coms, inertias=inertias)
+
+
+def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel:
+    """Read a URDF into the `RobotModel` of its actuated chain from the root link to ``tip_link``.
+
+    Meshes are never loaded: a URDF whose meshes are missing loads. See the module docstring for how
+    bodies are merged and how the default tip link is chosen.
+
+    Parameters
+    ----------
+    urdf_path : Path or str
+    tip_link : str, optional
+        The chain's last link; everything beyond it is locked at q = 0 and merged into the last body.
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    RobotError
+        A missing or malformed file, a URDF that yourdfpy rejects, an incomplete ``<inertial>``, an
+        unsupported joint type, a bad tree, an unknown or ambiguous tip link, a zero axis, or bad
+        limits or friction. The message names the file and the element.
+
+    Warns
+    -----
+    InertiaWarning
+        For each link whose inertia is not physically realisable (never an error: CAD exports have
+        them, and so do published parameter tables).
+    """
+    path = Path(urdf_path)
+    urdf, raw_links = _read(path)
+    joints = {joint.name: joint for joint in urdf.robot.joints}
+    links = {link.name: link for link in urdf.robot.links}
+    _check_inertials(path, raw_links)
+    for joint in joints.values():
+        if joint.type not in (*_ACTUATED, "fixed"):
+            raise RobotError(
+                path,
+                f"joint '{joint.name}' type",
+                "revolute, continuous, prismatic or fixed (not supported)",
+                joint.type,
+            )
+        if joint.type in _ACTUATED:
+            _axis(path, joint)
+    root, parent_joint, children = _tree(path, links, joints)
+    if tip_link is None:
+        tip_link = _default_tip(path, root, links, children)
+    elif tip_link not in links:
+        raise RobotError(path, "tip_link", f"a link of the URDF ({', '.join(sorted(links))})", tip_link)
+
+    chain = _path_joints(tip_link, parent_joint)
+    chain = [joint for joint in chain if joint.type in _ACTUATED]
+    if not chain:
+        raise RobotError(path, "tip_link", "a link reached from the root through an actuated joint", tip_link)
+    for joint in chain:
+        if joint.mimic is not None:
+            raise RobotError(
+                path, f"joint '{joint.name}' <mimic>", "no mimic joint on the root → tip chain", joint.mimic.joint
+            )
+
+    owner, pose = _bodies(root, children, {joint.name: i for i, joint in enumerate(chain)})
+    n_dof = len(chain)
+    origins = np.empty((n_dof, 4, 4))
+    for i, joint in enumerate(chain):
+        # body i-1 → joint parent link (fixed or locked joints) → joint frame
+        origins[i] = pose[joint.parent] @ _origin(joint.origin)
+    masses, coms, inertias, massless = _body_inertias(path, n_dof, links, owner, pose)
+    lower, upper, velocity, effort, coulomb, viscous, unset = _joint_data(path, chain)
+    return RobotModel(
+        name=urdf.robot.name,
+        path=path,
+        root_link=root,
+        tip_link=tip_link,
+        joint_names=tuple(joint.name for joint in chain),
+        joint_types=tuple(joint.type for joint in chain),
+        link_names=tuple(joint.child for joint in chain),
+        origins=origins,
+        axes=np.array([_axis(path, joint) for joint in chain]),
+        masses=masses,
+        coms=coms,
+        inertias=inertias,
+        lower=lower,
+        upper=upper,
+        velocity=velocity,
+        effort=effort,
+        coulomb=coulomb,
+        viscous=viscous,
+        armature=np.zeros(n_dof),
+        tip_offset=pose[tip_link],
+        massless_links=massless,
+        unset_limits=unset,
+    )
+
+
+def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element]]:
+    """Parse strictly (no recovery), then let yourdfpy read and validate; return it and the raw <link>s."""
+    if not path.is_file():
+        raise RobotError(path, "file", "an existing URDF file", str(path))
+    try:
+        tree = etree.parse(str(path), etree.XMLParser(recover=False, remove_comments=True))
+    except etree.XMLSyntaxError as err:
+        raise RobotError(path, f"line {err.lineno}", "well-formed XML", err.msg) from err
+    root = tree.getroot()
+    if root.tag != "robot":
+        raise RobotError(path, f"line {root.sourceline}", "a <robot> root element", f"<{root.tag}>")
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except (AttributeError, KeyError, ValueError, TypeError) as err:
+        # yourdfpy reads attributes without checking them: a <joint> without <parent> is an
+        # AttributeError, a non-number a ValueError.
+        raise RobotError(path, "<robot>", "a URDF that yourdfpy can read", f"{type(err).__name__}: {err}") from err
+    if not urdf.validate():
+        messages = "; ".join(error.msg for error in urdf.errors)
+        raise RobotError(path, _invalid_place(urdf), "a valid URDF", messages)
+    return urdf, root.findall("link")
+
+
+def _invalid_place(urdf: yourdfpy.URDF) -> str:
+    """Name the first element that yourdfpy's validation rejected (its messages do not)."""
+    for joint in urdf.robot.joints:
+        limit = joint.limit
+        if joint.type in ("revolute", "prismatic") and limit is None:
+            return f"joint '{joint.name}' <limit>"
+        if limit is not None:
+            for key in ("lower", "upper", "effort", "velocity"):
+                if getattr(limit, key) is None and (key in ("effort", "velocity") or joint.type != "continuous"):
+                    return f"joint '{joint.name}' <limit {key}>"
+        if not joint.parent or not joint.child or not joint.type:
+            return f"joint '{joint.name}'"
+    return "<robot>"
+
+
+def _check_inertials(path: Path, raw_links: Iterable[etree._Element]) -> None:
+    """Require every <inertial> present to be complete, reading the raw XML.
+
+    yourdfpy silently turns a missing ``ixx`` into 1.0 and a missing mass into 0: never default a
+    physical quantity.
+    """
+    for element in raw_links:
+        inertial = element.find("inertial")
+        if inertial is None:
+            continue
+        place = f"link '{element.get('name')}' <inertial>"
+        expected = "<mass value> ≥ 0 and <inertia> with finite ixx, ixy, ixz, iyy, iyz, izz"
+        mass = inertial.find("mass")
+        inertia = inertial.find("inertia")
+        if mass is None or mass.get("value") is None:
+            raise RobotError(path, place, expected, "no <mass value>")
+        if inertia is None:
+            raise RobotError(path, place, expected, "no <inertia>")
+        missing = [key for key in _INERTIA_KEYS if inertia.get(key) is None]
+        if missing:
+            raise RobotError(path, place, expected, f"<inertia> without {', '.join(missing)}")
+        values = {"mass": mass.get("value")} | {key: inertia.get(key) for key in _INERTIA_KEYS}
+        for key, text in values.items():
+            try:
+                number = float(text)
+            except ValueError as err:
+                raise RobotError(path, f"{place} {key}", "a number", text) from err
+            if not math.isfinite(number) or (key == "mass" and number < 0):
+                raise RobotError(path, f"{place} {key}", expected, text)
+
+
+def _tree(path: Path, links: dict, joints: dict) -> tuple[str, dict, dict]:
+    """Return the root link, each link's parent joint, and each link's child joints; check it is a tree."""
+    parent_joint: dict[str, object] = {}
+    children: dict[str, list] = {name: [] for name in links}
+    for joint in joints.values():
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                raise RobotError(path, f"joint '{joint.name}' <{role} link>", "a link of the URDF", link)
+        if joint.child in parent_joint:
+            raise RobotError(
+                path, f"joint '{joint.name}' <child link>", "a link with a single parent joint", joint.child
+            )
+        parent_joint[joint.child] = joint
+        children[joint.parent].append(joint)
+    roots = [name for name in links if name not in parent_joint]
+    if len(roots) != 1:
+        raise RobotError(path, "<robot>", "a tree with a single root link", roots)
+    reached, stack = set(), [roots[0]]
+    while stack:
+        link = stack.pop()
+        reached.add(link)
+        stack.extend(joint.child for joint in children[link])
+    if len(reached) != len(links):
+        raise RobotError(path, "<robot>", "a tree without cycles", sorted(set(links) - reached))
+    return roots[0], parent_joint, children
+
+
+def _rigid_group(link: str, children: dict) -> list[str]:
+    """The links reached from ``link`` through fixed joints only (``link`` first)."""
+    group, stack = [], [link]
+    while stack:
+        current = stack.pop()
+        group.append(current)
+        stack.extend(joint.child for joint in children[current] if joint.type == "fixed")
+    return group
+
+
+def _subtree(link: str, children: dict) -> tuple[list[str], bool]:
+    """The leaf links below ``link`` (itself included), and whether any actuated joint lies below it."""
+    leaves, actuated, stack = [], False, [link]
+    while stack:
+        current = stack.pop()
+        actuated = actuated or any(joint.type in _ACTUATED for joint in children[current])
+        if not children[current]:
+            leaves.append(current)
+        stack.extend(joint.child for joint in children[current])
+    return leaves, actuated
+
+
+def _default_tip(path: Path, root: str, links: dict, children: dict) -> str:
+    """Walk the unique actuated chain from the root (module docstring: "The default tip link")."""
+    current, last_joint_child = root, None
+    while True:
+        group = _rigid_group(current, children)
+        leaving = [joint for link in group for joint in children[link] if joint.type in _ACTUATED]
+        if len(leaving) == 1:
+            current = last_joint_child = leaving[0].child
+            continue
+        below = [_subtree(joint.child, children) for joint in leaving]
+        if len(leaving) > 1 and any(actuated for _, actuated in below):
+            candidates = sorted(leaf for leaves, _ in below for leaf in leaves)
+            raise RobotError(
+                path,
+                "tip_link",
+                f"a single chain end from link '{current}' (set tip_link to one of {', '.join(candidates)})",
+                candidates,
+            )
+        break
+    if last_joint_child is None:
+        raise RobotError(path, "<robot>", "at least one revolute, continuous or prismatic joint", "none")
+    group_leaves = [link for link in group if not children[link]]
+    return group_leaves[0] if len(group_leaves) == 1 else last_joint_child
+
+
+def _path_joints(tip: str, parent_joint: dict) -> list:
+    """The joints from the root down to ``tip``, root first."""
+    chain, link = [], tip
+    while link in parent_joint:
+        joint = parent_joint[link]
+        chain.append(joint)
+        link = joint.parent
+    return chain[::-1]
+
+
+def _origin(matrix: np.ndarray | None) -> np.ndarray:
+    return np.eye(4) if matrix is None else np.asarray(matrix, dtype=float)
+
+
+def _bodies(root: str, children: dict, chain_index: dict[str, int]) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    """Assign every link to its body (0 = root, i + 1 = child of chain joint i) and give its pose in that body.
+
+    Joints off the chain are locked at q = 0, where a joint's motion is the identity, so a link's
+    pose in its body is the product of the joint origins on the way.
+    """
+    owner, pose, stack = {root: 0}, {root: np.eye(4)}, [root]
+    while stack:
+        link = stack.pop()
+        for joint in children[link]:
+            if joint.name in chain_index:
+                owner[joint.child], pose[joint.child] = chain_index[joint.name] + 1, np.eye(4)
+            else:
+                owner[joint.child], pose[joint.child] = owner[link], pose[link] @ _origin(joint.origin)
+            stack.append(joint.child)
+    return owner, pose
+
+
+def _combine(masses: list, coms: list, inertias: list) -> tuple[float, np.ndarray, np.ndarray]:
+    """Merge rigid parts given in one frame: total mass, common centre of mass, inertia about it.
+
+    Parallel-axis theorem: ``I = Σ I_k + m_k (|d_k|² 1 − d_k d_kᵀ)``, ``d_k = c_k − c``.
+    """
+    m = np.asarray(masses, dtype=float)
+    c_k = np.asarray(coms, dtype=float).reshape(-1, 3)
+    total = float(m.sum())
+    # A massless body has no centre of mass; the origin keeps every later formula finite.
+    com = (m @ c_k) / total if total > 0 else np.zeros(3)
+    d = c_k - com
+    shift = m[:, None, None] * (np.einsum("kj,kj->k", d, d)[:, None, None] * np.eye(3) - d[:, :, None] * d[:, None, :])
+    return total, com, np.asarray(inertias, dtype=float).reshape(-1, 3, 3).sum(axis=0) + shift.sum(axis=0)
+
+
+def _body_inertias(
+    path: Path, n_dof: int, links: dict, owner: dict[str, int], pose: dict[str, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Mass, centre of mass and inertia about it of bodies 1..n, in body frames; warn on unrealisable links."""
+    parts: list[list[tuple[float, np.ndarray, np.ndarray]]] = [[] for _ in range(n_dof + 1)]
+    massless = []
+    for name, link in links.items():
+        body = owner[name]
+        if link.inertial is None:
+            if body > 0:
+                massless.append(name)
+            continue
+        frame = pose[name] @ _origin(link.inertial.origin)  # body ← link ← inertial frame
+        rotation = frame[:3, :3]
+        inertia = np.asarray(link.inertial.inertia, dtype=float)
+        _warn_unrealisable(path, name, inertia)
+        parts[body].append((float(link.inertial.mass), frame[:3, 3], rotation @ inertia @ rotation.T))
+    masses, coms, inertias = np.zeros(n_dof), np.zeros((n_dof, 3)), np.zeros((n_dof, 3, 3))
+    for i in range(n_dof):
+        if parts[i + 1]:
+            masses[i], coms[i], inertias[i] = _combine(*zip(*parts[i + 1], strict=True))
+    return masses, coms, inertias, tuple(massless)
+
+
+def _warn_unrealisable(path: Path, link: str, inertia: np.ndarray) -> None:
+    """Warn when principal moments are negative or break the triangle inequality λ1 + λ2 ≥ λ3."""
+    moments = np.linalg.eigvalsh(inertia)  # ascending
+    tol = _INERTIA_RTOL * float(np.abs(moments).max())
+    problems = []
+    if moments[0] < -tol:
+        problems.append("not positive semi-definite")
+    if moments[0] + moments[1] < moments[2] - tol:
+        problems.append("triangle inequality broken")
+    if problems:
+        warnings.warn(
+            f"{path}: link '{link}' <inertial>: inertia not physically realisable "
+            f"({' and '.join(problems)}; principal moments {np.array2string(moments, precision=6)} kg·m²)",
+            InertiaWarning,
+            stacklevel=4,
+        )
+
+
+def _axis(path: Path, joint: object) -> np.ndarray:
+    axis = np.asarray(joint.axis, dtype=float)
+    norm = float(np.linalg.norm(axis))
+    if not (np.all(np.isfinite(axis)) and norm > _AXIS_MIN_NORM):
+        raise RobotError(path, f"joint '{joint.name}' <axis>", "a non-zero axis xyz", " ".join(map(str, axis)))
+    return axis / norm
+
+
+def _joint_data(path: Path, chain: list) -> tuple[np.ndarray, ...]:
+    """Limits and friction of the chain joints, +inf where a limit is absent or URDF's placeholder 0."""
+    n_dof = len(chain)
+    lower, upper = np.full(n_dof, -np.inf), np.full(n_dof, np.inf)
+    velocity, effort = np.full(n_dof, np.inf), np.full(n_dof, np.inf)
+    coulomb, viscous = np.zeros(n_dof), np.zeros(n_dof)
+    unset = []
+    for i, joint in enumerate(chain):
+        limit = joint.limit
+        if joint.type != "continuous":  # a continuous joint has no position limits, whatever is written
+            lower[i], upper[i] = limit.lower, limit.upper
+            if not lower[i] <= upper[i]:
+                raise RobotError(
+                    path, f"joint '{joint.name}' <limit lower upper>", "lower ≤ upper", (limit.lower, limit.upper)
+                )
+        for key, out in (("velocity", velocity), ("effort", effort)):
+            value = None if limit is None else getattr(limit, key)
+            if value is None:
+                unset.append(f"joint '{joint.name}' <limit {key}> absent")
+            elif value == 0:
+                unset.append(f"joint '{joint.name}' <limit {key}=\"0\">")
+            elif value > 0:
+                out[i] = value
+            else:
+                raise RobotError(path, f"joint '{joint.name}' <limit {key}>", "a number ≥ 0 (0: not set)", value)
+        dynamics = joint.dynamics
+        for key, out in (("friction", coulomb), ("damping", viscous)):
+            text = None if dynamics is None else getattr(dynamics, key)
+            if text is None:
+                continue
+            try:
+                out[i] = float(text)
+            except ValueError as err:
+                raise RobotError(path, f"joint '{joint.name}' <dynamics {key}>", "a number ≥ 0", text) from err
+            if not (math.isfinite(out[i]) and out[i] >= 0):
+                raise RobotError(path, f"joint '{joint.name}' <dynamics {key}>", "a number ≥ 0", text)
+    # Reported, not warned: `trajplan check` lists them, and the thesis arms write velocity="0" on purpose.
+    for entry in unset:
+        _LOGGER.info("%s: %s: not a limit, stored as +inf", path, entry)
+    return lower, upper, velocity, effort, coulomb, viscous, tuple(unset)

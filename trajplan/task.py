@@ -1,0 +1,791 @@
+"""TOML task file → `Task`: ends, limits, criterion weights, payload and GA settings (method §1, §5 of the README).
+
+A task is validated strictly, once, when it is read: an unknown key at any level, a wrong type or length, or a
+value out of range raises `TaskError` naming the file and the dotted field (``limits.velocity[1]``). Per-joint
+vectors may be written before the joint names are known (a list in chain order, or a table keyed by joint name);
+they are kept as `JointValues` and checked against the robot's joints by `JointValues.resolve`.
+
+Joint values may be numbers or tiny expressions in ``pi`` (``"2*pi/3"``, ``"-(pi/6)"``), read by a recursive-descent
+parser of numbers, ``pi``, unary ``+``/``-``, ``* / + -`` and parentheses; nothing is ever passed to ``eval``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
+from pathlib import Path
+from typing import Any, Literal, cast
+
+import numpy as np
+
+from trajplan.errors import TaskError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+PlotFormat = Literal["png", "svg", "pdf"]
+
+# Defaults of the optional keys. The GA values are the thesis's (Bendali 2012, §3.3.3 and §4.1: five knots,
+# three of them free; crossover 65 %, mutation 4 %).
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)  # m/s², base frame
+DEFAULT_ALPHA = 1.0  # weight of time in the criterion, 1 = minimum time (eq. 3.14)
+DEFAULT_BETA = 1.0  # share of quadratic effort vs quadratic power (eq. 3.14)
+DEFAULT_KNOTS = 5  # control points per spline, ends included
+DEFAULT_POPULATION = 100  # individuals
+DEFAULT_GENERATIONS = 200  # generations, at most
+DEFAULT_STALL_GENERATIONS = 50  # generations without improvement of the best before stopping
+DEFAULT_CROSSOVER = 0.65  # probability per mating
+DEFAULT_MUTATION = 0.04  # probability per gene
+DEFAULT_ELITISM = 2  # best individuals copied unchanged into the next generation
+DEFAULT_SAMPLES = 101  # ξ samples (odd, for composite Simpson)
+DEFAULT_SEED = 0  # seed of np.random.default_rng
+DEFAULT_OUTPUT_ROOT = Path("outputs")  # relative to the working directory; the task's name is appended
+DEFAULT_FORMAT: PlotFormat = "png"
+
+PLOT_FORMATS: tuple[PlotFormat, ...] = ("png", "svg", "pdf")
+
+_SAFE_NAME = re.compile(r"[A-Za-z0-9._-]+")
+_EXPRESSION = "a number or an expression in pi (numbers, pi, unary + -, * / + - and parentheses)"
+_TOP_KEYS = (
+    "name",
+    "description",
+    "robot",
+    "tip_link",
+    "gravity",
+    "motion",
+    "limits",
+    "dynamics",
+    "payload",
+    "objective",
+    "optimizer",
+    "output",
+    "reference",
+)
+_OPTIMIZER_KEYS = (
+    "knots",
+    "path_knots",
+    "motion_knots",
+    "population",
+    "generations",
+    "stall_generations",
+    "crossover",
+    "mutation",
+    "elitism",
+    "samples",
+    "seed",
+)
+
+
+# ---------------------------------------------------------------------------------------------------- data objects
+
+
+@dataclass(frozen=True, eq=False)
+class JointValues:
+    """A per-joint vector as the task file writes it: a list in chain order (``names`` None) or a table by joint name.
+
+    Values are in SI units (rad or m, rad/s …); ``inf`` where the file removes a limit with ``"inf"``.
+    """
+
+    field: str  # dotted TOML path, e.g. "limits.velocity"
+    names: tuple[str, ...] | None  # joint names of a table, None for a list
+    values: tuple[float, ...]
+
+    def resolve(
+        self,
+        joint_names: Sequence[str],
+        path: Path,
+        default: np.ndarray | None = None,
+        partial: bool = False,
+    ) -> np.ndarray:
+        """Return the values in chain order, shape (n_dof,), once the robot's joint names are known.
+
+        Parameters
+        ----------
+        joint_names : sequence of str
+            The robot's actuated joints, base to tip.
+        path : Path
+            The task file, for error messages (``Task.path``).
+        default : array, shape (n_dof,), optional
+            Values of the joints a partial table does not name (the robot's own limits, say).
+        partial : bool
+            Whether a table may name a subset of the joints; a list must always give them all.
+
+        Returns
+        -------
+        array, shape (n_dof,)
+            A new float array.
+
+        Raises
+        ------
+        TaskError
+            A list of the wrong length, a table naming an unknown joint, or (unless ``partial``) missing one.
+        """
+        n_dof = len(joint_names)
+        listing = ", ".join(joint_names)
+        if self.names is None:
+            if len(self.values) != n_dof:
+                raise TaskError(path, self.field, f"{n_dof} values (one per joint: {listing})", list(self.values))
+            return np.array(self.values, dtype=float)
+        unknown = [name for name in self.names if name not in joint_names]
+        if unknown:
+            raise TaskError(path, self.field, f"only joints of the robot ({listing})", unknown[0])
+        missing = [name for name in joint_names if name not in self.names]
+        if missing and not partial:
+            raise TaskError(path, self.field, f"a value for every joint ({listing}); missing {', '.join(missing)}")
+        if missing and default is None:
+            raise ValueError(f"{self.field}: a partial table needs a default")
+        out = np.array(default, dtype=float) if missing else np.empty(n_dof)
+        given = dict(zip(self.names, self.values, strict=True))
+        for i, name in enumerate(joint_names):  # loop over joints, not samples
+            if name in given:
+                out[i] = given[name]
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Limits:
+    """Per-joint limits that override the robot's (method §1): None where the file leaves the robot's value.
+
+    Units: velocity rad/s or m/s, acceleration rad/s² or m/s², jerk rad/s³ or m/s³, effort N·m or N, lower and
+    upper rad or m. ``inf`` removes a velocity, acceleration or jerk limit (``-inf``/``inf`` a position limit).
+    """
+
+    velocity: JointValues | None = None
+    acceleration: JointValues | None = None
+    jerk: JointValues | None = None
+    effort: JointValues | None = None
+    lower: JointValues | None = None
+    upper: JointValues | None = None
+
+    def resolve_position(
+        self, joint_names: Sequence[str], path: Path, lower: np.ndarray, upper: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return the position bounds (lower, upper), shape (n_dof,) each, after the task's overrides.
+
+        ``lower`` and ``upper`` are the robot's bounds; a partial table overrides only the joints it names. The
+        check lower < upper is repeated here because an override may cross a bound the file does not show.
+
+        Raises
+        ------
+        TaskError
+            On ``limits.lower`` when a joint's lower bound is not below its upper bound.
+        """
+        low = lower if self.lower is None else self.lower.resolve(joint_names, path, lower, partial=True)
+        high = upper if self.upper is None else self.upper.resolve(joint_names, path, upper, partial=True)
+        crossed = np.flatnonzero(~(low < high))
+        if crossed.size:
+            i = int(crossed[0])
+            raise TaskError(
+                path,
+                "limits.lower",
+                f"lower < upper for joint {joint_names[i]!r} (upper is {high[i]!r})",
+                float(low[i]),
+            )
+        return np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicsOverrides:
+    """Per-joint terms added to the robot's dynamics (method §1): None where the file leaves the robot's value.
+
+    Units: armature kg·m² or kg (reflected rotor inertia), coulomb N·m or N, viscous N·m·s/rad or N·s/m.
+    """
+
+    armature: JointValues | None = None
+    coulomb: JointValues | None = None
+    viscous: JointValues | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Payload:
+    """A rigid body fixed to the tip link (method §6), in the tip link's frame. Arrays are read-only."""
+
+    mass: float  # kg
+    com: np.ndarray  # (3,) m, centre of mass in the tip link's frame
+    inertia: np.ndarray  # (3, 3) kg·m², about the centre of mass, in the tip link's axes
+
+
+@dataclass(frozen=True, eq=False)
+class Objective:
+    """Weights of the criterion J (Bendali 2012, eq. 3.14): α for time, β for effort vs power."""
+
+    alpha: float = DEFAULT_ALPHA
+    beta: float = DEFAULT_BETA
+
+
+@dataclass(frozen=True, eq=False)
+class OptimizerSettings:
+    """Settings of the genetic search (Bendali 2012, §3.3.3) and of the ξ grid.
+
+    ``path_knots`` and ``motion_knots`` count every control point of the path and motion splines, ends included
+    (so ``path_knots - 2`` free ordinates per joint, ``motion_knots - 2`` free motion ordinates; §3.3.2).
+    Use `with_overrides` rather than `dataclasses.replace` to change them: it validates the new values.
+    """
+
+    knots: int = DEFAULT_KNOTS
+    path_knots: int = DEFAULT_KNOTS
+    motion_knots: int = DEFAULT_KNOTS
+    population: int = DEFAULT_POPULATION
+    generations: int = DEFAULT_GENERATIONS
+    stall_generations: int = DEFAULT_STALL_GENERATIONS
+    crossover: float = DEFAULT_CROSSOVER
+    mutation: float = DEFAULT_MUTATION
+    elitism: int = DEFAULT_ELITISM
+    samples: int = DEFAULT_SAMPLES
+    seed: int = DEFAULT_SEED
+    # Keys set explicitly (in the file, or by an earlier override): path_knots and motion_knots follow an
+    # overridden ``knots`` only if they are not in this set.
+    explicit: frozenset[str] = dataclass_field(default_factory=frozenset)
+
+
+@dataclass(frozen=True, eq=False)
+class OutputSettings:
+    """Where results go and in which plot format."""
+
+    directory: Path  # relative to the working directory when defaulted, absolute when the file gives it
+    format: PlotFormat = DEFAULT_FORMAT
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """A published result for this task, to compare against (e.g. the thesis's tables)."""
+
+    source: str
+    T: float | None = None  # s, transfer time
+    J: float | None = None  # criterion value (eq. 3.14)
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """One point-to-point planning problem, validated (method §1). Arrays are read-only."""
+
+    path: Path  # the task file, as given (error messages name it)
+    text: str  # the TOML text as read, for hashing and for batch workers
+    name: str  # a safe folder name: letters, digits, - _ .
+    description: str
+    robot_path: Path  # absolute path of the URDF
+    tip_link: str | None  # None: the robot's last actuated link (decided by the robot loader)
+    gravity: np.ndarray  # (3,) m/s², in the base frame
+    start: JointValues  # rad or m
+    goal: JointValues  # rad or m
+    limits: Limits
+    dynamics: DynamicsOverrides
+    payload: Payload | None
+    objective: Objective
+    optimizer: OptimizerSettings
+    output: OutputSettings
+    reference: Reference | None
+
+
+# --------------------------------------------------------------------------------------------------- public functions
+
+
+def load_task(path: Path | str) -> Task:
+    """Read and validate a task file.
+
+    Parameters
+    ----------
+    path : Path or str
+        The TOML file. Relative paths inside it (robot, output directory) are resolved against its folder.
+
+    Returns
+    -------
+    Task
+
+    Raises
+    ------
+    TaskError
+        The file is missing or unreadable, is not valid TOML (the message gives line and column), or breaks a rule.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise TaskError(path, "file", "an existing task file (TOML)", str(path)) from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise TaskError(path, "file", "a readable UTF-8 task file (TOML)", f"{type(err).__name__}: {err}") from err
+    return parse_task(text, path)
+
+
+def parse_task(text: str, path: Path) -> Task:
+    """Validate the TOML text of a task file; ``path`` names it in errors and anchors its relative paths.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document.
+    path : Path
+        Where the text came from (it need not exist; the robot file must, relative to ``path.parent``).
+
+    Returns
+    -------
+    Task
+
+    Raises
+    ------
+    TaskError
+        Malformed TOML (field ``line L, column C``) or a rule broken (the dotted field).
+    """
+    path = Path(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise TaskError(path, *_decode_error_place(str(err))) from err
+    folder = path.parent
+
+    _check_keys(doc, _TOP_KEYS, "", path)
+    name = _name(doc, path)
+    description = _string(doc, "description", "", path) or ""
+    robot = _string(doc, "robot", None, path)
+    if robot is None:
+        raise TaskError(path, "robot", "the path of the robot's URDF file (required)")
+    robot_path = (folder / robot).resolve()
+    if not robot_path.is_file():
+        raise TaskError(path, "robot", "an existing URDF file", robot)
+    tip_link = _string(doc, "tip_link", None, path)
+    if tip_link == "":
+        raise TaskError(path, "tip_link", "a link name", tip_link)
+    gravity = _vector(doc, "gravity", 3, DEFAULT_GRAVITY, path, "gravity")
+
+    motion = _table(doc, "motion", path, required=True)
+    _check_keys(motion, ("start", "goal"), "motion", path)
+    start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
+    if start.names is None and goal.names is None and len(start.values) != len(goal.values):
+        raise TaskError(path, "motion.goal", f"{len(start.values)} values (as many as motion.start)", list(goal.values))
+
+    return Task(
+        path=path,
+        text=text,
+        name=name,
+        description=description,
+        robot_path=robot_path,
+        tip_link=tip_link,
+        gravity=gravity,
+        start=start,
+        goal=goal,
+        limits=_limits(_table(doc, "limits", path), path),
+        dynamics=_dynamics(_table(doc, "dynamics", path), path),
+        payload=_payload(doc, path),
+        objective=_objective(_table(doc, "objective", path), path),
+        optimizer=_optimizer(_table(doc, "optimizer", path), path, frozenset()),
+        output=_output(_table(doc, "output", path), name, folder, path),
+        reference=_reference(doc, path),
+    )
+
+
+def with_overrides(task: Task, **overrides: int | float | None) -> Task:
+    """Return ``task`` with some optimizer settings replaced (command-line options), validated like the file.
+
+    Parameters
+    ----------
+    task : Task
+    **overrides
+        Any of the ``[optimizer]`` keys (``population=40, seed=3``…). None means "not given" and is ignored.
+        When ``knots`` changes, ``path_knots`` and ``motion_knots`` follow unless the file set them.
+
+    Returns
+    -------
+    Task
+
+    Raises
+    ------
+    TaskError
+        A value breaks the rule of its key (field ``optimizer.<key>``).
+    TypeError
+        A keyword that is not an optimizer setting (a bug in the caller).
+    """
+    given = {key: value for key, value in overrides.items() if value is not None}
+    unknown = sorted(set(given) - set(_OPTIMIZER_KEYS))
+    if unknown:
+        raise TypeError(f"with_overrides() got unexpected optimizer settings: {', '.join(unknown)}")
+    current = task.optimizer
+    raw: dict[str, Any] = {key: getattr(current, key) for key in _OPTIMIZER_KEYS}
+    raw.update(given)
+    if "knots" in given:
+        for key in ("path_knots", "motion_knots"):
+            if key not in current.explicit and key not in given:
+                raw[key] = given["knots"]
+    # Validate every key again (not only the given ones): cross-rules such as elitism < population involve both.
+    settings = _optimizer(raw, task.path, current.explicit | frozenset(given), explicit_from_raw=False)
+    return replace(task, optimizer=settings)
+
+
+def task_hash(task: Task) -> str:
+    """Return the SHA-256 (hex) of the task file's text, to recognise an unchanged task (``--resume``).
+
+    Command-line overrides are not part of the text: a caller that applies them should hash them too.
+    """
+    return hashlib.sha256(task.text.encode("utf-8")).hexdigest()
+
+
+def parse_expression(text: str) -> float:
+    """Evaluate a tiny arithmetic expression in ``pi``: numbers, ``pi``, unary ``+ -``, ``* / + -``, parentheses.
+
+    Operators associate to the left and ``* /`` bind tighter than ``+ -``, as in Python, so ``"2*pi/3"`` gives
+    exactly ``2 * math.pi / 3``. Never uses ``eval``.
+
+    Raises
+    ------
+    ValueError
+        Anything else (names other than ``pi``, calls, ``**``, a division by zero, an empty string).
+    """
+    return _ExpressionParser(text).parse()
+
+
+# ------------------------------------------------------------------------------------------------ expression parser
+
+# ASCII only: \d would accept other scripts' digits, which float() would then read.
+_TOKEN = re.compile(
+    r"\s*(?:(?P<number>(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)|(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[-+*/()]))"
+)
+
+
+class _ExpressionParser:
+    """Recursive descent over: expr = term {(+|-) term}; term = factor {(*|/) factor}; factor = (+|-) factor | atom;
+    atom = number | pi | ( expr )."""
+
+    def __init__(self, text: str) -> None:
+        self.tokens: list[tuple[str, str]] = []
+        position, stripped = 0, text.rstrip()
+        while position < len(stripped):
+            match = _TOKEN.match(stripped, position)
+            if match is None:
+                raise ValueError(f"unexpected character {stripped[position:].lstrip()[:1]!r}")
+            kind = match.lastgroup
+            assert kind is not None  # one of the three groups matched
+            self.tokens.append((kind, match.group(kind)))
+            position = match.end()
+        self.index = 0
+
+    def parse(self) -> float:
+        value = self._expr()
+        if self.index != len(self.tokens):
+            raise ValueError(f"unexpected {self.tokens[self.index][1]!r}")
+        return value
+
+    def _peek(self) -> str | None:
+        return self.tokens[self.index][1] if self.index < len(self.tokens) else None
+
+    def _take(self) -> tuple[str, str]:
+        if self.index >= len(self.tokens):
+            raise ValueError("unexpected end of expression")
+        self.index += 1
+        return self.tokens[self.index - 1]
+
+    def _expr(self) -> float:
+        value = self._term()
+        while self._peek() in ("+", "-"):
+            op = self._take()[1]
+            value = value + self._term() if op == "+" else value - self._term()
+        return value
+
+    def _term(self) -> float:
+        value = self._factor()
+        while self._peek() in ("*", "/"):
+            op = self._take()[1]
+            right = self._factor()
+            if op == "/" and right == 0.0:
+                raise ValueError("division by zero")
+            value = value * right if op == "*" else value / right
+        return value
+
+    def _factor(self) -> float:
+        if self._peek() in ("+", "-"):
+            op = self._take()[1]
+            value = self._factor()
+            return value if op == "+" else -value
+        kind, token = self._take()
+        if kind == "number":
+            return float(token)
+        if kind == "name" and token == "pi":
+            return math.pi
+        if token == "(":
+            value = self._expr()
+            if self._take()[1] != ")":
+                raise ValueError("missing ')'")
+            return value
+        raise ValueError(f"unexpected {token!r}")
+
+
+# ----------------------------------------------------------------------------------------------------- validation
+
+_Check = Callable[[float], bool]
+
+
+def _decode_error_place(message: str) -> tuple[str, str, str]:
+    """Split tomllib's ``"Invalid value (at line 3, column 7)"`` into (field, expected, got) for a TaskError."""
+    match = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", message)
+    if match:
+        return f"line {match.group(1)}, column {match.group(2)}", "valid TOML", message[: match.start()]
+    match = re.search(r"\s*\(at end of document\)\s*$", message)
+    if match:
+        return "end of document", "valid TOML", message[: match.start()]
+    return "document", "valid TOML", message
+
+
+def _is_number(value: object) -> bool:
+    # TOML's true/false are Python bools, which are ints: a boolean is never accepted as a number.
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _dotted(section: str, key: str) -> str:
+    return f"{section}.{key}" if section else key
+
+
+def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], section: str, path: Path) -> None:
+    """Reject the first key of ``table`` that is not in ``allowed`` (typos must not be ignored silently)."""
+    for key in table:
+        if key not in allowed:
+            raise TaskError(path, _dotted(section, key), f"a known key (one of: {', '.join(allowed)})", key)
+
+
+def _table(doc: Mapping[str, Any], key: str, path: Path, required: bool = False) -> dict[str, Any]:
+    if key not in doc:
+        if required:
+            raise TaskError(path, key, f"a [{key}] table (required)")
+        return {}
+    value = doc[key]
+    if not isinstance(value, dict):
+        raise TaskError(path, key, f"a [{key}] table", value)
+    return value
+
+
+def _string(doc: Mapping[str, Any], key: str, default: str | None, path: Path, section: str = "") -> str | None:
+    if key not in doc:
+        return default
+    value = doc[key]
+    if not isinstance(value, str):
+        raise TaskError(path, _dotted(section, key), "a string", value)
+    return value
+
+
+def _name(doc: Mapping[str, Any], path: Path) -> str:
+    name = _string(doc, "name", None, path)
+    given = name is not None
+    name = name if given else path.stem
+    if not _SAFE_NAME.fullmatch(name) or name in (".", ".."):
+        hint = "" if given else f" (the file's stem {name!r} is not one: set name)"
+        raise TaskError(path, "name", f"a folder name of letters, digits, '-', '_' or '.'{hint}", name)
+    return name
+
+
+def _number(
+    value: object, field_: str, path: Path, check: _Check = math.isfinite, expected: str = "a finite number"
+) -> float:
+    """Return a plain TOML number (no expression, no boolean) that passes ``check``."""
+    if not _is_number(value) or not check(float(value)):
+        raise TaskError(path, field_, expected, value)
+    return float(value)
+
+
+def _vector(
+    doc: Mapping[str, Any], key: str, size: int, default: Sequence[float], path: Path, field_: str
+) -> np.ndarray:
+    """Return ``doc[key]`` as ``size`` finite numbers (read-only array), or ``default`` when absent."""
+    raw = doc.get(key, default)
+    if not isinstance(raw, list | tuple) or len(raw) != size:
+        raise TaskError(path, field_, f"a list of {size} numbers", raw)
+    out = np.array([_number(x, f"{field_}[{k}]", path, expected="a finite number") for k, x in enumerate(raw)])
+    out.setflags(write=False)
+    return out
+
+
+def _joint_value(raw: object, field_: str, path: Path, check: _Check, expected: str, allow_inf: bool) -> float:
+    """Read one joint value: a number or a pi expression (or ``"inf"``/``"-inf"`` when allowed); check its range."""
+    if isinstance(raw, str):
+        word = raw.strip().lower()
+        if allow_inf and word in ("inf", "+inf", "-inf"):
+            value = -math.inf if word.startswith("-") else math.inf
+        else:
+            try:
+                value = parse_expression(raw)
+            except (ValueError, OverflowError) as err:
+                raise TaskError(path, field_, _EXPRESSION, raw) from err
+    elif _is_number(raw):
+        value = float(cast(float, raw))
+    else:
+        raise TaskError(path, field_, _EXPRESSION, raw)
+    # Written as "not check" so that NaN (TOML's nan) fails every rule.
+    if not check(value):
+        raise TaskError(path, field_, expected, raw)
+    return value
+
+
+def _joint_values(
+    raw: object, field_: str, path: Path, check: _Check, expected: str, allow_inf: bool = False
+) -> JointValues:
+    """Read a per-joint vector: a non-empty list (chain order) or a table keyed by joint name."""
+    if isinstance(raw, list) and raw:
+        values = tuple(_joint_value(x, f"{field_}[{k}]", path, check, expected, allow_inf) for k, x in enumerate(raw))
+        return JointValues(field=field_, names=None, values=values)
+    if isinstance(raw, dict) and raw:
+        values = tuple(_joint_value(x, f"{field_}.{name}", path, check, expected, allow_inf) for name, x in raw.items())
+        return JointValues(field=field_, names=tuple(raw), values=values)
+    raise TaskError(path, field_, "a non-empty list (one value per joint) or a table keyed by joint name", raw)
+
+
+def _motion_end(motion: Mapping[str, Any], key: str, path: Path) -> JointValues:
+    if key not in motion:
+        raise TaskError(path, f"motion.{key}", "joint values (required)")
+    return _joint_values(motion[key], f"motion.{key}", path, math.isfinite, f"a finite value: {_EXPRESSION}")
+
+
+def _limits(table: Mapping[str, Any], path: Path) -> Limits:
+    rates = ("velocity", "acceleration", "jerk")
+    _check_keys(table, (*rates, "effort", "lower", "upper"), "limits", path)
+    read: dict[str, JointValues | None] = dict.fromkeys(("effort", "lower", "upper", *rates))
+    for key in rates:
+        if key in table:
+            # inf is allowed: it removes the robot's limit (T* then ignores that rate).
+            read[key] = _joint_values(
+                table[key], f"limits.{key}", path, lambda v: v > 0, 'a positive number or "inf"', allow_inf=True
+            )
+    if "effort" in table:
+        # Effort stays finite: the criterion divides torques by it (eq. 3.14) and every joint needs one (§1).
+        read["effort"] = _joint_values(
+            table["effort"], "limits.effort", path, lambda v: 0 < v < math.inf, "a positive finite number", True
+        )
+    if "lower" in table:
+        read["lower"] = _joint_values(
+            table["lower"], "limits.lower", path, lambda v: v < math.inf, f'{_EXPRESSION}, or "-inf"', allow_inf=True
+        )
+    if "upper" in table:
+        read["upper"] = _joint_values(
+            table["upper"], "limits.upper", path, lambda v: v > -math.inf, f'{_EXPRESSION}, or "inf"', allow_inf=True
+        )
+    _check_order(read["lower"], read["upper"], path)
+    return Limits(**read)
+
+
+def _check_order(lower: JointValues | None, upper: JointValues | None, path: Path) -> None:
+    """Check lower < upper wherever the file alone pairs them: same list index or same joint name.
+
+    A list paired with a table, or a bound paired with the robot's, is checked by `Limits.resolve_position`.
+    """
+    if lower is None or upper is None or (lower.names is None) != (upper.names is None):
+        return
+    if lower.names is None:
+        # Lists of different lengths are reported by `JointValues.resolve`, which knows how many joints there are.
+        pairs = [(f"[{k}]", low, high) for k, (low, high) in enumerate(zip(lower.values, upper.values, strict=False))]
+    else:
+        highs = dict(zip(upper.names, upper.values, strict=True))
+        pairs = [(f".{n}", low, highs[n]) for n, low in zip(lower.names, lower.values, strict=True) if n in highs]
+    for suffix, low, high in pairs:
+        if not low < high:
+            raise TaskError(path, f"limits.lower{suffix}", f"a value below limits.upper{suffix} ({high!r})", low)
+
+
+def _dynamics(table: Mapping[str, Any], path: Path) -> DynamicsOverrides:
+    keys = ("armature", "coulomb", "viscous")
+    _check_keys(table, keys, "dynamics", path)
+    return DynamicsOverrides(
+        **{
+            key: _joint_values(table[key], f"dynamics.{key}", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0")
+            for key in keys
+            if key in table
+        }
+    )
+
+
+def _payload(doc: Mapping[str, Any], path: Path) -> Payload | None:
+    if "payload" not in doc:
+        return None
+    table = _table(doc, "payload", path)
+    _check_keys(table, ("mass", "com", "inertia"), "payload", path)
+    if "mass" not in table:
+        raise TaskError(path, "payload.mass", "a mass in kg (required in [payload])")
+    mass = _number(table["mass"], "payload.mass", path, lambda v: 0 < v < math.inf, "a positive finite number")
+    com = _vector(table, "com", 3, (0.0, 0.0, 0.0), path, "payload.com")
+    ixx, iyy, izz, ixy, ixz, iyz = _vector(table, "inertia", 6, (0.0,) * 6, path, "payload.inertia")
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    inertia.setflags(write=False)
+    return Payload(mass=mass, com=com, inertia=inertia)
+
+
+def _objective(table: Mapping[str, Any], path: Path) -> Objective:
+    _check_keys(table, ("alpha", "beta"), "objective", path)
+    weights = {
+        key: _number(table.get(key, default), f"objective.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
+        for key, default in (("alpha", DEFAULT_ALPHA), ("beta", DEFAULT_BETA))
+    }
+    return Objective(**weights)
+
+
+def _integer(raw: Mapping[str, Any], key: str, default: int, minimum: int, path: Path) -> int:
+    value = raw.get(key, default)
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
+        raise TaskError(path, f"optimizer.{key}", f"an integer ≥ {minimum}", value)
+    return value
+
+
+def _optimizer(
+    raw: Mapping[str, Any], path: Path, explicit: frozenset[str], explicit_from_raw: bool = True
+) -> OptimizerSettings:
+    """Validate ``[optimizer]`` (also used again by `with_overrides`, with every key present in ``raw``)."""
+    _check_keys(raw, _OPTIMIZER_KEYS, "optimizer", path)
+    if explicit_from_raw:
+        explicit = frozenset(raw)
+    knots = _integer(raw, "knots", DEFAULT_KNOTS, 3, path)
+    population = _integer(raw, "population", DEFAULT_POPULATION, 4, path)
+    samples = _integer(raw, "samples", DEFAULT_SAMPLES, 5, path)
+    if samples % 2 == 0:
+        # Composite Simpson on the ξ grid needs an even number of intervals.
+        raise TaskError(path, "optimizer.samples", "an odd integer ≥ 5", samples)
+    elitism = _integer(raw, "elitism", DEFAULT_ELITISM, 0, path)
+    if elitism >= population:
+        raise TaskError(path, "optimizer.elitism", f"an integer below optimizer.population ({population})", elitism)
+    probability = {
+        key: _number(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
+        for key, default in (("crossover", DEFAULT_CROSSOVER), ("mutation", DEFAULT_MUTATION))
+    }
+    return OptimizerSettings(
+        knots=knots,
+        path_knots=_integer(raw, "path_knots", knots, 3, path),
+        motion_knots=_integer(raw, "motion_knots", knots, 3, path),
+        population=population,
+        generations=_integer(raw, "generations", DEFAULT_GENERATIONS, 1, path),
+        stall_generations=_integer(raw, "stall_generations", DEFAULT_STALL_GENERATIONS, 1, path),
+        elitism=elitism,
+        samples=samples,
+        seed=_integer(raw, "seed", DEFAULT_SEED, 0, path),
+        explicit=explicit,
+        **probability,
+    )
+
+
+def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> OutputSettings:
+    _check_keys(table, ("directory", "format"), "output", path)
+    directory = _string(table, "directory", None, path, "output")
+    if directory == "":
+        raise TaskError(path, "output.directory", "a folder path", directory)
+    fmt = _string(table, "format", DEFAULT_FORMAT, path, "output")
+    if fmt not in PLOT_FORMATS:
+        raise TaskError(path, "output.format", f"one of {', '.join(PLOT_FORMATS)}", fmt)
+    # Given: relative to the task file, so a task folder is self-contained. Defaulted: relative to the
+    # working directory, so that running many tasks collects their results under one ./outputs.
+    resolved = DEFAULT_OUTPUT_ROOT / name if directory is None else (folder / directory).resolve()
+    return OutputSettings(directory=resolved, format=cast(PlotFormat, fmt))
+
+
+def _reference(doc: Mapping[str, Any], path: Path) -> Reference | None:
+    if "reference" not in doc:
+        return None
+    table = _table(doc, "reference", path)
+    _check_keys(table, ("source", "T", "J"), "reference", path)
+    source = _string(table, "source", None, path, "reference")
+    if not source:
+        raise TaskError(path, "reference.source", "a non-empty string naming the publication (required)", source)
+    values = {
+        key: _number(table[key], f"reference.{key}", path, lambda v: 0 < v < math.inf, "a positive finite number")
+        if key in table
+        else None
+        for key in ("T", "J")
+    }
+    return Reference(source=source, **values)
