@@ -1,94 +1,156 @@
-"""Time one population evaluation: profile, admissible set of T, criterion and exact best T.
+"""Time one population evaluation, stage by stage, with the real dynamics of the thesis's arms.
 
-Run: ``python benchmarks/bench_fitness.py``. 100 individuals x 101 samples x 6 joints, the dynamics
-replaced by synthetic h, G arrays of the right shape (and, when trajplan.dynamics and
-robots/puma560.urdf are available, timed for comparison on the same 10,100 states).
+Run: ``python benchmarks/bench_fitness.py [--repeat 100] [--number 1]``. For each thesis task below
+(loaded with ``load_task``, its robot with ``load_robot``, bound with ``build_problem``), a population
+of 100 individuals (the seed chromosomes plus genes drawn near them, as the GA's population is once it
+has started to converge; about half of it feasible) is evaluated on the task's 101 samples. Printed:
+the time of every stage of ``trajplan.solver.evaluate_profiles`` (profile splines, the RNEA without
+gravity, the gravity RNEA, the admissible set of T, the torque band, the criterion's coefficients and
+the exact best T) and of the whole call. Each time is the minimum over ``repeat`` runs of the mean of
+``number`` calls: the machine is shared, and the minimum of many short runs is the least disturbed
+measurement. No assertions: tests check the numbers, this measures speed.
 """
 
 from __future__ import annotations
 
+import argparse
 import timeit
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from trajplan.admissible import admissible_durations, torque_band
+from trajplan.chromosome import chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
+from trajplan.dynamics import gravity_torques, rigid_body_torques, torque_terms
 from trajplan.profile import profile_derivatives, quadrature_weights, xi_grid
+from trajplan.robot import InertiaWarning, load_robot
+from trajplan.solver import build_problem, evaluate_profiles
+from trajplan.task import load_task
 
-N_POP, N_XI, N_DOF, N_KNOTS, N_MOTION = 100, 101, 6, 5, 5
-REPEAT, NUMBER = 7, 20
 ROOT = Path(__file__).resolve().parent.parent
+TASKS = ("ex1-ibm7535-alpha0.5", "ex5-puma560")
+GENE_SPREAD = 0.15  # fraction of each gene's range: the spread of the benchmark population around the seeds
 
 
-def population(rng: np.random.Generator):
-    start, goal = np.zeros(N_DOF), np.linspace(0.5, 2.0, N_DOF)  # rad
-    path = np.linspace(start, goal, N_KNOTS) + rng.normal(0.0, 0.2, (N_POP, N_KNOTS, N_DOF))
-    path[:, 0], path[:, -1] = start, goal
-    inner = np.sort(np.linspace(0.25, 0.75, N_MOTION - 2) + rng.uniform(-0.1, 0.1, (N_POP, N_MOTION - 2)), axis=1)
-    motion = np.concatenate([np.zeros((N_POP, 1)), inner, np.ones((N_POP, 1))], axis=1)
-    return path, motion
+def evaluate_shared(problem, path: np.ndarray, motion: np.ndarray, n_xi: int):
+    """``evaluate_profiles`` with h and G from one recursion and the torque band computed once.
+
+    The same numbers (the benchmark prints the largest difference); timed to show what the solver
+    would gain by calling ``torque_terms`` and passing ``band=`` to ``admissible_durations``.
+    """
+    model, limits = problem.robot, problem.limits
+    Q, lam = profile_derivatives(path, motion, xi_grid(n_xi))
+    terms = torque_terms(model, Q.value, Q.first, Q.second, gravity=problem.gravity)
+    band = torque_band(Q.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
+    admissible = admissible_durations(
+        Q.value,
+        Q.first,
+        Q.second,
+        Q.third,
+        lam.first,
+        terms.h,
+        terms.G,
+        lower=limits.lower,
+        upper=limits.upper,
+        velocity=limits.velocity,
+        acceleration=limits.acceleration,
+        jerk=limits.jerk,
+        effort=limits.effort,
+        coulomb=model.coulomb,
+        viscous=model.viscous,
+        band=band,
+    )
+    Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
+    coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
+    return best_duration(coefficients, admissible, problem.alpha, problem.beta)
 
 
-def best_ms(function) -> float:
-    return min(timeit.repeat(function, number=NUMBER, repeat=REPEAT)) / NUMBER * 1e3
+def population(problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Path and motion ordinates of a GA-like population: the seeds plus genes drawn around them."""
+    settings = problem.task.optimizer
+    layout = chromosome_layout(
+        problem.start,
+        problem.goal,
+        problem.limits.lower,
+        problem.limits.upper,
+        settings.path_knots,
+        settings.motion_knots,
+    )
+    seeds = seed_individuals(layout)
+    span = layout.gene_upper - layout.gene_lower
+    centre = seeds[rng.integers(0, len(seeds), settings.population)]
+    genes = np.clip(centre + rng.normal(0.0, GENE_SPREAD, centre.shape) * span, layout.gene_lower, layout.gene_upper)
+    genes[: len(seeds)] = seeds
+    return decode(layout, genes)
+
+
+def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, number: int) -> dict[str, float]:
+    """Minimum time (ms) of each stage of ``evaluate_profiles``, run as the solver runs it."""
+    model, limits, n_xi = problem.robot, problem.limits, problem.task.optimizer.samples
+    xi, weights = xi_grid(n_xi), quadrature_weights(n_xi)
+    Q, lam = profile_derivatives(path, motion, xi)
+    h = rigid_body_torques(model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0))
+    G = gravity_torques(model, Q.value, gravity=problem.gravity)
+    kinematic = dict(
+        lower=limits.lower,
+        upper=limits.upper,
+        velocity=limits.velocity,
+        acceleration=limits.acceleration,
+        jerk=limits.jerk,
+    )
+    friction = dict(effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
+    band = torque_band(Q.first, h, G, **friction)
+    admissible = admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **kinematic, **friction)
+    Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
+    coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights)
+    stages = {
+        "profile (splines, chain rule)": lambda: profile_derivatives(path, motion, xi),
+        "dynamics h (RNEA, gravity 0)": lambda: rigid_body_torques(
+            model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0)
+        ),
+        "dynamics G (gravity RNEA)": lambda: gravity_torques(model, Q.value, gravity=problem.gravity),
+        "dynamics h and G (torque_terms)": lambda: torque_terms(
+            model, Q.value, Q.first, Q.second, gravity=problem.gravity
+        ),
+        "admissible set of T": lambda: admissible_durations(
+            Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **kinematic, **friction
+        ),
+        "torque band": lambda: torque_band(Q.first, h, G, **friction),
+        "criterion coefficients": lambda: criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights),
+        "exact best T": lambda: best_duration(coefficients, admissible, problem.alpha, problem.beta),
+        "evaluate_profiles (all)": lambda: evaluate_profiles(problem, path, motion, n_xi),
+        "same, h+G shared, band once": lambda: evaluate_shared(problem, path, motion, n_xi),
+    }
+    return {
+        name: min(timeit.repeat(call, number=number, repeat=repeat)) / number * 1e3 for name, call in stages.items()
+    }
 
 
 def main() -> None:
-    rng = np.random.default_rng(2012)
-    path, motion = population(rng)
-    xi, weights = xi_grid(N_XI), quadrature_weights(N_XI)
-    limits = dict(
-        lower=np.full(N_DOF, -np.pi),
-        upper=np.full(N_DOF, np.pi),
-        velocity=np.full(N_DOF, 8.0),
-        acceleration=np.full(N_DOF, 10.0),
-        jerk=np.full(N_DOF, 30.0),
-        effort=np.full(N_DOF, 100.0),
-        coulomb=np.full(N_DOF, 2.0),
-        viscous=np.full(N_DOF, 1.0),
-    )
-    Q, lam = profile_derivatives(path, motion, xi)
-    h = 5.0 * Q.second + rng.normal(0.0, 1.0, Q.second.shape)  # N·m at T = 1 s: inertia-like
-    G = 30.0 * np.cos(Q.value)  # N·m: gravity-like
-
-    def stage_profile():
-        return profile_derivatives(path, motion, xi)
-
-    def stage_admissible():
-        return admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **limits)
-
-    A = stage_admissible()
-
-    def stage_criterion():
-        band = torque_band(Q.first, h, G, effort=limits["effort"], coulomb=limits["coulomb"], viscous=limits["viscous"])
-        coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q.first / limits["velocity"], weights)
-        return best_duration(coefficients, A, 0.5, 0.5)
-
-    def everything():
-        stage_profile()
-        stage_admissible()
-        stage_criterion()
-
-    print(f"population {N_POP} x {N_XI} samples x {N_DOF} joints; feasible {np.count_nonzero(A.feasible)}/{N_POP}")
-    times = {
-        "profile (splines, chain rule)": best_ms(stage_profile),
-        "admissible set of T": best_ms(stage_admissible),
-        "criterion + exact best T": best_ms(stage_criterion),
-        "all three": best_ms(everything),
-    }
-    for name, ms in times.items():
-        print(f"  {name:32s} {ms:7.2f} ms per evaluation")
-    try:
-        from trajplan.dynamics import gravity_torques, rigid_body_torques
-        from trajplan.robot import load_robot
-
-        robot = load_robot(ROOT / "robots" / "puma560.urdf")
-        states = [x.reshape(-1, N_DOF) for x in (Q.value, Q.first, Q.second)]
-        ms = best_ms(lambda: (rigid_body_torques(robot, *states), gravity_torques(robot, states[0])))
-        print(f"  {'inverse dynamics (h and G)':32s} {ms:7.2f} ms on the same {N_POP * N_XI} states")
-    except (ImportError, FileNotFoundError, TypeError, AttributeError) as err:
-        print(f"  dynamics not available ({type(err).__name__}: {err})")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=100)
+    parser.add_argument("--number", type=int, default=1)
+    args = parser.parse_args()
+    for name in TASKS:
+        task = load_task(ROOT / "tasks" / "thesis" / f"{name}.toml")
+        with warnings.catch_warnings():
+            # The thesis's PUMA data break the triangle inequality for link 3: expected, and not timed here.
+            warnings.simplefilter("ignore", InertiaWarning)
+            robot = load_robot(task.robot_path)
+        problem = build_problem(task, robot)
+        path, motion = population(problem, np.random.default_rng(2012))
+        n_xi = task.optimizer.samples
+        evaluation = evaluate_profiles(problem, path, motion, n_xi)
+        shared = evaluate_shared(problem, path, motion, n_xi)
+        finite = np.isfinite(evaluation.value)
+        gap = np.max(np.abs(shared.value[finite] - evaluation.value[finite]), initial=0.0)
+        feasible = np.count_nonzero(evaluation.admissible.feasible)
+        print(f"{name}: {path.shape[0]} individuals x {n_xi} samples x {robot.n_dof} joints, feasible {feasible}")
+        print(f"  (shared-terms evaluation: largest J difference {gap:.1e})")
+        for stage, ms in stage_times(problem, path, motion, args.repeat, args.number).items():
+            print(f"  {stage:32s} {ms:7.2f} ms")
 
 
 if __name__ == "__main__":

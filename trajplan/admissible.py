@@ -92,13 +92,12 @@ def kinematic_bound(
     array, shape (...)
         T* in s; 0 when no limit applies.
     """
-    # Scale by the limits, then one maximum over samples and joints together (a reduction over the
-    # contiguous tail, ~10x faster than per-joint maxima over the middle axis); the roots are
-    # monotone, so they are taken after the maximum.
-    batch = Q1.shape[:-2]
 
+    # Scale by the limits, then one maximum over samples and joints together, taken over the axes
+    # rather than a reshaped copy (the pipeline's arrays are joint-major views, see profile.py); the
+    # roots are monotone, so they are taken after the maximum.
     def largest(x: np.ndarray, limit: np.ndarray) -> np.ndarray:
-        return np.max((np.abs(x) / limit).reshape(*batch, -1), axis=-1)
+        return np.max(np.abs(x) / limit, axis=(-2, -1))
 
     return np.maximum(np.maximum(largest(Q1, velocity), np.sqrt(largest(Q2, acceleration))), np.cbrt(largest(Q3, jerk)))
 
@@ -106,8 +105,12 @@ def kinematic_bound(
 def _sample_max(x: np.ndarray) -> np.ndarray:
     """max over the samples (axis 1) of x, shape (n_pop, n_xi, n_dof) → (n_pop, n_dof).
 
-    By pairwise halving: numpy reduces a middle axis with a 6-long inner loop, ~5x slower.
+    A joint-major array (samples contiguous, as the pipeline makes them) reduces directly. A
+    C-ordered one is reduced by pairwise halving: numpy reduces a middle axis with an inner loop as
+    short as the joint axis, ~5x slower.
     """
+    if x.strides[1] == x.itemsize:
+        return np.max(x, axis=1)
     while x.shape[1] > 1:
         half = x.shape[1] // 2
         folded = np.maximum(x[:, :half], x[:, half : 2 * half])
@@ -147,11 +150,10 @@ def torque_band(
     TorqueBand
     """
     inverse = 1.0 / effort
-    return TorqueBand(
-        h_bar=h * inverse,
-        k_bar=Q1 * (viscous * inverse),
-        g_bar=G * inverse + np.sign(Q1) * (coulomb * inverse),
-    )
+    g_bar = G * inverse
+    if np.any(coulomb):  # sign(Q') costs as much as three products: skip it for frictionless joints
+        g_bar += np.sign(Q1) * (coulomb * inverse)
+    return TorqueBand(h_bar=h * inverse, k_bar=Q1 * (viscous * inverse), g_bar=g_bar)
 
 
 def admissible_durations(
@@ -172,6 +174,7 @@ def admissible_durations(
     coulomb: np.ndarray,
     viscous: np.ndarray,
     max_intervals: int = 4,
+    band: TorqueBand | None = None,
 ) -> AdmissibleSet:
     """Return the set of durations T for which each profile satisfies every limit at its samples (eq. 3.13).
 
@@ -199,6 +202,9 @@ def admissible_durations(
         τmax (positive, finite) and friction coefficients (zeros when absent).
     max_intervals : int
         Number of interval slots per profile.
+    band : TorqueBand, optional
+        ``torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)`` when the caller has
+        it already (the criterion needs it too); computed here when omitted.
 
     Returns
     -------
@@ -212,18 +218,25 @@ def admissible_durations(
         dimensionless, continuous in the profile, and shrinks to 0 as the profile approaches
         feasibility.
     """
-    n_pop = Q.shape[0]
     t_star = kinematic_bound(Q1, Q2, Q3, velocity, acceleration, jerk)
-    band = torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)
-    a, b, c = (x.reshape(n_pop, -1) for x in (band.h_bar, band.k_bar, band.g_bar))
+    if band is None:
+        band = torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)
+    a, b, c = band.h_bar, band.k_bar, band.g_bar  # (n_pop, n_xi, n_dof), any memory layout
 
-    band_lo, band_hi, hole_lo, hole_hi = _band(a, b, c)
-    band_lo = np.maximum(band_lo, 0.0)  # u ≥ 0
+    n_pop = Q.shape[0]
+    if np.any(b):
+        band_lo, band_hi, hole_lo, hole_hi = _band(a, b, c)
+    else:
+        # No viscous friction: each band is even in u, its hole sits around u = 0, and on u ≥ 0 it is
+        # one interval. Same intersection, a third of the work, no holes to subtract.
+        band_lo, band_hi = _even_band(a, c)
+        hole_lo = hole_hi = np.empty((n_pop, 0))
 
     with np.errstate(divide="ignore"):
         u_kinematic = 1.0 / t_star  # T ≥ T*  ⇔  u ≤ 1/T*; inf when T* = 0
-    u_lo = np.max(band_lo, axis=1)
-    u_hi_band = np.min(band_hi, axis=1)
+    # Reductions over the (sample, joint) axes, not a reshaped copy: the pipeline's arrays are joint-major views.
+    u_lo = np.maximum(np.max(band_lo, axis=(1, 2)), 0.0)  # u ≥ 0
+    u_hi_band = np.min(band_hi, axis=(1, 2))
     u_hi = np.minimum(u_hi_band, u_kinematic)
     u_start, u_end = _subtract_holes(u_lo, u_hi, hole_lo, hole_hi)
     lower_T, upper_T = _as_durations(u_start, u_end, max_intervals)
@@ -233,7 +246,11 @@ def admissible_durations(
     empty = np.isnan(lower_T[:, 0])
     violation = position + monotone
     if np.any(empty):
-        torque = _empty_set_violation(a[empty], b[empty], c[empty], band_lo[empty], band_hi[empty], t_star[empty])
+        n_bad = np.count_nonzero(empty)
+        a_bad, b_bad, c_bad, lo_bad, hi_bad = (x[empty].reshape(n_bad, -1) for x in (a, b, c, band_lo, band_hi))
+        if hole_lo.size == 0:  # an even band's left end is its hole's edge: the f = 1 interval starts at ≤ 0
+            lo_bad = np.where(np.isfinite(lo_bad), 0.0, lo_bad)
+        torque = _empty_set_violation(a_bad, b_bad, c_bad, np.maximum(lo_bad, 0.0), hi_bad, t_star[empty])
         violation[empty] += torque
     # Ranking needs "infeasible" to mean "violation > 0", even where the excess underflows to 0.
     violation = np.where(empty | (violation > 0.0), np.maximum(violation, np.finfo(float).tiny), 0.0)
@@ -298,18 +315,18 @@ def _band(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.n
     between the roots of f = 1 and the hole (where f < -1) between those of f = -1; for a < 0 the
     roles swap; for a = 0 the band is an interval of a line (or all or nothing when b = 0 too).
     """
-    lo_1, hi_1, disc_1 = _roots(a, b, c - 1.0)
-    lo_2, hi_2, disc_2 = _roots(a, b, c + 1.0)
-    convex = a > 0.0
-    lo = np.where(convex, lo_1, lo_2)
-    hi = np.where(convex, hi_1, hi_2)
-    outside = np.where(convex, disc_1, disc_2) < 0.0  # f never reaches the band
+    # -1 ≤ f ≤ 1 is unchanged when f is multiplied by sign(a), and negation is exact in floating
+    # point: so solve the convex case only, with the same roots as the a < 0 case would give, and
+    # without selecting between two root sets (a = 0 gives garbage here, patched below).
+    flip = np.sign(a)
+    a_up, b_up, c_up = np.abs(a), b * flip, c * flip
+    lo, hi, disc_in = _roots(a_up, b_up, c_up - 1.0)
+    hole_lo, hole_hi, disc_hole = _roots(a_up, b_up, c_up + 1.0)
+    outside = disc_in < 0.0  # f never reaches the band
     np.copyto(lo, np.inf, where=outside)  # copyto(where=) is ~3x faster than boolean indexing
     np.copyto(hi, -np.inf, where=outside)
-    hole_lo = np.where(convex, lo_2, lo_1)
-    hole_hi = np.where(convex, hi_2, hi_1)
     # A tangent parabola (Δ = 0) has an empty hole: keep the interval whole, do not split it.
-    whole = np.where(convex, disc_2, disc_1) <= 0.0
+    whole = disc_hole <= 0.0
     np.copyto(hole_lo, np.inf, where=whole)
     np.copyto(hole_hi, -np.inf, where=whole)
     flat = a == 0.0
@@ -323,6 +340,31 @@ def _band(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.n
         hi[flat] = np.where(constant, np.where(inside, np.inf, -np.inf), np.maximum(r_plus, r_minus))
         hole_lo[flat], hole_hi[flat] = np.inf, -np.inf
     return lo, hi, hole_lo, hole_hi
+
+
+def _even_band(a: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve -1 ≤ a u² + c ≤ 1 on u ≥ 0 (no viscous friction: Bendali 2012, table 3.1), elementwise.
+
+    Returns the interval [lo, hi] of u, (+inf, -inf) when empty. With a > 0 (after multiplying by
+    sign(a), which changes nothing) the band is |u| ≤ √((1-c)/a) minus the open hole |u| < √(-(1+c)/a)
+    where c < -1 (gravity alone beyond the limit, which speed then compensates): on u ≥ 0, lo is the
+    hole's edge (or 0) and hi the outer root.
+    """
+    flip = np.sign(a)
+    a_up, c_up = np.abs(a), c * flip
+    with np.errstate(divide="ignore", invalid="ignore"):  # nan (no root) and a = 0 are sorted out below
+        hi = np.sqrt((1.0 - c_up) / a_up)
+        lo = np.sqrt((-1.0 - c_up) / a_up)
+    lo = np.fmax(lo, 0.0)  # no hole (c ≥ -1): nan, the band starts at 0
+    outside = np.isnan(hi)  # c > 1: f never reaches the band
+    np.copyto(lo, np.inf, where=outside)
+    np.copyto(hi, -np.inf, where=outside)
+    flat = a == 0.0
+    if np.any(flat):  # h̄ = 0 exactly: all u or none, as |c| ≤ 1 or not
+        inside = np.abs(c[flat]) <= 1.0
+        lo[flat] = np.where(inside, 0.0, np.inf)
+        hi[flat] = np.where(inside, np.inf, -np.inf)
+    return lo, hi
 
 
 def _roots(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -348,23 +390,29 @@ def _subtract_holes(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return [u_lo, u_hi] minus the union of the open holes, as pieces in ascending u (nan where none).
 
-    u_lo, u_hi have shape (n_pop,), the holes (n_pop, n_holes). Sorting the holes by their left end
-    and taking the running maximum of their right ends gives the gaps between merged holes; piece m
-    runs from the running end before hole m to hole m's left end, and the last piece to u_hi.
+    u_lo, u_hi have shape (n_pop,), the holes (n_pop, ...), e.g. one per sample and joint. Sorting
+    the holes by their left end and taking the running maximum of their right ends gives the gaps
+    between merged holes; piece m runs from the running end before hole m to hole m's left end, and
+    the last piece to u_hi.
     Returns start and end of shape (n_pop, n_relevant + 1), n_relevant the most holes that meet
     [u_lo, u_hi] in one row.
     """
     # Keep only the holes that meet [u_lo, u_hi], packed to the left (few are relevant, so the sort
     # below is short): a hole starting at or after u_hi would duplicate the last piece.
-    relevant = (hole_hi > u_lo[:, np.newaxis]) & (hole_lo < u_hi[:, np.newaxis])
     n_pop = len(u_lo)
-    rows, cols = np.nonzero(relevant)
-    slot = (np.cumsum(relevant, axis=1) - 1)[rows, cols]
-    n_holes = int(slot.max()) + 1 if slot.size else 0
+    batch = (slice(None),) + (np.newaxis,) * (hole_lo.ndim - 1)
+    relevant = (hole_hi > u_lo[batch]) & (hole_lo < u_hi[batch])
+    # Boolean indexing and np.nonzero both run in C order, so the selected holes come grouped by row;
+    # a hole's slot is its rank within its row.
+    rows = np.nonzero(relevant)[0]
+    selected_lo, selected_hi = hole_lo[relevant], hole_hi[relevant]
+    counts = np.bincount(rows, minlength=n_pop)
+    slot = np.arange(rows.size) - (np.cumsum(counts) - counts)[rows]
+    n_holes = int(counts.max()) if rows.size else 0
     packed_lo = np.full((n_pop, n_holes), np.inf)
     packed_hi = np.full((n_pop, n_holes), -np.inf)
-    packed_lo[rows, slot] = hole_lo[rows, cols]
-    packed_hi[rows, slot] = hole_hi[rows, cols]
+    packed_lo[rows, slot] = selected_lo
+    packed_hi[rows, slot] = selected_hi
     order = np.argsort(packed_lo, axis=1)
     hole_lo = np.take_along_axis(packed_lo, order, axis=1)
     hole_hi = np.take_along_axis(packed_hi, order, axis=1)

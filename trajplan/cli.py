@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,7 +18,17 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from trajplan import __version__
-from trajplan.batch import local_executor, plan_jobs, run_batch, write_summary
+from trajplan.batch import (
+    DEFAULT_RETRIES,
+    RunResult,
+    SchedulerError,
+    cluster_workers,
+    local_workers,
+    plan_jobs,
+    reclaim_finished,
+    run_batch,
+    write_summary,
+)
 from trajplan.errors import InfeasibleTaskError, TrajplanError
 from trajplan.output import read_solution, write_solution
 from trajplan.plotting import plot_solution
@@ -34,6 +45,12 @@ EXIT_INPUT = 1  # bad input (task, robot or result file), or a result that fails
 EXIT_INFEASIBLE = 3  # no profile satisfies every limit
 
 _BAR = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+
+def _console(stderr: bool = False) -> Console:
+    """A rich console; tables keep their columns when the output is a file or a pipe (no terminal width)."""
+    stream = sys.stderr if stderr else sys.stdout
+    return Console(stderr=stderr, width=None if stream.isatty() else 160, highlight=False)
+
 
 TaskArgument = Annotated[Path, typer.Argument(help="Task file (TOML).", show_default=False)]
 
@@ -115,7 +132,7 @@ def _solve_with_progress(problem: Problem, quiet: bool) -> Solution:
     if quiet:
         return solve_problem(problem)
     columns = (*_BAR, TextColumn("best J {task.fields[best]}"))
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+    with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
         job = bar.add_task(problem.task.name, total=problem.task.optimizer.generations, best="-")
 
         def advance(generation: int, best: float, mean: float, feasible: float) -> None:
@@ -137,7 +154,7 @@ def _print_summary(solution: Solution, h5: Path) -> None:
     table.add_row("evaluations", f"{solution.history.evaluations} in {solution.history.generations} generations")
     table.add_row("wall time [s]", f"{solution.history.wall_time:.2f}")
     table.add_row("written", str(h5.parent))
-    Console().print(table)
+    _console().print(table)
 
 
 @app.command()
@@ -148,7 +165,7 @@ def check(task_path: TaskArgument) -> None:
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
         model, limits = problem.robot, problem.limits
-        console = Console()
+        console = _console()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
         for column in (
             "joint",
@@ -185,12 +202,12 @@ def check(task_path: TaskArgument) -> None:
             )
         console.print(table)
         if model.massless_links:
-            console.print(f"massless links (no <inertial>): {', '.join(model.massless_links)}")
+            typer.echo(f"massless links (no <inertial>): {', '.join(model.massless_links)}")
         if model.unset_limits:
-            console.print(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
+            typer.echo(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
         opt = task.optimizer
-        console.print(
-            f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, gravity = {list(problem.gravity)}; "
+        typer.echo(
+            f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, gravity = {problem.gravity.tolist()} m/s²; "
             f"knots {opt.path_knots}/{opt.motion_knots}, population {opt.population}, generations {opt.generations}, "
             f"samples {opt.samples}, seed {opt.seed}"
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
@@ -230,7 +247,7 @@ def verify(
         check = verify_profile(
             problem, solution.path_ordinates, solution.motion_ordinates, solution.duration, solution.xi.size
         )
-        console = Console()
+        console = _console()
         table = Table(title=f"verify {result}")
         table.add_column("limit")
         for name in robot.joint_names:
@@ -246,12 +263,12 @@ def verify(
         tau_gap = np.max(np.abs(check.trajectory.tau - solution.trajectory.tau))
         if not tau_gap <= VERIFY_RELATIVE * max(1.0, np.max(np.abs(solution.trajectory.tau))):
             problems.append(f"stored torques differ from the recomputed ones by {tau_gap:.3g}")
-        console.print(f"T = {solution.duration:.6g} s, J = {check.value:.6g} (stored {solution.value:.6g})")
+        typer.echo(f"T = {solution.duration:.6g} s, J = {check.value:.6g} (stored {solution.value:.6g})")
         if problems:
             for line in problems:
                 typer.echo(f"error: {result}: {line}", err=True)
             raise typer.Exit(code=EXIT_INPUT)
-        console.print("ok: every limit holds on the dense grid and the stored figures agree")
+        typer.echo("ok: every limit holds on the dense grid and the stored figures agree")
 
 
 def _sha256(path: Path) -> str:
@@ -265,38 +282,69 @@ def batch(
         "outputs"
     ),
     jobs: Annotated[
-        int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes (default: cores).")
+        int | None, typer.Option("--jobs", "-j", min=1, help="Local worker processes (default: cores).")
     ] = None,
     runs: Annotated[int, typer.Option(min=1, help="Solves per task, with seeds seed, seed+1, …")] = 1,
     seed: Annotated[int | None, typer.Option(min=0, help="First seed (default: each task's own).")] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Skip tasks whose complete result matches the task.")
     ] = False,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Run on the Dask cluster of this scheduler (tcp://HOST:PORT).")
+    ] = None,
+    ship: Annotated[
+        bool, typer.Option("--ship", help="Send each robot's URDF text with its jobs (workers without the files).")
+    ] = False,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw each result's figures.")] = True,
+    retries: Annotated[
+        int, typer.Option(min=0, help="Resubmissions of a job whose worker was lost.")
+    ] = DEFAULT_RETRIES,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no table.")] = False,
 ) -> None:
     """Solve every task under DIRECTORY; write one folder per task and summary.csv / summary.md."""
     if not directory.is_dir():
         typer.echo(f"error: {directory}: expected a folder of task files", err=True)
         raise typer.Exit(code=EXIT_INPUT)
-    planned = plan_jobs(directory, output, runs=runs, seed=seed)
+    planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots)
     if not planned:
         typer.echo(f"error: {directory}: expected *.toml task files, found none", err=True)
         raise typer.Exit(code=EXIT_INPUT)
-    output.mkdir(parents=True, exist_ok=True)
-    workers = jobs or os.cpu_count() or 1
     console = Console(stderr=True, quiet=quiet)
-    with Progress(*_BAR, console=console, transient=True) as bar, local_executor(workers) as executor:
-        job = bar.add_task("tasks", total=len(planned))
+    try:
+        # Connect (or start the pool) before creating anything: an unreachable scheduler writes nothing.
+        pool = cluster_workers(scheduler) if scheduler else local_workers(jobs or os.cpu_count() or 1)
+        with pool as workers, Progress(*_BAR, console=console, transient=True) as bar:
+            output.mkdir(parents=True, exist_ok=True)
+            progress = bar.add_task("solves", total=len(planned))
 
-        def advance(result) -> None:  # noqa: ANN001 - RunResult
-            bar.advance(job)
-            if result.status != "ok":
-                console.print(f"[red]{result.status}[/red] {result.key} (seed {result.seed}): {result.message}")
+            def advance(result: RunResult) -> None:
+                bar.advance(progress)
+                for message in result.warnings:
+                    console.print(f"warning: {result.key}: {message}", markup=False, highlight=False)
+                if result.status != "ok":
+                    line = f"{result.status}: {result.key} (seed {result.seed}): {result.message}"
+                    console.print(line, style="red", markup=False, highlight=False)
 
-        report = run_batch(planned, executor, resume=resume, on_result=advance)
+            report = run_batch(planned, workers, resume=resume, on_result=advance, retries=retries)
+            if report.interrupted:
+                console.print("interrupted: waiting for the running solves to finish", markup=False)
+    except SchedulerError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(code=EXIT_INPUT) from err
+    if report.interrupted:  # the pool has stopped: solves that were running have finished
+        report.results = reclaim_finished(planned, report.results)
     csv_path, md_path = write_summary(output, report.results)
     if not quiet:
-        Console().print(md_path.read_text())
-        typer.echo(f"{len(report.results)} solves ({report.reused} reused), {len(report.failed)} failed; {csv_path}")
+        typer.echo(md_path.read_text())  # as written: a terminal-wide wrap would break the Markdown table
+        typer.echo(
+            f"{len(report.results)} solves ({report.reused} reused, {report.retried} retried), "
+            f"{len(report.failed)} failed; {csv_path}"
+        )
+    if report.interrupted:
+        typer.echo(f"error: interrupted; finished results are in {output} (run again with --resume)", err=True)
+        raise typer.Exit(code=EXIT_INTERRUPTED)
     if report.failed:
         raise typer.Exit(code=EXIT_INPUT if any(r.status == "error" for r in report.failed) else EXIT_INFEASIBLE)
+
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a Ctrl-C

@@ -202,12 +202,17 @@ def _tau_squared_integrals(h: np.ndarray, k: np.ndarray, g: np.ndarray, weight: 
     τ̄² = h²u⁴ + 2hk u³ + (k² + 2hg)u² + 2kg u + g². Each term is one fused multiply-and-sum
     (einsum) with the weight folded into one factor, instead of building five product arrays.
     """
-    hw, kw, gw = h * weight, k * weight, g * weight
+    hw, gw = h * weight, g * weight
 
     def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return np.einsum("pxi,pxi->p", x, y)
 
-    return np.stack([dot(gw, g), 2.0 * dot(kw, g), dot(kw, k) + 2.0 * dot(hw, g), 2.0 * dot(hw, k), dot(hw, h)], axis=1)
+    s0, s4 = dot(gw, g), dot(hw, h)
+    if not np.any(k):  # no viscous friction: the odd powers vanish, and three of the five integrals with them
+        zero = np.zeros_like(s0)
+        return np.stack([s0, zero, 2.0 * dot(hw, g), zero, s4], axis=1)
+    kw = k * weight
+    return np.stack([s0, 2.0 * dot(kw, g), dot(kw, k) + 2.0 * dot(hw, g), 2.0 * dot(hw, k), s4], axis=1)
 
 
 def _laurent_coefficients(coefficients: CriterionCoefficients, alpha: float, beta: float) -> np.ndarray:
@@ -231,25 +236,50 @@ def _stationary_points(a: np.ndarray) -> np.ndarray:
 
     Each individual's polynomial has its own degree (structural zeros: no friction, β = 1, α = 1),
     so individuals are grouped by degree and each group's companion matrices go to one batched
-    ``np.linalg.eigvals`` call: a loop over at most six degrees, never over individuals.
+    ``np.linalg.eigvals`` call: a loop over at most six degrees, never over individuals. Without
+    viscous friction N has only even powers (τ̄ is then even in u), so it is a polynomial of half the
+    degree in v = u², and u = √v: for β = 1 (degree 4) a quadratic in v, solved in closed form.
     """
     n_pop = a.shape[0]
     n = a * (np.arange(_N_POWERS) - 1.0)
     nonzero = n != 0.0
     degree = np.where(nonzero.any(axis=1), _N_POWERS - 1 - np.argmax(nonzero[:, ::-1], axis=1), 0)
+    even = ~nonzero[:, 1::2].any(axis=1) & (degree % 2 == 0)
     roots = np.full((n_pop, _N_POWERS - 1), np.nan, dtype=complex)
     for d in range(1, _N_POWERS):
-        group = np.flatnonzero(degree == d)
-        if group.size == 0:
-            continue
-        monic = n[group, :d] / n[group, d : d + 1]
-        companion = np.zeros((group.size, d, d))
-        companion[:, np.arange(1, d), np.arange(d - 1)] = 1.0
-        companion[:, :, -1] = -monic
-        roots[group, :d] = np.linalg.eigvals(companion)
+        for halved in (False, True):
+            group = np.flatnonzero((degree == d) & (even == halved))
+            if group.size == 0:
+                continue
+            if halved:  # N(u) = M(u²), M of degree d/2 with coefficients n₀, n₂, n₄, …
+                roots[group, : d // 2] = np.sqrt(_polynomial_roots(n[group, 0 : d + 1 : 2]))
+            else:
+                roots[group, :d] = _polynomial_roots(n[group, : d + 1])
     real = np.abs(roots.imag) <= _REAL_TOLERANCE * np.abs(roots)
     u = np.where(real & (roots.real > 0.0), roots.real, np.nan)
     return _polish(n, u)
+
+
+def _polynomial_roots(c: np.ndarray) -> np.ndarray:
+    """All complex roots of Σₖ cₖ xᵏ, k = 0…d, for coefficients (g, d + 1) with c_d ≠ 0: shape (g, d).
+
+    A quadratic in closed form (stable formula: q = -(c₁ + sign(c₁)√Δ)/2, roots q/c₂ and c₀/q);
+    higher degrees as the eigenvalues of the companion matrices, in one batched call.
+    """
+    group, d = c.shape[0], c.shape[1] - 1
+    if d == 1:
+        return -c[:, :1] / c[:, 1:]
+    if d == 2:
+        c0, c1, c2 = c[:, 0], c[:, 1], c[:, 2]
+        root = np.sqrt((c1 * c1 - 4.0 * c2 * c0).astype(complex))
+        q = -0.5 * (c1 + np.where(c1 >= 0.0, root, -root))
+        with np.errstate(divide="ignore", invalid="ignore"):  # q = 0: a double root at 0, never positive
+            return np.stack([q / c2, c0 / q], axis=1)
+    monic = c[:, :d] / c[:, d:]
+    companion = np.zeros((group, d, d))
+    companion[:, np.arange(1, d), np.arange(d - 1)] = 1.0
+    companion[:, :, -1] = -monic
+    return np.linalg.eigvals(companion)
 
 
 def _polish(n: np.ndarray, u: np.ndarray) -> np.ndarray:

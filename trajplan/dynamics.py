@@ -15,7 +15,15 @@ States are laid out as rows of ``(n_rows, B)`` arrays (``B`` states, each row co
   acceleration of the frame origin, and the six quadratic monomials of ω, which make the centripetal
   terms ω×(ω×p) and the gyroscopic term ω×(Iω) linear too). One product gives both body i's
   Newton–Euler wrench and the parent-side kinematics of joint i+1;
-- the backward pass is one constant 6×6 product per joint after the ``Rot_z(q)`` rotation.
+- the backward pass is one constant 6×6 product per joint after the ``Rot_z(q)`` rotation;
+- the products run by blocks of ``_BLOCK`` states, each below OpenBLAS's threading threshold (its
+  threads made these thin products up to 30x slower on a loaded machine); the block loop is the one
+  loop over states, ten or so iterations of one BLAS call each;
+- `torque_terms` gives h and G of the torque bands from one recursion: shared cosines and sines, and
+  one backward pass for both wrench sets.
+
+Arrays of shape (..., n_dof) that are views of joint-major memory (as `trajplan.profile` returns)
+are read without a copy, and results are returned the same way.
 """
 
 from __future__ import annotations
@@ -28,6 +36,12 @@ import numpy as np
 from trajplan.robot import RobotModel
 
 GRAVITY = (0.0, 0.0, -9.81)  # m/s², in the root link's frame
+# States per block of the constant-matrix products. OpenBLAS runs a product on several threads once
+# m·n·k exceeds 4·65536 (its GEMM_MULTITHREAD_THRESHOLD times SMP_THRESHOLD_MIN); for these thin
+# products (k ≤ 15) the threads cost far more than they save, and on a loaded machine a threaded
+# product of 10,000 states was measured 30x slower (11 ms against 0.3 ms). 15·15·1024 stays under the
+# threshold, and a block of 1024 states also keeps the operands in cache.
+_BLOCK = 1024
 
 # Row layout of the forward stack X (and of its first 9 rows, Y, the parent-side kinematics):
 # x components of (ω, α, a), then y, then z, so that Rot_z(q) acts on two contiguous blocks;
@@ -103,7 +117,11 @@ def rigid_body_torques(
     ndarray, shape (..., n_dof), N·m or N.
     """
     shape, (q_rows, qd_rows, qdd_rows) = _rows(model, q, qd, qdd)
-    tau = _rnea(_recursion(model), q_rows, qd_rows, qdd_rows, np.asarray(gravity, dtype=float))
+    rec = _recursion(model)
+    cos, sin = np.cos(q_rows), np.sin(q_rows)
+    wrench = np.empty((model.n_dof, 6, 1, q_rows.shape[1]))
+    _forward(rec, q_rows, cos, sin, qd_rows, qdd_rows, np.asarray(gravity, dtype=float), wrench[:, :, 0])
+    tau = _backward(rec, q_rows, cos, sin, wrench)[:, 0]
     tau += model.armature[:, None] * qdd_rows
     return tau.T.reshape(shape)
 
@@ -121,8 +139,56 @@ def gravity_torques(model: RobotModel, q: np.ndarray, gravity: tuple[float, floa
     velocity or acceleration only the linear acceleration ``-g`` propagates.
     """
     shape, (q_rows,) = _rows(model, q)
-    tau = _rnea_gravity(_recursion(model), q_rows, np.asarray(gravity, dtype=float))
-    return tau.T.reshape(shape)
+    rec = _recursion(model)
+    cos, sin = np.cos(q_rows), np.sin(q_rows)
+    wrench = np.empty((model.n_dof, 6, 1, q_rows.shape[1]))
+    _forward_gravity(rec, cos, sin, np.asarray(gravity, dtype=float), wrench[:, :, 0])
+    return _backward(rec, q_rows, cos, sin, wrench)[:, 0].T.reshape(shape)
+
+
+@dataclass(frozen=True, eq=False)
+class TorqueTerms:
+    """The two parts of the rigid-body torque that scale differently with the duration T (eq. 3.21)."""
+
+    h: np.ndarray  # M(q) qdd + C(q, qd) + A∘qdd, no gravity; shape (..., n_dof), N·m or N
+    G: np.ndarray  # G(q), gravity alone; shape (..., n_dof), N·m or N
+
+
+def torque_terms(
+    model: RobotModel,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    gravity: tuple[float, float, float] = GRAVITY,
+) -> TorqueTerms:
+    """Return ``h = M(q) qdd + C(q, qd) + A∘qdd`` and ``G(q)`` together (Bendali 2012, eqs. 3.9 and 3.21).
+
+    The same numbers as ``rigid_body_torques(model, q, qd, qdd, gravity=(0, 0, 0))`` and
+    ``gravity_torques(model, q, gravity)``, from one recursion: the joint cosines and sines are
+    computed once, and both wrench sets go through one backward pass.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q, qd, qdd : array_like, shape (..., n_dof)
+        For the torque bands, the profile Q, Q', Q'' (h is then the torque at T = 1 s).
+    gravity : (3,) float
+        m/s², in the root link's frame.
+
+    Returns
+    -------
+    TorqueTerms
+    """
+    shape, (q_rows, qd_rows, qdd_rows) = _rows(model, q, qd, qdd)
+    rec = _recursion(model)
+    cos, sin = np.cos(q_rows), np.sin(q_rows)
+    wrench = np.empty((model.n_dof, 6, 2, q_rows.shape[1]))
+    _forward(rec, q_rows, cos, sin, qd_rows, qdd_rows, np.zeros(3), wrench[:, :, 0])
+    _forward_gravity(rec, cos, sin, np.asarray(gravity, dtype=float), wrench[:, :, 1])
+    tau = _backward(rec, q_rows, cos, sin, wrench)
+    h = tau[:, 0]
+    h += model.armature[:, None] * qdd_rows
+    return TorqueTerms(h=h.T.reshape(shape), G=tau[:, 1].T.reshape(shape))
 
 
 def link_poses(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -171,6 +237,13 @@ def _rows(model: RobotModel, *arrays: np.ndarray) -> tuple[tuple[int, ...], list
     if shape[-1:] != (model.n_dof,):
         raise ValueError(f"expected arrays of shape (..., {model.n_dof}), got {shape}")
     return shape, [np.ascontiguousarray(x.reshape(-1, model.n_dof).T) for x in arrays]
+
+
+def _product(matrix: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
+    """``out = matrix @ rows`` for (m, k) @ (k, B), by blocks of ``_BLOCK`` states (single-threaded BLAS)."""
+    for start in range(0, rows.shape[1], _BLOCK):
+        block = slice(start, start + _BLOCK)
+        np.matmul(matrix, rows[:, block], out=out[:, block])
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -271,21 +344,28 @@ def _recursion(model: RobotModel) -> _Recursion:
     return recursion
 
 
-def _rnea(rec: _Recursion, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, gravity: np.ndarray) -> np.ndarray:
-    """Recursive Newton–Euler over ``(n_dof, B)`` rows; returns ``(n_dof, B)`` torques (no friction, no armature).
+def _forward(
+    rec: _Recursion,
+    q: np.ndarray,
+    cos: np.ndarray,
+    sin: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    gravity: np.ndarray,
+    wrench: np.ndarray,
+) -> None:
+    """Forward pass of recursive Newton–Euler over ``(n_dof, B)`` rows: body wrenches into ``wrench`` (n_dof, 6, B).
 
-    Forward pass for velocities and accelerations, backward pass for forces (Bendali 2012, §1.7.3.2, eqs. 1.22–1.34;
-    Luh, Walker and Paul 1980), with the base accelerating at ``-g`` so that gravity needs no
-    separate term.
+    Velocities and accelerations from the base to the tip, then each body's Newton–Euler wrench
+    (Bendali 2012, §1.7.3.2, eqs. 1.22–1.34; Luh, Walker and Paul 1980), with the base accelerating
+    at ``-g`` so that gravity needs no separate term. No friction, no armature.
     """
     n_dof, n_states = q.shape
-    cos, sin = np.cos(q), np.sin(q)
     base = np.zeros(15)
     base[[2, 5, 8]] = -gravity
     parent = np.broadcast_to((rec.first @ base)[:, None], (9, n_states))
     X = np.empty((15, n_states))
     Y = np.empty((9, n_states))
-    wrench = np.empty((n_dof, 6, n_states))
     tmp = np.empty((3, n_states))
     for i in range(n_dof):
         if rec.prismatic[i]:
@@ -296,11 +376,10 @@ def _rnea(rec: _Recursion, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, gravi
         np.multiply(X[0:9:3], X[0:9:3], out=X[9:12])
         np.multiply(X[0], X[3:9:3], out=X[12:14])
         np.multiply(X[3], X[6], out=X[14])
-        np.matmul(rec.step[i][:6], X, out=wrench[i])
+        _product(rec.step[i][:6], X, wrench[i])
         if i + 1 < n_dof:
-            np.matmul(rec.step[i][6:], X, out=Y)
+            _product(rec.step[i][6:], X, Y)
             parent = Y
-    return _backward(rec, q, cos, sin, wrench)
 
 
 def _revolute_forward(
@@ -337,11 +416,15 @@ def _prismatic_forward(
 
 
 def _backward(rec: _Recursion, q: np.ndarray, cos: np.ndarray, sin: np.ndarray, wrench: np.ndarray) -> np.ndarray:
-    """Accumulate wrenches from the tip to the base and project them on the joint axes (z of aligned frames)."""
-    n_dof, _, n_states = wrench.shape
-    rotated = np.empty((6, n_states))
-    moved = np.empty((6, n_states))
-    tmp = np.empty((2, n_states))
+    """Accumulate wrenches from the tip to the base and project them on the joint axes (z of aligned frames).
+
+    ``wrench`` has shape (n_dof, 6, n_sets, B): ``n_sets`` wrench sets of the same B states (h and G
+    share one pass); q, cos and sin are (n_dof, B). Returns the joint torques, (n_dof, n_sets, B).
+    """
+    n_dof, _, n_sets, n_states = wrench.shape
+    rotated = np.empty((6, n_sets, n_states))
+    moved = np.empty((6, n_sets, n_states))
+    tmp = np.empty((2, n_sets, n_states))
     for i in range(n_dof - 1, 0, -1):
         w = wrench[i]
         if rec.prismatic[i]:
@@ -358,21 +441,21 @@ def _backward(rec: _Recursion, q: np.ndarray, cos: np.ndarray, sin: np.ndarray, 
             np.multiply(w[0:2], sin[i], out=tmp)
             rotated[2:4] += tmp
             rotated[4:6] = w[4:6]
-        np.matmul(rec.back[i], rotated, out=moved)
+        _product(rec.back[i], rotated.reshape(6, -1), moved.reshape(6, -1))
         wrench[i - 1] += moved
     rows = [4 if prismatic else 5 for prismatic in rec.prismatic]  # fz or nz of each body's wrench
     return wrench[np.arange(n_dof), rows]
 
 
-def _rnea_gravity(rec: _Recursion, q: np.ndarray, gravity: np.ndarray) -> np.ndarray:
-    """Newton–Euler with ω = α = 0: only the base acceleration −g propagates; returns G(q), (n_dof, B)."""
-    n_dof, n_states = q.shape
-    cos, sin = np.cos(q), np.sin(q)
+def _forward_gravity(
+    rec: _Recursion, cos: np.ndarray, sin: np.ndarray, gravity: np.ndarray, wrench: np.ndarray
+) -> None:
+    """Forward pass with ω = α = 0: only the base acceleration −g propagates; wrenches into (n_dof, 6, B)."""
+    n_dof, n_states = cos.shape
     parent = np.broadcast_to((rec.first_gravity @ -gravity)[:, None], (3, n_states))
     a = np.empty((3, n_states))
     Y = np.empty((3, n_states))
     tmp = np.empty(n_states)
-    wrench = np.empty((n_dof, 6, n_states))
     for i in range(n_dof):
         if rec.prismatic[i]:
             a[:] = parent
@@ -384,8 +467,7 @@ def _rnea_gravity(rec: _Recursion, q: np.ndarray, gravity: np.ndarray) -> np.nda
             np.multiply(parent[0], sin[i], out=tmp)
             a[1] -= tmp
             a[2] = parent[2]
-        np.matmul(rec.step_gravity[i][:6], a, out=wrench[i])
+        _product(rec.step_gravity[i][:6], a, wrench[i])
         if i + 1 < n_dof:
-            np.matmul(rec.step_gravity[i][6:], a, out=Y)
+            _product(rec.step_gravity[i][6:], a, Y)
             parent = Y
-    return _backward(rec, q, cos, sin, wrench)

@@ -104,28 +104,32 @@ def path_derivatives(ordinates: np.ndarray, lam: np.ndarray) -> Derivatives:
     Returns
     -------
     Derivatives
-        P and its λ-derivatives, each of shape (n_pop, n_xi, n_dof).
+        P and its λ-derivatives, each of shape (n_pop, n_xi, n_dof): views of joint-major arrays
+        (n_dof, n_pop, n_xi), so that every joint's samples are contiguous.
     """
     n_pop, n_knots, n_dof = ordinates.shape
     breaks, coefficients = _natural_basis(n_knots)
     # The spline is linear in its ordinates, so each individual's piecewise-cubic coefficients are
     # the cardinal basis's coefficients contracted with its ordinates: one small matmul for the
     # population, then one gather per sample and Horner's rule (no loop over individuals). This is
-    # CubicSpline's own evaluation (same interval choice, end cubics extrapolated), about four
-    # times faster than evaluating the basis at every λ and contracting four times.
+    # CubicSpline's own evaluation (same interval choice, end cubics extrapolated).
+    # The arrays are built joint-major, (n_dof, n_pop, n_xi) in memory, and returned as (n_pop, n_xi,
+    # n_dof) views: λ then broadcasts along whole contiguous rows instead of over a last axis of 2 to 6
+    # joints (~5x faster per operation), and the dynamics read each joint's row without a copy.
     n_pieces = n_knots - 1
-    own = np.matmul(coefficients, ordinates[:, np.newaxis])  # (n_pop, n_pieces, 4, n_dof)
+    # own[m, i, p * n_pieces + piece]: coefficient of power m (s³, s², s, 1) of joint i's piece
+    own = np.matmul(coefficients.reshape(n_pieces * 4, n_knots), ordinates)  # (n_pop, n_pieces * 4, n_dof)
+    own = np.ascontiguousarray(own.reshape(n_pop, n_pieces, 4, n_dof).transpose(2, 3, 0, 1))
     piece = np.clip(np.searchsorted(breaks, lam, side="right") - 1, 0, n_pieces - 1)
-    s = (lam - breaks[piece])[..., np.newaxis]
-    # One flat np.take is ~15x faster than take_along_axis with broadcast indices.
-    rows = (piece + n_pieces * np.arange(n_pop)[:, np.newaxis]).reshape(-1)
-    c = np.take(own.reshape(n_pop * n_pieces, 4 * n_dof), rows, axis=0).reshape(n_pop, -1, 4, n_dof)
-    c3, c2, c1, c0 = np.moveaxis(c, 2, 0).copy()  # contiguous; c3 multiplies s³
+    s = lam - breaks[piece]  # (n_pop, n_xi), broadcast over the leading joint axis below
+    rows = piece + n_pieces * np.arange(n_pop)[:, np.newaxis]
+    c3, c2, c1, c0 = np.take(own.reshape(4, n_dof, n_pop * n_pieces), rows, axis=2)  # each (n_dof, n_pop, n_xi)
+    c3_s = c3 * s
     return Derivatives(
-        value=((c3 * s + c2) * s + c1) * s + c0,
-        first=(3.0 * c3 * s + 2.0 * c2) * s + c1,
-        second=6.0 * c3 * s + 2.0 * c2,
-        third=np.broadcast_to(6.0 * c3, c0.shape).copy(),
+        value=_joint_last(((c3_s + c2) * s + c1) * s + c0),
+        first=_joint_last((3.0 * c3_s + 2.0 * c2) * s + c1),
+        second=_joint_last(6.0 * c3_s + 2.0 * c2),
+        third=_joint_last(6.0 * c3),
     )
 
 
@@ -164,7 +168,8 @@ def compose(path: Derivatives, motion: Derivatives) -> Derivatives:
     Returns
     -------
     Derivatives
-        Q and its ξ-derivatives, shape (..., n_xi, n_dof).
+        Q and its ξ-derivatives, shape (..., n_xi, n_dof), in the memory layout of ``path``'s arrays
+        (numpy keeps the operands' layout).
     """
     lam1, lam2, lam3 = (d[..., np.newaxis] for d in (motion.first, motion.second, motion.third))
     P1, P2, P3 = path.first, path.second, path.third
@@ -195,7 +200,8 @@ def profile_derivatives(
     Returns
     -------
     Q : Derivatives
-        Q, Q', Q'', Q''', shape (n_pop, n_xi, n_dof).
+        Q, Q', Q'', Q''', shape (n_pop, n_xi, n_dof), views of joint-major arrays (see
+        :func:`path_derivatives`): the downstream stages keep that layout.
     lam : Derivatives
         λ, λ', λ'', λ''', shape (n_pop, n_xi).
     """
@@ -225,6 +231,11 @@ def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | No
     T = np.asarray(duration, dtype=float)[..., np.newaxis]
     u = (1.0 / T)[..., np.newaxis]
     return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
+
+
+def _joint_last(x: np.ndarray) -> np.ndarray:
+    """View a joint-major array (n_dof, ..., n_xi) as (..., n_xi, n_dof), without copying."""
+    return np.moveaxis(x, 0, -1)
 
 
 def _check_n_xi(n_xi: int) -> None:

@@ -1,0 +1,67 @@
+"""How the best J falls as the knots, the population and the generations grow (the README's convergence table).
+
+    python benchmarks/study_knots.py [--jobs 2] [--seeds 3] [--out study.csv] TASK.toml ...
+
+Solves every task at knots 5, 7, 9, 13 and at each (population, generations) budget, for several seeds, on a pool
+of processes, and prints one line per (task, knots, budget): best, median and worst J over the seeds, and the
+median wall time. No assertions: this measures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+KNOTS = (5, 7, 9, 13)
+BUDGETS = ((100, 200), (200, 400))  # (population, generations)
+
+
+def _solve(args: tuple[str, int, int, int, int]) -> tuple[str, int, int, int, int, float, float, float]:
+    from trajplan.robot import load_robot
+    from trajplan.solver import solve_task
+    from trajplan.task import load_task, with_overrides
+
+    path, knots, population, generations, seed = args
+    warnings.simplefilter("ignore")  # the thesis's PUMA inertias warn on every load
+    task = with_overrides(
+        load_task(path), knots=knots, population=population, generations=generations, stall_generations=generations,
+        seed=seed,
+    )
+    started = time.perf_counter()
+    solution = solve_task(task, load_robot(task.robot_path, task.tip_link))
+    return path, knots, population, generations, seed, solution.value, solution.duration, time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tasks", nargs="+")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--out", default="study_knots.csv")
+    args = parser.parse_args()
+    jobs = [(t, k, p, g, s) for t in args.tasks for k in KNOTS for p, g in BUDGETS for s in range(args.seeds)]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(_solve, jobs))
+    with open(args.out, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["task", "knots", "population", "generations", "seed", "J", "T", "wall_time"])
+        writer.writerows(rows)
+    print(f"{'task':34s} knots  pop  gens   best J  median J  worst J  wall [s]")
+    for task in args.tasks:
+        for knots in KNOTS:
+            for population, generations in BUDGETS:
+                runs = [r for r in rows if r[:4] == (task, knots, population, generations)]
+                values = sorted(r[5] for r in runs)
+                print(
+                    f"{Path(task).stem:34s} {knots:5d} {population:4d} {generations:5d} {values[0]:8.4f} "
+                    f"{statistics.median(values):9.4f} {values[-1]:8.4f} {statistics.median(r[7] for r in runs):9.1f}"
+                )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,315 @@
+"""End to end: `trajplan batch`: failures reported, not fatal; identical results on 1 or 2 processes; --resume;
+--runs; Ctrl-C; and (slow) the whole thesis batch."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from trajplan.batch import RESULT_FILE, local_workers, plan_jobs, reclaim_finished, run_batch, write_summary
+from trajplan.cli import app
+
+ROOT = Path(__file__).resolve().parents[2]
+ROBOTS = ROOT / "robots"
+TINY = "[optimizer]\npopulation = 12\ngenerations = 5\nsamples = 21\n"  # a solve in ~50 ms: tests check plumbing
+
+IBM_TASK = f"""
+name = "ibm"
+robot = "{ROBOTS / "ibm7535.urdf"}"
+
+[motion]
+start = [0.0, 0.689]
+goal = [0.433, -0.689]
+
+[payload]
+mass = 6.0
+inertia = [0.01, 0.01, 0.01, 0.0, 0.0, 0.0]
+
+[objective]
+alpha = 0.5
+
+{TINY}seed = 11
+
+[reference]
+source = "Bendali 2012, figure 4.6"
+T = 0.550
+J = 0.366
+"""
+
+PLANAR_TASK = f"""
+name = "planar"
+robot = "{ROBOTS / "planar3r.urdf"}"
+
+[motion]
+start = [0.0, "-pi/3", "-pi/10"]
+goal = ["pi", 0.0, 0.0]
+
+{TINY}seed = 4
+"""
+
+BAD_TASK = IBM_TASK.replace("alpha = 0.5", "alpha = 1.5")  # outside [0, 1]
+
+# Gravity alone exceeds joint 2's effort (tests/e2e/test_cli.py). The worker loads puma560.urdf, which warns
+# that link 3's inertia is not realisable; the batch reports that warning rather than raising it here.
+INFEASIBLE_TASK = f"""
+robot = "{ROBOTS / "puma560.urdf"}"
+
+[motion]
+start = [0.0, "-pi/6", 0.0, "-pi/3", 0.0, 0.0]
+goal = ["2*pi/3", "pi/6", "pi/4", "pi/3", "-pi/4", "pi/6"]
+
+[limits]
+effort = [97.6, 5.0, 89.4, 24.2, 20.1, 21.3]
+
+{TINY}"""
+
+runner = CliRunner()
+
+
+def _tasks(folder: Path, tasks: dict[str, str]) -> Path:
+    for name, text in tasks.items():
+        path = folder / f"{name}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return folder
+
+
+def _summary(output: Path) -> dict[str, dict[str, str]]:
+    with (output / "summary.csv").open() as f:
+        return {row["task"]: row for row in csv.DictReader(f)}
+
+
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    """Every dataset of an HDF5 file (attributes hold wall times, which differ run to run)."""
+    found: dict[str, np.ndarray] = {}
+    with h5py.File(path) as f:
+        f.visititems(lambda name, item: found.setdefault(name, item[()]) if isinstance(item, h5py.Dataset) else None)
+    return found
+
+
+def _assert_same_results(a: Path, b: Path, keys: list[str]) -> None:
+    for key in keys:
+        first, second = _datasets(a / key / "trajectory.h5"), _datasets(b / key / "trajectory.h5")
+        assert first.keys() == second.keys()
+        for name in first:  # bit for bit: the same seed must give the same numbers whatever ran it
+            np.testing.assert_array_equal(first[name], second[name], err_msg=f"{key}: {name}")
+
+
+def _verify(result: Path) -> None:
+    outcome = runner.invoke(app, ["verify", str(result)])
+    assert outcome.exit_code == 0, outcome.output
+
+
+def _no_partial(output: Path) -> None:
+    leftovers = [p for p in output.rglob("*") if p.name.endswith((".partial", ".old"))]
+    assert not leftovers, leftovers
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, object]:
+    """Two valid tasks (one in a sub-folder), one bad, one infeasible, solved on 2 processes."""
+    tmp = tmp_path_factory.mktemp("mixed")
+    folder = _tasks(
+        tmp / "tasks", {"a-ibm": IBM_TASK, "sub/planar": PLANAR_TASK, "bad": BAD_TASK, "infeasible": INFEASIBLE_TASK}
+    )
+    output = tmp / "out"
+    result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "-j", "2"])
+    return folder, output, result
+
+
+def test_failures_are_reported_and_do_not_stop_the_others(mixed: tuple[Path, Path, object]) -> None:
+    folder, output, result = mixed
+    assert result.exit_code == 1, result.output  # 1: at least one input error (3 only when all failures infeasible)
+    assert f"{folder / 'bad.toml'}: objective.alpha" in result.output
+    assert "gravity torque of joint 'j2' exceeds its effort limit" in result.output
+    assert "warning: infeasible: " in result.output and "link3" in result.output  # the worker's InertiaWarning
+    rows = _summary(output)
+    assert sorted(rows) == ["a-ibm", "bad", "infeasible", "sub/planar"]
+    assert rows["a-ibm"]["status"] == rows["sub/planar"]["status"] == "ok"
+    assert rows["bad"]["status"].startswith("error: ") and "objective.alpha" in rows["bad"]["status"]
+    assert rows["infeasible"]["status"].startswith("infeasible: ")
+    assert "| bad |" in (output / "summary.md").read_text()
+    # two result folders, none for the failures, nothing half-written
+    assert sorted(p.parent.relative_to(output).as_posix() for p in output.rglob(RESULT_FILE)) == ["a-ibm", "sub/planar"]
+    assert not (output / "bad").exists() and not (output / "infeasible").exists()
+    _no_partial(output)
+    for key in ("a-ibm", "sub/planar"):
+        _verify(output / key / "trajectory.h5")
+        assert (output / key / "q.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_summary_row_matches_the_result(mixed: tuple[Path, Path, object]) -> None:
+    _, output, _ = mixed
+    row = _summary(output)["a-ibm"]
+    with h5py.File(output / "a-ibm" / "trajectory.h5") as f:
+        T, J = f["solution"].attrs["T"], f["solution"].attrs["J"]
+        evaluations = f["optimizer"].attrs["evaluations"]
+    # the CSV holds repr-precision floats: the stored values read back exactly
+    assert float(row["T"]) == T and float(row["J"]) == J
+    assert float(row["J_best"]) == float(row["J_median"]) == float(row["J_worst"]) == J
+    assert int(row["evaluations"]) == evaluations
+    assert (row["robot"], row["joints"], row["alpha"], row["beta"], row["knots"]) == (
+        "ibm7535.urdf",
+        "2",
+        "0.5",
+        "1.0",
+        "5/5",
+    )
+    assert (row["population"], row["generations"], row["runs"]) == ("12", "5", "1")
+    assert row["reference"] == "Bendali 2012, figure 4.6"
+    assert float(row["T_ref"]) == 0.550 and float(row["J_ref"]) == 0.366
+    assert float(row["J_ratio"]) == J / 0.366
+
+
+def test_one_and_two_processes_give_identical_results(mixed: tuple[Path, Path, object], tmp_path: Path) -> None:
+    folder, output_2, _ = mixed
+    output_1 = tmp_path / "out1"
+    result = runner.invoke(app, ["batch", str(folder), "-o", str(output_1), "-j", "1", "--no-plots", "-q"])
+    assert result.exit_code == 1, result.output
+    _assert_same_results(output_1, output_2, ["a-ibm", "sub/planar"])
+    assert not list((output_1 / "a-ibm").glob("*.png"))  # --no-plots
+
+
+def test_resume_solves_only_what_is_missing_or_changed(tmp_path: Path) -> None:
+    folder = _tasks(
+        tmp_path / "tasks", {"a": IBM_TASK, "b": PLANAR_TASK, "c": IBM_TASK.replace("seed = 11", "seed = 12")}
+    )
+    output = tmp_path / "out"
+    args = ["batch", str(folder), "-o", str(output), "-j", "2", "--no-plots", "-q"]
+    assert runner.invoke(app, args).exit_code == 0
+    before = {key: (output / key / RESULT_FILE).stat().st_mtime_ns for key in "abc"}
+    solved_c = _datasets(output / "c" / "trajectory.h5")
+    shutil.rmtree(output / "c")  # as if the batch had been stopped before c
+    (output / ".c.123-dead.partial").mkdir()  # and a killed worker had left its scratch folder
+    (folder / "b.toml").write_text(PLANAR_TASK + "# edited\n")  # a changed task is solved again
+    time.sleep(0.01)  # mtimes have ns resolution on the test filesystems, but be safe on coarse ones
+    result = runner.invoke(app, [*args[:-1], "--resume"])
+    assert result.exit_code == 0, result.output
+    assert "3 solves (1 reused, 0 retried), 0 failed" in result.output
+    assert (output / "a" / RESULT_FILE).stat().st_mtime_ns == before["a"]
+    assert (output / "b" / RESULT_FILE).stat().st_mtime_ns != before["b"]
+    assert json.loads((output / "b" / RESULT_FILE).read_text())["fingerprint"] != ""
+    _assert_same_results(output, output, ["c"])
+    for name, value in _datasets(output / "c" / "trajectory.h5").items():
+        np.testing.assert_array_equal(value, solved_c[name])  # the same task and seed: the same numbers again
+    _no_partial(output)
+    assert sorted(_summary(output)) == ["a", "b", "c"]
+
+
+def test_runs_report_best_median_worst(tmp_path: Path) -> None:
+    folder = _tasks(tmp_path / "tasks", {"planar": PLANAR_TASK})
+    output = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "--runs", "3", "--seed", "5", "--no-plots"])
+    assert result.exit_code == 0, result.output
+    runs = sorted((output / "planar").iterdir())
+    assert [p.name for p in runs] == ["run-000", "run-001", "run-002"]
+    stored = [json.loads((p / RESULT_FILE).read_text()) for p in runs]
+    assert [s["seed"] for s in stored] == [5, 6, 7]
+    values = sorted(s["J"] for s in stored)
+    assert len(set(values)) == 3, values  # different seeds, different optima at 5 generations
+    row = _summary(output)["planar"]
+    assert row["runs"] == "3"
+    assert [float(row[c]) for c in ("J_best", "J_median", "J_worst")] == values
+    assert float(row["J"]) == values[0]
+    assert float(row["J_spread_pct"]) == pytest.approx(100 * (values[1] - values[0]) / values[0], rel=1e-12)
+
+
+def test_interrupt_keeps_finished_results_and_leaves_nothing_half_written(tmp_path: Path) -> None:
+    folder = _tasks(tmp_path / "tasks", {f"t{k}": IBM_TASK.replace("seed = 11", f"seed = {k}") for k in range(4)})
+    output = tmp_path / "out"
+    jobs = plan_jobs(folder, output, plots=False)
+    seen = []
+
+    def interrupt_after_first(result: object) -> None:
+        seen.append(result)
+        raise KeyboardInterrupt  # what Ctrl-C raises in the client while it waits for results
+
+    with local_workers(1) as workers:
+        report = run_batch(jobs, workers, on_result=interrupt_after_first)
+    assert report.interrupted and len(seen) == 1 and seen[0].status == "ok"
+    assert [r.status for r in report.results] == ["ok", "not run", "not run", "not run"]
+    # The pool has shut down: the solves it had started (one executing, two queued) have put their folders in place.
+    results = reclaim_finished(jobs, report.results)
+    write_summary(output, results)
+    rows = _summary(output)
+    _no_partial(output)
+    finished = sorted(marker.parent.name for marker in output.rglob(RESULT_FILE))
+    assert finished == [key for key, row in rows.items() if row["status"] == "ok"]
+    assert finished[0] == "t0", finished  # how many more finished during shutdown depends on timing
+    assert all(rows[key]["status"] == "not run: interrupted" for key in rows if key not in finished)
+    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished  # no folder without its result
+    for key in finished:
+        _verify(output / key / "trajectory.h5")
+
+
+def test_sigint_to_the_command(tmp_path: Path) -> None:
+    # ~0.7 s per solve (150 full generations): the SIGINT, sent within ~20 ms of the first result, lands while
+    # one job runs and two wait in the pool's call queue (max_workers + 1 are handed over early); the last two
+    # have not started. Those three finish during shutdown and are listed as done.
+    longer = IBM_TASK.replace("population = 12\ngenerations = 5", "population = 100\ngenerations = 150")
+    longer = longer.replace("seed = 11", "stall_generations = 150\nseed = {k}")
+    folder = _tasks(tmp_path / "tasks", {f"t{k}": longer.format(k=k) for k in range(6)})
+    output = tmp_path / "out"
+    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "-j", "1", "-q", "--no-plots"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list(output.rglob(RESULT_FILE)) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stderr
+    rows = _summary(output)
+    assert sorted(rows) == [f"t{k}" for k in range(6)]
+    assert rows["t0"]["status"] == "ok"
+    assert sum(row["status"] == "not run: interrupted" for row in rows.values()) >= 2
+    _no_partial(output)
+    finished = [marker.parent for marker in output.rglob(RESULT_FILE)]
+    assert output / "t0" in finished
+    for folder_ in finished:
+        _verify(folder_ / "trajectory.h5")
+    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == sorted(p.name for p in finished)
+
+
+# Upper bounds on J, as a multiple of the task's published J (J = T for α = 1), for the tasks on the thesis's own
+# robot models. The lead tightens them to what the README claims.
+THESIS_BOUNDS = {
+    "ex1-ibm7535-alpha0.25": 1.0,
+    "ex1-ibm7535-alpha0.5": 1.0,
+    "ex1-ibm7535-alpha0.75": 1.0,
+    "ex1-ibm7535-alpha1-knots4": 1.0,
+    "ex1-ibm7535-alpha1-knots5": 1.0,
+    "ex1-ibm7535-alpha1-knots6": 1.0,
+    "ex2-ibm7535": 1.0,
+    "ex3-planar3r-alpha0.3-beta0.5": 1.0,
+    "ex3-planar3r-alpha0.5": 1.0,
+    "ex3-planar3r-alpha0.75": 1.0,
+    "ex3-planar3r-alpha1": 1.0,
+    "ex5-puma560": 1.0,
+}
+
+
+@pytest.mark.slow
+def test_thesis_batch(tasks_dir: Path, tmp_path: Path) -> None:
+    output = tmp_path / "thesis"
+    result = runner.invoke(app, ["batch", str(tasks_dir / "thesis"), "-o", str(output), "--no-plots", "-q"])
+    assert result.exit_code == 0, result.output
+    rows = _summary(output)
+    assert sorted(rows) == sorted(p.stem for p in (tasks_dir / "thesis").glob("*.toml"))
+    for key, row in rows.items():
+        assert row["status"] == "ok", (key, row["status"])
+        _verify(output / key / "trajectory.h5")
+    for key, bound in THESIS_BOUNDS.items():
+        assert float(rows[key]["J"]) <= bound * float(rows[key]["J_ref"]), (key, rows[key]["J"], rows[key]["J_ref"])
