@@ -29,7 +29,11 @@ def _solve(args: tuple[str, int, int, int, int]) -> tuple[str, int, int, int, in
     path, knots, population, generations, seed = args
     warnings.simplefilter("ignore")  # the thesis's PUMA inertias warn on every load
     task = with_overrides(
-        load_task(path), knots=knots, population=population, generations=generations, stall_generations=generations,
+        load_task(path),
+        knots=knots,
+        population=population,
+        generations=generations,
+        stall_generations=generations,
         seed=seed,
     )
     started = time.perf_counter()

@@ -18,6 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# Rounding allowances of the T-independent checks: a path that ends exactly on its position limit (the
+# planar 3R's goal is its joint-1 limit, π) evaluates to the limit ± a few ulps; λ' is exactly 0 at both ends.
+POSITION_TOLERANCE = 1e-12  # rad or m
+MONOTONE_TOLERANCE = 1e-12  # λ' is dimensionless
+
 
 @dataclass(frozen=True, eq=False)
 class TorqueBand:
@@ -175,6 +180,8 @@ def admissible_durations(
     viscous: np.ndarray,
     max_intervals: int = 4,
     band: TorqueBand | None = None,
+    path_range: tuple[np.ndarray, np.ndarray] | None = None,
+    lam1_min: np.ndarray | None = None,
 ) -> AdmissibleSet:
     """Return the set of durations T for which each profile satisfies every limit at its samples (eq. 3.13).
 
@@ -205,6 +212,12 @@ def admissible_durations(
     band : TorqueBand, optional
         ``torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)`` when the caller has
         it already (the criterion needs it too); computed here when omitted.
+    path_range : (array, array), each shape (n_pop, n_dof), optional
+        The exact smallest and largest value of each joint's path over the whole profile
+        (`trajplan.profile.path_range`); by default the samples' extremes of Q. Position limits are
+        checked on it.
+    lam1_min : array, shape (n_pop,), optional
+        The exact smallest λ' (`trajplan.profile.motion_slope_minimum`); by default the samples' minimum.
 
     Returns
     -------
@@ -241,8 +254,13 @@ def admissible_durations(
     u_start, u_end = _subtract_holes(u_lo, u_hi, hole_lo, hole_hi)
     lower_T, upper_T = _as_durations(u_start, u_end, max_intervals)
 
-    position = _position_violation(Q, lower, upper)
-    monotone = np.maximum(-np.min(lam1, axis=1), 0.0)
+    if path_range is None:  # the samples' extremes
+        path_low, path_high = -_sample_max(-Q), _sample_max(Q)
+    else:
+        path_low, path_high = path_range
+    position = _position_violation(path_low, path_high, lower, upper)
+    slope = np.min(lam1, axis=1) if lam1_min is None else lam1_min
+    monotone = np.maximum(-slope - MONOTONE_TOLERANCE, 0.0)
     empty = np.isnan(lower_T[:, 0])
     violation = position + monotone
     if np.any(empty):
@@ -444,14 +462,14 @@ def _as_durations(u_start: np.ndarray, u_end: np.ndarray, max_intervals: int) ->
     return lower, upper
 
 
-def _position_violation(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Sum over joints of the largest position excess over the samples, divided by the joint range.
-
-    Shape (n_pop,). Joints with an unbounded range are divided by 1 (rad or m).
+def _position_violation(low: np.ndarray, high: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Sum over joints of the path's position excess (range [low, high], shape (n_pop, n_dof)) over the
+    limits, divided by the joint range; shape (n_pop,). Joints with an unbounded range are divided by 1 (rad or m).
+    An excess below POSITION_TOLERANCE is rounding (a path that ends on its limit), not a violation.
     """
-    excess = np.maximum(_sample_max(Q) - upper, lower + _sample_max(-Q))
     span = upper - lower
     scale = np.where(np.isfinite(span), span, 1.0)
+    excess = np.maximum(high - upper, lower - low) - POSITION_TOLERANCE
     return np.sum(np.maximum(excess, 0.0) / scale, axis=-1)
 
 

@@ -46,6 +46,7 @@ EXIT_INFEASIBLE = 3  # no profile satisfies every limit
 
 _BAR = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
 
+
 def _console(stderr: bool = False) -> Console:
     """A rich console; tables keep their columns when the output is a file or a pipe (no terminal width)."""
     stream = sys.stderr if stderr else sys.stdout
@@ -92,9 +93,7 @@ def main(
 @app.command()
 def solve(
     task_path: TaskArgument,
-    output: Annotated[
-        Path | None, typer.Option("--output", "-o", help="Output folder (default: the task's).")
-    ] = None,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="Output folder (default: the task's).")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed of the genetic algorithm.")] = None,
     population: Annotated[int | None, typer.Option(help="Individuals per generation.")] = None,
     generations: Annotated[int | None, typer.Option(help="Largest number of generations.")] = None,
@@ -207,7 +206,8 @@ def check(task_path: TaskArgument) -> None:
             typer.echo(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
         opt = task.optimizer
         typer.echo(
-            f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, gravity = {problem.gravity.tolist()} m/s²; "
+            f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, "
+            f"gravity = {problem.gravity.tolist()} m/s²; "
             f"knots {opt.path_knots}/{opt.motion_knots}, population {opt.population}, generations {opt.generations}, "
             f"samples {opt.samples}, seed {opt.seed}"
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")

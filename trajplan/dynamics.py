@@ -16,9 +16,9 @@ States are laid out as rows of ``(n_rows, B)`` arrays (``B`` states, each row co
   terms ω×(ω×p) and the gyroscopic term ω×(Iω) linear too). One product gives both body i's
   Newton–Euler wrench and the parent-side kinematics of joint i+1;
 - the backward pass is one constant 6×6 product per joint after the ``Rot_z(q)`` rotation;
-- the products run by blocks of ``_BLOCK`` states, each below OpenBLAS's threading threshold (its
-  threads made these thin products up to 30x slower on a loaded machine); the block loop is the one
-  loop over states, ten or so iterations of one BLAS call each;
+- the products run by blocks of states, each below OpenBLAS's threading threshold (its threads
+  made these thin products up to 30x slower on a loaded machine); that block loop is the one loop
+  over states, a few iterations of one BLAS call each;
 - `torque_terms` gives h and G of the torque bands from one recursion: shared cosines and sines, and
   one backward pass for both wrench sets.
 
@@ -36,12 +36,12 @@ import numpy as np
 from trajplan.robot import RobotModel
 
 GRAVITY = (0.0, 0.0, -9.81)  # m/s², in the root link's frame
-# States per block of the constant-matrix products. OpenBLAS runs a product on several threads once
-# m·n·k exceeds 4·65536 (its GEMM_MULTITHREAD_THRESHOLD times SMP_THRESHOLD_MIN); for these thin
-# products (k ≤ 15) the threads cost far more than they save, and on a loaded machine a threaded
-# product of 10,000 states was measured 30x slower (11 ms against 0.3 ms). 15·15·1024 stays under the
-# threshold, and a block of 1024 states also keeps the operands in cache.
-_BLOCK = 1024
+# Largest m·n·k of one constant-matrix product (m×k matrix, n states). OpenBLAS runs a product on
+# several threads above 4·65536 (its GEMM_MULTITHREAD_THRESHOLD times SMP_THRESHOLD_MIN); for these
+# thin products (k ≤ 15) the threads cost far more than they save: on a loaded 2-core machine one
+# threaded 15×15 product of 10,100 states took 11 ms, against 0.3 ms on one thread. Blocks this size
+# also keep the operands in cache.
+_SERIAL_PRODUCT = 4 * 65536
 
 # Row layout of the forward stack X (and of its first 9 rows, Y, the parent-side kinematics):
 # x components of (ω, α, a), then y, then z, so that Rot_z(q) acts on two contiguous blocks;
@@ -240,10 +240,12 @@ def _rows(model: RobotModel, *arrays: np.ndarray) -> tuple[tuple[int, ...], list
 
 
 def _product(matrix: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
-    """``out = matrix @ rows`` for (m, k) @ (k, B), by blocks of ``_BLOCK`` states (single-threaded BLAS)."""
-    for start in range(0, rows.shape[1], _BLOCK):
-        block = slice(start, start + _BLOCK)
-        np.matmul(matrix, rows[:, block], out=out[:, block])
+    """``out = matrix @ rows`` for (m, k) @ (k, B), by blocks of states small enough for one BLAS thread."""
+    m, k = matrix.shape
+    block = max(64, _SERIAL_PRODUCT // (m * k))
+    for start in range(0, rows.shape[1], block):
+        states = slice(start, start + block)
+        np.matmul(matrix, rows[:, states], out=out[:, states])
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

@@ -50,6 +50,15 @@ def _draw_series(axes: np.ndarray, solution: Solution, series: Series) -> None:
     axes[-1].set_xlabel("time [s]")
 
 
+def _layout(fig: Figure, top: float = 0.55, wspace: float = 0.35) -> None:
+    """Fixed margins in inches (``top`` for the titles, the time axis below): tight_layout costs ~30 % of the
+    plotting time."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=1.0 / width, right=1 - 0.2 / width, top=1 - top / height, bottom=0.5 / height, hspace=0.3, wspace=wspace
+    )
+
+
 def figure_series(solution: Solution, series: Series) -> Figure:
     """One panel per joint of q, q̇, q̈ or τ against time, the ± limits dashed."""
     n_dof = len(solution.joint_names)
@@ -58,7 +67,7 @@ def figure_series(solution: Solution, series: Series) -> Figure:
     fig.suptitle(
         f"{solution.task_name}: joint {_LABELS[series]} (T = {solution.duration:.4g} s, J = {solution.value:.4g})"
     )
-    fig.tight_layout()
+    _layout(fig)
     return fig
 
 
@@ -70,6 +79,8 @@ def figure_convergence(solution: Solution) -> Figure:
     ax_j.plot(generation, history.best, label="best J")
     ax_j.plot(generation, history.mean, label="mean J (feasible)")
     ax_j.set_ylabel("J [s]")
+    if np.all(history.best[np.isfinite(history.best)] > 0):
+        ax_j.set_yscale("log")  # the mean starts orders of magnitude above the best
     ax_j.legend()
     ax_j.grid(True, alpha=0.3)
     ax_f.plot(generation, history.feasible, color="C2")
@@ -78,7 +89,7 @@ def figure_convergence(solution: Solution) -> Figure:
     ax_f.set_xlabel("generation")
     ax_f.grid(True, alpha=0.3)
     fig.suptitle(f"{solution.task_name}: convergence ({history.evaluations} evaluations)")
-    fig.tight_layout()
+    _layout(fig)
     return fig
 
 
@@ -92,7 +103,7 @@ def figure_summary(solution: Solution) -> Figure:
     fig.suptitle(
         f"{solution.task_name}: T = {solution.duration:.4g} s, J = {solution.value:.4g}, binding: {solution.binding}"
     )
-    fig.tight_layout()
+    _layout(fig, top=0.8, wspace=0.45)
     return fig
 
 

@@ -233,6 +233,80 @@ def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | No
     return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
 
 
+def _cubic_extrema(c: np.ndarray, width: float, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Exact min and max over s ∈ [0, width] of c0 s³ + c1 s² + c2 s + c3, or of its derivative.
+
+    c: shape (4, ...) (powers s³, s², s, 1). Returns two arrays of shape (...). The candidates are the piece's
+    two ends and the real roots inside it of the next derivative.
+    """
+    c0, c1, c2, c3 = c
+    if derivative:  # p' = 3c0 s² + 2c1 s + c2, stationary where 6c0 s + 2c1 = 0
+        value = lambda s: (3 * c0 * s + 2 * c1) * s + c2  # noqa: E731 - a one-line polynomial
+        with np.errstate(divide="ignore", invalid="ignore"):
+            roots = np.stack([-c1 / (3 * c0)])
+    else:  # p' = 3c0 s² + 2c1 s + c2 = 0
+        value = lambda s: ((c0 * s + c1) * s + c2) * s + c3  # noqa: E731
+        disc = c1 * c1 - 3 * c0 * c2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(np.maximum(disc, 0.0))
+            # stable quadratic roots; a (near) linear p' has its single root -c2 / (2 c1)
+            q = -(c1 + np.copysign(root, c1))
+            roots = np.stack([q / (3 * c0), c2 / q])
+            roots = np.where(disc >= 0, roots, np.nan)
+    inside = (roots > 0) & (roots < width)
+    candidates = np.concatenate([np.zeros((1, *c0.shape)), np.full((1, *c0.shape), width), roots])
+    values = value(candidates)
+    low = np.where(np.concatenate([np.ones((2, *c0.shape), bool), inside]), values, np.inf)
+    high = np.where(np.concatenate([np.ones((2, *c0.shape), bool), inside]), values, -np.inf)
+    return low.min(axis=0), high.max(axis=0)
+
+
+def path_range(ordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the exact smallest and largest value of each joint's path P(λ) over λ ∈ [0, 1] (README §3).
+
+    Position limits do not depend on T, and a sampled check can miss a spline's overshoot between two
+    samples; per piece, a cubic's extremes are at its ends or at the roots of its derivative.
+
+    Parameters
+    ----------
+    ordinates : array, shape (n_pop, n_knots, n_dof)
+        Path control ordinates, ends included, rad or m.
+
+    Returns
+    -------
+    (lower, upper) : arrays, shape (n_pop, n_dof)
+    """
+    breaks, coefficients = _natural_basis(ordinates.shape[1])
+    c = np.einsum("gfk,pkd->fgpd", coefficients, ordinates)  # (4 powers, n_pieces, n_pop, n_dof)
+    low, high = _cubic_extrema(c, float(breaks[1] - breaks[0]), derivative=False)
+    return low.min(axis=0), high.max(axis=0)
+
+
+def motion_slope_minimum(ordinates: np.ndarray) -> np.ndarray:
+    """Return the exact smallest λ'(ξ) over ξ ∈ [0, 1] of each motion spline (eq. 3.3c asks λ' ≥ 0).
+
+    Parameters
+    ----------
+    ordinates : array, shape (n_pop, n_knots_motion)
+        Motion control ordinates, ends (0 and 1) included.
+
+    Returns
+    -------
+    array, shape (n_pop,)
+    """
+    n_knots = ordinates.shape[1]
+    spline = _clamped_spline(n_knots)
+    c = np.einsum("fgk,pk->fgp", spline.c, ordinates)  # (4 powers, n_pieces, n_pop)
+    low, _ = _cubic_extrema(c, 1.0 / (n_knots - 1), derivative=True)
+    return low.min(axis=0)
+
+
+@lru_cache(maxsize=16)
+def _clamped_spline(n_knots: int) -> CubicSpline:
+    """The cardinal clamped-spline basis on n_knots uniform knots (its piecewise coefficients)."""
+    return CubicSpline(np.linspace(0.0, 1.0, n_knots), np.eye(n_knots), bc_type="clamped")
+
+
 def _joint_last(x: np.ndarray) -> np.ndarray:
     """View a joint-major array (n_dof, ..., n_xi) as (..., n_xi, n_dof), without copying."""
     return np.moveaxis(x, 0, -1)

@@ -16,10 +16,18 @@ import numpy as np
 from trajplan.admissible import AdmissibleSet, admissible_durations, limit_usage, torque_band
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
-from trajplan.dynamics import gravity_torques, inverse_dynamics, rigid_body_torques
+from trajplan.dynamics import gravity_torques, inverse_dynamics, torque_terms
 from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
-from trajplan.profile import Derivatives, profile_derivatives, quadrature_weights, time_scale, xi_grid
+from trajplan.profile import (
+    Derivatives,
+    motion_slope_minimum,
+    path_range,
+    profile_derivatives,
+    quadrature_weights,
+    time_scale,
+    xi_grid,
+)
 from trajplan.robot import RobotModel, attach_payload, replace_joint_data
 from trajplan.solution import LIMIT_KINDS, History, Limits, Solution, Trajectory
 from trajplan.task import Task
@@ -138,18 +146,18 @@ def evaluate_profiles(
     model, limits = problem.robot, problem.limits
     xi = xi_grid(n_xi)
     Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi)
-    # τ(T) = h/T² + Fv∘Q'/T + G + Fs∘sign(Q'): h from the RNEA without gravity (it is quadratic in Q'
-    # and linear in Q''), G from gravity alone (README §3).
-    h = rigid_body_torques(model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0))
-    G = gravity_torques(model, Q.value, gravity=problem.gravity)
+    # τ(T) = h/T² + Fv∘Q'/T + G + Fs∘sign(Q'): h is the RNEA without gravity (quadratic in Q', linear
+    # in Q''), G the RNEA of gravity alone; one recursion gives both (README §3).
+    terms = torque_terms(model, Q.value, Q.first, Q.second, gravity=problem.gravity)
+    band = torque_band(Q.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
     admissible = admissible_durations(
         Q.value,
         Q.first,
         Q.second,
         Q.third,
         lam.first,
-        h,
-        G,
+        terms.h,
+        terms.G,
         lower=limits.lower,
         upper=limits.upper,
         velocity=limits.velocity,
@@ -158,8 +166,11 @@ def evaluate_profiles(
         effort=limits.effort,
         coulomb=model.coulomb,
         viscous=model.viscous,
+        band=band,
+        # Position and λ' ≥ 0 do not depend on T: checked exactly on the splines, not only at the samples.
+        path_range=path_range(path_ordinates),
+        lam1_min=motion_slope_minimum(motion_ordinates),
     )
-    band = torque_band(Q.first, h, G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
@@ -355,7 +366,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
     )
 
 
-RECHECK_CANDIDATES = 8  # best individuals of the final population re-checked on the dense grid
+RECHECK_CANDIDATES = 32  # best individuals of the final population re-checked on the dense grid
 
 
 def _dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray:

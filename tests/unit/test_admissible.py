@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from trajplan.admissible import (
+    MONOTONE_TOLERANCE,
+    POSITION_TOLERANCE,
     AdmissibleSet,
     admissible_durations,
     kinematic_bound,
@@ -260,7 +262,9 @@ def test_violation_is_zero_exactly_when_feasible_and_ranks_position_and_motion()
     expected = np.zeros(8)
     for p in range(8):
         for i in range(2):
-            excess = max(max(Q.value[p, :, i].max() - upper[i], lower[i] - Q.value[p, :, i].min()), 0.0)
+            excess = max(
+                max(Q.value[p, :, i].max() - upper[i], lower[i] - Q.value[p, :, i].min()) - POSITION_TOLERANCE, 0
+            )
             expected[p] += excess / (upper[i] - lower[i])
     assert np.count_nonzero(expected) >= 4
     # One subtraction and one division per term, summed in another order: rounding only.
@@ -270,7 +274,7 @@ def test_violation_is_zero_exactly_when_feasible_and_ranks_position_and_motion()
     # λ' < 0 somewhere: the violation is its depth.
     lam_bad = Derivatives(lam.value, lam.first - 0.25, lam.second, lam.third)
     B = solve(Q, lam_bad, limits, GRAVITY)
-    np.testing.assert_allclose(B.violation, 0.25 - lam.first.min(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(B.violation, 0.25 - lam.first.min(axis=1) - MONOTONE_TOLERANCE, rtol=1e-12)
     assert not np.any(B.feasible)
 
 

@@ -14,6 +14,7 @@ from trajplan.dynamics import (
     link_poses,
     rigid_body_torques,
     tip_pose,
+    torque_terms,
 )
 from trajplan.robot import RobotModel, load_robot, replace_joint_data
 
@@ -106,6 +107,21 @@ def test_gravity_torques_equal_the_full_recursion_at_rest(rpr: RobotModel) -> No
     np.testing.assert_allclose(gravity_torques(rpr, q), rigid_body_torques(rpr, q, zero, zero), rtol=0, atol=1e-12)
     # no gravity, no motion: no torque, exactly
     np.testing.assert_array_equal(rigid_body_torques(rpr, q, zero, zero, gravity=(0.0, 0.0, 0.0)), 0.0)
+
+
+def test_torque_terms_are_the_two_separate_recursions(rpr: RobotModel) -> None:
+    rng = np.random.default_rng(12)
+    q, qd, qdd = rng.uniform(-2, 2, size=(3, 4, 25, rpr.n_dof))
+    rpr = replace_joint_data(rpr, armature=np.array([0.3, 0.2, 0.1]))
+    gravity = (0.5, -2.0, -9.81)
+    terms = torque_terms(rpr, q, qd, qdd, gravity=gravity)
+    # The same arithmetic as the separate calls, shared cosines and one backward pass: identical bits.
+    np.testing.assert_array_equal(terms.h, rigid_body_torques(rpr, q, qd, qdd, gravity=(0.0, 0.0, 0.0)))
+    np.testing.assert_array_equal(terms.G, gravity_torques(rpr, q, gravity=gravity))
+    # and h + G is the whole rigid-body torque (a different summation order: rounding only)
+    np.testing.assert_allclose(
+        terms.h + terms.G, rigid_body_torques(rpr, q, qd, qdd, gravity=gravity), rtol=0, atol=1e-11
+    )
 
 
 def test_friction_and_armature_terms(rpr: RobotModel) -> None:

@@ -10,7 +10,9 @@ from trajplan.profile import (
     Derivatives,
     compose,
     motion_derivatives,
+    motion_slope_minimum,
     path_derivatives,
+    path_range,
     profile_derivatives,
     quadrature_weights,
     time_scale,
@@ -161,3 +163,33 @@ def test_time_scale_divides_by_powers_of_the_duration() -> None:
     np.testing.assert_array_equal(run.qddd, Q.third / T[:, None, None] ** 3)
     t, *_ = time_scale(Derivatives(*(a[0] for a in as_list(Q))), 2.0)  # one profile, scalar T
     np.testing.assert_array_equal(t, 2.0 * xi)
+
+
+def test_path_range_is_the_exact_extreme_of_each_joints_spline() -> None:
+    rng = np.random.default_rng(31)
+    ordinates = rng.uniform(-2.0, 2.0, size=(6, 7, 3))
+    low, high = path_range(ordinates)
+    lam = np.linspace(0.0, 1.0, 600_001)  # brute force: spacing h = 1.7e-6
+    for p in range(6):
+        values = CubicSpline(np.linspace(0, 1, 7), ordinates[p], bc_type="natural")(lam)
+        # A grid misses an interior extreme by at most |P''|·h²/8 (< 1e-9 for |P''| < 2000, and these
+        # ordinates give a few hundred); the exact one is never inside the grid's range.
+        np.testing.assert_allclose(low[p], values.min(axis=0), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(high[p], values.max(axis=0), rtol=0, atol=1e-9)
+        assert np.all(low[p] <= values.min(axis=0) + 1e-15) and np.all(high[p] >= values.max(axis=0) - 1e-15)
+    # a straight line's range is its ends, exactly
+    line = np.linspace([0.0, 1.0], [2.0, -1.0], 5)[None]
+    np.testing.assert_array_equal(np.concatenate(path_range(line)), [[0.0, -1.0], [2.0, 1.0]])
+
+
+def test_motion_slope_minimum_is_the_exact_smallest_slope() -> None:
+    rng = np.random.default_rng(32)
+    ordinates = np.sort(rng.uniform(-0.2, 1.2, size=(8, 6)), axis=1)
+    ordinates[:, 0], ordinates[:, -1] = 0.0, 1.0
+    minimum = motion_slope_minimum(ordinates)
+    xi = np.linspace(0.0, 1.0, 600_001)
+    for p in range(8):
+        slope = CubicSpline(np.linspace(0, 1, 6), ordinates[p], bc_type="clamped")(xi, 1)
+        np.testing.assert_allclose(minimum[p], slope.min(), rtol=0, atol=1e-9)
+        assert minimum[p] <= slope.min() + 1e-15
+    assert np.any(minimum < -1e-3)  # overshooting profiles are in the sample
