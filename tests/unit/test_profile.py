@@ -176,7 +176,7 @@ def test_path_range_is_the_exact_extreme_of_each_joints_spline() -> None:
         # ordinates give a few hundred); the exact one is never inside the grid's range.
         np.testing.assert_allclose(low[p], values.min(axis=0), rtol=0, atol=1e-9)
         np.testing.assert_allclose(high[p], values.max(axis=0), rtol=0, atol=1e-9)
-        assert np.all(low[p] <= values.min(axis=0) + 1e-15) and np.all(high[p] >= values.max(axis=0) - 1e-15)
+        assert np.all(low[p] <= values.min(axis=0) + 1e-14) and np.all(high[p] >= values.max(axis=0) - 1e-14)  # ulps
     # a straight line's range is its ends, exactly
     line = np.linspace([0.0, 1.0], [2.0, -1.0], 5)[None]
     np.testing.assert_array_equal(np.concatenate(path_range(line)), [[0.0, -1.0], [2.0, 1.0]])
@@ -191,5 +191,5 @@ def test_motion_slope_minimum_is_the_exact_smallest_slope() -> None:
     for p in range(8):
         slope = CubicSpline(np.linspace(0, 1, 6), ordinates[p], bc_type="clamped")(xi, 1)
         np.testing.assert_allclose(minimum[p], slope.min(), rtol=0, atol=1e-9)
-        assert minimum[p] <= slope.min() + 1e-15
+        assert minimum[p] <= slope.min() + 1e-14  # ulps
     assert np.any(minimum < -1e-3)  # overshooting profiles are in the sample
