@@ -88,7 +88,8 @@ def kinematic_bound(
     Parameters
     ----------
     Q1, Q2, Q3 : array, shape (..., n_xi, n_dof)
-        ξ-derivatives of the profile.
+        ξ-derivatives of the profile. Each may have its own number of samples: Q3 usually carries the
+        one-sided values at the splines' knots as well (`trajplan.profile.breakpoint_jerk`).
     velocity, acceleration, jerk : array, shape (n_dof,)
         Limits in rad/s, rad/s², rad/s³ (or m/…); +inf means no limit and imposes nothing.
 
@@ -196,7 +197,8 @@ def admissible_durations(
     Parameters
     ----------
     Q, Q1, Q2, Q3 : array, shape (n_pop, n_xi, n_dof)
-        The profile and its ξ-derivatives at the samples.
+        The profile and its ξ-derivatives at the samples; Q3 may hold extra samples (the one-sided
+        values at the knots, `trajplan.profile.breakpoint_jerk`), since it only enters T*.
     lam1 : array, shape (n_pop, n_xi)
         λ' at the samples.
     h, G : array, shape (n_pop, n_xi, n_dof)

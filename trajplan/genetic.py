@@ -78,6 +78,9 @@ class GeneticSettings:
     differential_rate: float = 0.9  # share of genes a differential child takes from its trial vector
     crossover_eta: float = 15.0  # SBX distribution index: larger keeps children closer to their parents
     mutation_eta: float = 20.0  # polynomial-mutation distribution index: larger makes smaller steps
+    # A feasible best that improves by less than this fraction of its value still counts as a stalled
+    # generation (it is kept all the same): a converged search stops instead of polishing the last digits.
+    stall_tolerance: float = 1e-5
 
     def __post_init__(self) -> None:
         # Settings come validated from a task file; these checks guard programming errors only.
@@ -467,7 +470,10 @@ def evolve(
         genes, fitness = genes[order], fitness.take(order)
         candidate = fitness.take(np.array([0]))
         if _is_better(candidate, best):
-            best, best_genes, stall = candidate, genes[0].copy(), 0
+            margin = settings.stall_tolerance * abs(best.value[0])
+            significant = not (best.feasible[0] and candidate.value[0] > best.value[0] - margin)
+            best, best_genes = candidate, genes[0].copy()
+            stall = 0 if significant else stall + 1
         else:
             stall += 1
         history.append(_summary(fitness, best))

@@ -233,6 +233,77 @@ def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | No
     return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
 
 
+def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> np.ndarray:
+    """Return Q⁽³⁾ on both sides of every breakpoint of the profile: the one-sided values a grid misses.
+
+    Q⁽³⁾ = P⁽³⁾λ'³ + 3P''λ'λ'' + P'λ⁽³⁾ (README §2) jumps where λ⁽³⁾ does (at the motion's knots, which lie
+    on the uniform ξ grid, so a sample there sees one side only) and where P⁽³⁾ does (where λ(ξ) crosses a
+    path knot, anywhere between two samples). Between breakpoints it is smooth, so these values and the
+    grid's bound the jerk; without them a search learns to hide a jerk peak in the sliver between a path
+    knot's crossing and a motion knot.
+
+    Parameters
+    ----------
+    path_ordinates : array, shape (n_pop, n_knots, n_dof)
+    motion_ordinates : array, shape (n_pop, n_knots_motion)
+
+    Returns
+    -------
+    array, shape (n_pop, 2 (n_knots − 2) + 2 (n_knots_motion − 2), n_dof)
+        ξ-jerk Q⁽³⁾ (rad or m), left then right value at each interior knot of either spline.
+    """
+    n_pop, n_knots, n_dof = path_ordinates.shape
+    n_motion = motion_ordinates.shape[1]
+    m = np.einsum("fgk,pk->fgp", _clamped_spline(n_motion).c, motion_ordinates)  # (4 powers, pieces, n_pop)
+    breaks, coefficients = _natural_basis(n_knots)
+    c = np.einsum("gfk,pkd->fgpd", coefficients, path_ordinates)  # (4 powers, pieces, n_pop, n_dof)
+
+    def lam_at(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """λ and its three derivatives (the right-hand λ⁽³⁾ at a knot) at xi, shape (n_pop, k)."""
+        piece = np.clip((xi * (n_motion - 1)).astype(int), 0, n_motion - 2)
+        s = xi - piece / (n_motion - 1)
+        m3, m2, m1, m0 = (np.take_along_axis(m[f].T, piece, axis=1) for f in range(4))
+        return ((m3 * s + m2) * s + m1) * s + m0, (3 * m3 * s + 2 * m2) * s + m1, 6 * m3 * s + 2 * m2, 6 * m3
+
+    def jerk(P1: np.ndarray, P2: np.ndarray, P3: np.ndarray, l1: np.ndarray, l2: np.ndarray, l3: np.ndarray):
+        l1, l2, l3 = l1[..., None], l2[..., None], l3[..., None]
+        return P3 * l1**3 + 3 * P2 * l1 * l2 + P1 * l3
+
+    sides = []
+    if n_motion > 2:  # motion knots: λ⁽³⁾ of the piece on the left and of the one on the right
+        xi_k = np.broadcast_to(np.arange(1, n_motion - 1) / (n_motion - 1), (n_pop, n_motion - 2))
+        lam, l1, l2, l3_right = lam_at(xi_k)
+        P = path_derivatives(path_ordinates, lam)
+        for l3 in (6 * m[0, :-1].T, l3_right):
+            sides.append(jerk(P.first, P.second, P.third, l1, l2, l3))
+    if n_knots > 2:  # path knots: where λ(ξ) = λ_k, inside the motion piece whose end values bracket λ_k
+        level = np.broadcast_to(breaks[1:-1], (n_pop, n_knots - 2))
+        h = 1.0 / (n_motion - 1)
+        # the motion's knot values are its ordinates; for a monotone motion (the only feasible one) the
+        # piece that brackets λ_k holds the single crossing
+        first = np.clip(np.sum(motion_ordinates[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_motion - 2)
+        lo, hi = first * h, (first + 1) * h
+        lam_lo = np.take_along_axis(motion_ordinates, first, axis=1)
+        lam_hi = np.take_along_axis(motion_ordinates, first + 1, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xi_c = np.clip(lo + h * (level - lam_lo) / (lam_hi - lam_lo), lo, hi)  # the chord's crossing
+        xi_c = np.where(np.isfinite(xi_c), xi_c, 0.5 * (lo + hi))
+        for _ in range(20):  # Newton inside the bracket, bisection when a step would leave it
+            lam, l1, _, _ = lam_at(np.minimum(xi_c, hi - 1e-15 * (hi > lo)))
+            above = lam > level
+            hi, lo = np.where(above, xi_c, hi), np.where(above, lo, xi_c)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = xi_c - (lam - level) / l1
+            xi_c = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
+        _, l1, l2, l3 = lam_at(xi_c)
+        k = np.arange(1, n_knots - 1)
+        P1 = np.moveaxis(c[2, k], 0, 1)  # (n_pop, n_knots − 2, n_dof); P' and P'' are continuous at a knot
+        P2 = 2 * np.moveaxis(c[1, k], 0, 1)
+        for piece in (k - 1, k):  # P⁽³⁾ of the piece on the left and of the one on the right
+            sides.append(jerk(P1, P2, 6 * np.moveaxis(c[0, piece], 0, 1), l1, l2, l3))
+    return np.concatenate(sides, axis=1) if sides else np.zeros((n_pop, 0, n_dof))
+
+
 def _cubic_extrema(c: np.ndarray, width: float, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
     """Exact min and max over s ∈ [0, width] of c0 s³ + c1 s² + c2 s + c3, or of its derivative.
 

@@ -21,6 +21,7 @@ from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
 from trajplan.profile import (
     Derivatives,
+    breakpoint_jerk,
     motion_slope_minimum,
     path_range,
     profile_derivatives,
@@ -150,11 +151,14 @@ def evaluate_profiles(
     # in Q''), G the RNEA of gravity alone; one recursion gives both (README §3).
     terms = torque_terms(model, Q.value, Q.first, Q.second, gravity=problem.gravity)
     band = torque_band(Q.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
+    jerk_samples = Q.third
+    if np.any(np.isfinite(limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
+        jerk_samples = np.concatenate([Q.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
     admissible = admissible_durations(
         Q.value,
         Q.first,
         Q.second,
-        Q.third,
+        jerk_samples,
         lam.first,
         terms.h,
         terms.G,
@@ -296,6 +300,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
             crossover=settings.crossover,
             mutation=settings.mutation,
             elitism=settings.elitism,
+            survival=settings.survival,
         ),
         np.random.default_rng(settings.seed),
         initial=seed_individuals(layout),
@@ -352,6 +357,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
             "crossover": settings.crossover,
             "mutation": settings.mutation,
             "elitism": settings.elitism,
+            "survival": settings.survival,
             "samples": settings.samples,
             "dense_samples": n_dense,
             "seed": settings.seed,

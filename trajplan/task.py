@@ -31,6 +31,7 @@ else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
 PlotFormat = Literal["png", "svg", "pdf"]
+Survival = Literal["plus", "generational"]
 
 # Defaults of the optional keys. The GA values are the thesis's (Bendali 2012, §3.3.3 and §4.1: five knots,
 # three of them free; crossover 65 %, mutation 4 %).
@@ -43,7 +44,10 @@ DEFAULT_GENERATIONS = 200  # generations, at most
 DEFAULT_STALL_GENERATIONS = 50  # generations without improvement of the best before stopping
 DEFAULT_CROSSOVER = 0.65  # probability per mating
 DEFAULT_MUTATION = 0.04  # probability per gene
-DEFAULT_ELITISM = 2  # best individuals copied unchanged into the next generation
+DEFAULT_ELITISM = 2  # best individuals copied unchanged into the next generation (generational survival)
+# "plus": the best distinct individuals of parents and children survive (the best is never lost);
+# "generational": children replace the parents but for the `elitism` best.
+DEFAULT_SURVIVAL: Survival = "plus"
 DEFAULT_SAMPLES = 101  # ξ samples (odd, for composite Simpson)
 DEFAULT_SEED = 0  # seed of np.random.default_rng
 DEFAULT_OUTPUT_ROOT = Path("outputs")  # relative to the working directory; the task's name is appended
@@ -78,6 +82,7 @@ _OPTIMIZER_KEYS = (
     "crossover",
     "mutation",
     "elitism",
+    "survival",
     "samples",
     "seed",
 )
@@ -238,6 +243,7 @@ class OptimizerSettings:
     crossover: float = DEFAULT_CROSSOVER
     mutation: float = DEFAULT_MUTATION
     elitism: int = DEFAULT_ELITISM
+    survival: Survival = DEFAULT_SURVIVAL
     samples: int = DEFAULT_SAMPLES
     seed: int = DEFAULT_SEED
     # Keys set explicitly (in the file, or by an earlier override): path_knots and motion_knots follow an
@@ -741,6 +747,9 @@ def _optimizer(
     elitism = _integer(raw, "elitism", DEFAULT_ELITISM, 0, path)
     if elitism >= population:
         raise TaskError(path, "optimizer.elitism", f"an integer below optimizer.population ({population})", elitism)
+    survival = raw.get("survival", DEFAULT_SURVIVAL)
+    if survival not in ("plus", "generational"):
+        raise TaskError(path, "optimizer.survival", '"plus" or "generational"', survival)
     probability = {
         key: _number(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
         for key, default in (("crossover", DEFAULT_CROSSOVER), ("mutation", DEFAULT_MUTATION))
@@ -753,6 +762,7 @@ def _optimizer(
         generations=_integer(raw, "generations", DEFAULT_GENERATIONS, 1, path),
         stall_generations=_integer(raw, "stall_generations", DEFAULT_STALL_GENERATIONS, 1, path),
         elitism=elitism,
+        survival=survival,
         samples=samples,
         seed=_integer(raw, "seed", DEFAULT_SEED, 0, path),
         explicit=explicit,

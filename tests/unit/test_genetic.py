@@ -179,6 +179,19 @@ def test_stall_stops_the_run() -> None:
     assert result.history_best.shape == (8,)
 
 
+def test_improvements_below_the_stall_tolerance_do_not_reset_the_stall_count() -> None:
+    # J = 1 + 1e-9·|x|²: every improvement is below 1e-5 of J, so only the stall count can end the run;
+    # the best still improves (it is kept), and without a tolerance the run goes on much longer.
+    evaluate = _unconstrained(lambda genes: 1.0 + 1e-9 * _sphere(genes, np.zeros(4)))
+    base = dict(population=16, generations=300, stall_generations=10)
+    lower, upper = np.full(4, -1.0), np.full(4, 1.0)
+    tolerant = evolve(evaluate, lower, upper, GeneticSettings(**base), np.random.default_rng(3))
+    strict = evolve(evaluate, lower, upper, GeneticSettings(**base, stall_tolerance=0.0), np.random.default_rng(3))
+    assert tolerant.generations == 10
+    assert strict.generations > 50
+    assert tolerant.best_value <= tolerant.history_best[0]
+
+
 def test_initial_rows_replace_the_first_random_ones_and_callback_reports() -> None:
     seen = []
 

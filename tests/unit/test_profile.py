@@ -8,6 +8,7 @@ from scipy.interpolate import CubicSpline
 
 from trajplan.profile import (
     Derivatives,
+    breakpoint_jerk,
     compose,
     motion_derivatives,
     motion_slope_minimum,
@@ -193,3 +194,34 @@ def test_motion_slope_minimum_is_the_exact_smallest_slope() -> None:
         np.testing.assert_allclose(minimum[p], slope.min(), rtol=0, atol=1e-9)
         assert minimum[p] <= slope.min() + 1e-14  # ulps
     assert np.any(minimum < -1e-3)  # overshooting profiles are in the sample
+
+
+def test_breakpoint_jerk_gives_both_one_sided_values_at_every_knot() -> None:
+    from scipy.optimize import brentq
+
+    rng = np.random.default_rng(33)
+    n_pop, n_knots, n_motion = 4, 6, 5
+    path = rng.uniform(-1.0, 1.0, size=(n_pop, n_knots, 2))
+    motion = np.linspace(0.0, 1.0, n_motion) + rng.uniform(-0.05, 0.05, size=(n_pop, n_motion))
+    motion[:, 0], motion[:, -1] = 0.0, 1.0
+    assert np.all(motion_slope_minimum(motion) >= -1e-12)  # monotone (to rounding): one crossing per level
+    jerk = breakpoint_jerk(path, motion)
+    assert jerk.shape == (n_pop, 2 * (n_motion - 2) + 2 * (n_knots - 2), 2)
+    eps = 1e-9  # one-sided values by evaluation just beside the breakpoint: Q⁽⁴⁾·eps ≪ the tolerance
+    for p in range(n_pop):
+        lam = CubicSpline(np.linspace(0, 1, n_motion), motion[p], bc_type="clamped")
+        at = [k / (n_motion - 1) for k in range(1, n_motion - 1)]
+        at += [brentq(lambda x, lv=k / (n_knots - 1), f=lam: f(x) - lv, 0, 1) for k in range(1, n_knots - 1)]
+        left = np.array(at) - eps
+        right = np.array(at) + eps
+        Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.concatenate([left, right]))
+        expected_left, expected_right = Q.third[0, : len(at)], Q.third[0, len(at) :]
+        n_m = n_motion - 2
+        got = jerk[p]
+        scale = np.abs(Q.third).max()
+        np.testing.assert_allclose(got[:n_m], expected_left[:n_m], rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(got[n_m : 2 * n_m], expected_right[:n_m], rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(got[2 * n_m : 2 * n_m + n_knots - 2], expected_left[n_m:], rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(got[2 * n_m + n_knots - 2 :], expected_right[n_m:], rtol=0, atol=1e-5 * scale)
+        # and the two sides differ: these are real jumps a single sample cannot see both of
+        assert np.all(np.abs(got[:n_m] - got[n_m : 2 * n_m]) > 1e-3 * scale)

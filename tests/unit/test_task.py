@@ -169,6 +169,7 @@ def test_defaults(tmp_path: Path) -> None:
     assert (opt.knots, opt.path_knots, opt.motion_knots) == (5, 5, 5)
     assert (opt.population, opt.generations, opt.stall_generations) == (100, 200, 50)
     assert (opt.crossover, opt.mutation, opt.elitism, opt.samples, opt.seed) == (0.65, 0.04, 2, 101, 0)
+    assert opt.survival == "plus"
     # Defaulted output is relative to the working directory, not to the task file.
     assert task.output.directory == Path("outputs") / "my_task.v2"
     assert task.output.format == "png"
@@ -282,6 +283,7 @@ BAD = [
     ("even samples", MINIMAL + "[optimizer]\nsamples = 100\n", "optimizer.samples", "an odd integer"),
     ("knots 2", MINIMAL + "[optimizer]\nknots = 2\n", "optimizer.knots", "≥ 3"),
     ("elitism ≥ population", MINIMAL + "[optimizer]\npopulation = 4\nelitism = 4\n", "optimizer.elitism", "below"),
+    ("unknown survival", MINIMAL + "[optimizer]\nsurvival = 'elitist'\n", "optimizer.survival", "plus"),
     ("alpha 1.5", MINIMAL + "[objective]\nalpha = 1.5\n", "objective.alpha", "in [0, 1]"),
     ("beta nan", MINIMAL + "[objective]\nbeta = nan\n", "objective.beta", "in [0, 1]"),
     ("lower ≥ upper (lists)", MINIMAL + "[limits]\nlower = [0, 1]\nupper = [1, 1]\n", r"limits.lower[1]", "below"),
