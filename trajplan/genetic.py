@@ -81,12 +81,17 @@ class GeneticSettings:
     # A feasible best that improves by less than this fraction of its value still counts as a stalled
     # generation (it is kept all the same): a converged search stops instead of polishing the last digits.
     stall_tolerance: float = 1e-5
+    # Share of the random initial individuals drawn around the seed individuals instead of uniformly in the
+    # box (Gaussian steps of 1 % to 30 % of each gene's range): a uniform box of 10-20 path genes holds almost
+    # no profile better than a good seed, and the search would spend its first generations finding one.
+    seed_share: float = 0.5
 
     def __post_init__(self) -> None:
         # Settings come validated from a task file; these checks guard programming errors only.
         if self.population < 2 or not 0 <= self.elitism < self.population:
             raise ValueError(f"expected population ≥ 2 and 0 ≤ elitism < population, got {self}")
-        if not all(0.0 <= p <= 1.0 for p in (self.crossover, self.mutation, self.sbx_share, self.differential_rate)):
+        probabilities = (self.crossover, self.mutation, self.sbx_share, self.differential_rate, self.seed_share)
+        if not all(0.0 <= p <= 1.0 for p in probabilities):
             raise ValueError(f"expected probabilities in [0, 1], got {self}")
         if self.generations < 0 or self.stall_generations < 1:
             raise ValueError(f"expected generations ≥ 0 and stall_generations ≥ 1, got {self}")
@@ -377,6 +382,23 @@ def _offspring(
     return polynomial_mutation(children, lower, upper, settings.mutation, settings.mutation_eta, rng)
 
 
+def _around_seeds(
+    random: np.ndarray, seeds: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Replace the first ``share`` of the rows of ``random`` by seeds plus Gaussian steps, clipped to the box.
+
+    Each new individual takes a seed in turn and a step of scale σ·(upper − lower), σ log-uniform in
+    [0.01, 0.3], so the initial population spans from close neighbours of the seeds to far ones.
+    """
+    n_around = int(round(share * random.shape[0]))
+    if n_around == 0 or seeds.shape[0] == 0:
+        return random
+    base = seeds[np.arange(n_around) % seeds.shape[0]]
+    sigma = np.exp(rng.uniform(np.log(0.01), np.log(0.3), size=(n_around, 1)))
+    around = np.clip(base + sigma * (upper - lower) * rng.standard_normal(base.shape), lower, upper)
+    return np.concatenate([around, random[n_around:]])
+
+
 def _summary(fitness: Fitness, best: Fitness) -> tuple[float, float, float]:
     """Return (best value, mean feasible value or nan, feasible fraction) of a population."""
     feasible = fitness.feasible
@@ -436,6 +458,7 @@ def evolve(
     if initial is not None:
         seeds = np.clip(np.asarray(initial, dtype=float).reshape(-1, n_genes)[:n_pop], lower, upper)
         genes[: seeds.shape[0]] = seeds
+        genes[seeds.shape[0] :] = _around_seeds(genes[seeds.shape[0] :], seeds, lower, upper, settings.seed_share, rng)
     fitness = evaluate(genes)
     evaluations = n_pop
 

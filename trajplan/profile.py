@@ -233,6 +233,72 @@ def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | No
     return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
 
 
+def _lam_at(m: np.ndarray, n_motion: int, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """λ and its three derivatives (the right-hand λ⁽³⁾ at a knot) at xi, shape (n_pop, k).
+
+    m: the motion splines' coefficients, shape (4 powers, n_motion − 1 pieces, n_pop).
+    """
+    piece = np.clip((xi * (n_motion - 1)).astype(int), 0, n_motion - 2)
+    s = xi - piece / (n_motion - 1)
+    m3, m2, m1, m0 = (np.take_along_axis(m[f].T, piece, axis=1) for f in range(4))
+    return ((m3 * s + m2) * s + m1) * s + m0, (3 * m3 * s + 2 * m2) * s + m1, 6 * m3 * s + 2 * m2, 6 * m3
+
+
+def _knot_crossings(motion_ordinates: np.ndarray, m: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """The ξ where λ(ξ) reaches each of ``levels`` (the interior path knots), shape (n_pop, n_levels).
+
+    The motion's knot values are its ordinates; for a monotone motion (the only feasible one) the piece whose
+    end values bracket a level holds its single crossing, found by Newton steps kept inside that piece.
+    """
+    n_pop, n_motion = motion_ordinates.shape
+    level = np.broadcast_to(levels, (n_pop, levels.size))
+    h = 1.0 / (n_motion - 1)
+    first = np.clip(np.sum(motion_ordinates[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_motion - 2)
+    lo, hi = first * h, (first + 1) * h
+    lam_lo = np.take_along_axis(motion_ordinates, first, axis=1)
+    lam_hi = np.take_along_axis(motion_ordinates, first + 1, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi_c = np.clip(lo + h * (level - lam_lo) / (lam_hi - lam_lo), lo, hi)  # the chord's crossing
+    xi_c = np.where(np.isfinite(xi_c), xi_c, 0.5 * (lo + hi))
+    for _ in range(20):  # Newton inside the bracket, bisection when a step would leave it
+        lam, l1, _, _ = _lam_at(m, n_motion, np.minimum(xi_c, hi - 1e-15 * (hi > lo)))
+        above = lam > level
+        hi, lo = np.where(above, xi_c, hi), np.where(above, lo, xi_c)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = xi_c - (lam - level) / l1
+        xi_c = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
+    return xi_c
+
+
+def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> Derivatives:
+    """Return Q, Q', Q'' where λ(ξ) crosses each interior path knot (and Q⁽³⁾ there, the left-hand value).
+
+    Q'' has a kink there (P⁽³⁾ jumps), so a torque or acceleration peak can sit between two samples of the
+    uniform grid: these extra samples make the limits hold at the kinks too (README §3).
+
+    Returns
+    -------
+    Derivatives
+        Each of shape (n_pop, n_knots − 2, n_dof).
+    """
+    n_knots = path_ordinates.shape[1]
+    n_motion = motion_ordinates.shape[1]
+    m = np.einsum("fgk,pk->fgp", _clamped_spline(n_motion).c, motion_ordinates)
+    breaks, coefficients = _natural_basis(n_knots)
+    c = np.einsum("gfk,pkd->fgpd", coefficients, path_ordinates)  # (4 powers, pieces, n_pop, n_dof)
+    _, l1, l2, l3 = _lam_at(m, n_motion, _knot_crossings(motion_ordinates, m, breaks[1:-1]))
+    k = np.arange(1, n_knots - 1)
+    P0, P1, P2 = (np.moveaxis(c[f, k], 0, 1) for f in (3, 2, 1))  # (n_pop, n_knots − 2, n_dof) at s = 0
+    P2, P3 = 2 * P2, 6 * np.moveaxis(c[0, k - 1], 0, 1)
+    l1, l2, l3 = l1[..., None], l2[..., None], l3[..., None]
+    return Derivatives(
+        value=P0,
+        first=P1 * l1,
+        second=P2 * l1 * l1 + P1 * l2,
+        third=P3 * l1**3 + 3 * P2 * l1 * l2 + P1 * l3,
+    )
+
+
 def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> np.ndarray:
     """Return Q⁽³⁾ on both sides of every breakpoint of the profile: the one-sided values a grid misses.
 
@@ -258,13 +324,6 @@ def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) ->
     breaks, coefficients = _natural_basis(n_knots)
     c = np.einsum("gfk,pkd->fgpd", coefficients, path_ordinates)  # (4 powers, pieces, n_pop, n_dof)
 
-    def lam_at(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """λ and its three derivatives (the right-hand λ⁽³⁾ at a knot) at xi, shape (n_pop, k)."""
-        piece = np.clip((xi * (n_motion - 1)).astype(int), 0, n_motion - 2)
-        s = xi - piece / (n_motion - 1)
-        m3, m2, m1, m0 = (np.take_along_axis(m[f].T, piece, axis=1) for f in range(4))
-        return ((m3 * s + m2) * s + m1) * s + m0, (3 * m3 * s + 2 * m2) * s + m1, 6 * m3 * s + 2 * m2, 6 * m3
-
     def jerk(P1: np.ndarray, P2: np.ndarray, P3: np.ndarray, l1: np.ndarray, l2: np.ndarray, l3: np.ndarray):
         l1, l2, l3 = l1[..., None], l2[..., None], l3[..., None]
         return P3 * l1**3 + 3 * P2 * l1 * l2 + P1 * l3
@@ -272,30 +331,12 @@ def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) ->
     sides = []
     if n_motion > 2:  # motion knots: λ⁽³⁾ of the piece on the left and of the one on the right
         xi_k = np.broadcast_to(np.arange(1, n_motion - 1) / (n_motion - 1), (n_pop, n_motion - 2))
-        lam, l1, l2, l3_right = lam_at(xi_k)
+        lam, l1, l2, l3_right = _lam_at(m, n_motion, xi_k)
         P = path_derivatives(path_ordinates, lam)
         for l3 in (6 * m[0, :-1].T, l3_right):
             sides.append(jerk(P.first, P.second, P.third, l1, l2, l3))
-    if n_knots > 2:  # path knots: where λ(ξ) = λ_k, inside the motion piece whose end values bracket λ_k
-        level = np.broadcast_to(breaks[1:-1], (n_pop, n_knots - 2))
-        h = 1.0 / (n_motion - 1)
-        # the motion's knot values are its ordinates; for a monotone motion (the only feasible one) the
-        # piece that brackets λ_k holds the single crossing
-        first = np.clip(np.sum(motion_ordinates[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_motion - 2)
-        lo, hi = first * h, (first + 1) * h
-        lam_lo = np.take_along_axis(motion_ordinates, first, axis=1)
-        lam_hi = np.take_along_axis(motion_ordinates, first + 1, axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xi_c = np.clip(lo + h * (level - lam_lo) / (lam_hi - lam_lo), lo, hi)  # the chord's crossing
-        xi_c = np.where(np.isfinite(xi_c), xi_c, 0.5 * (lo + hi))
-        for _ in range(20):  # Newton inside the bracket, bisection when a step would leave it
-            lam, l1, _, _ = lam_at(np.minimum(xi_c, hi - 1e-15 * (hi > lo)))
-            above = lam > level
-            hi, lo = np.where(above, xi_c, hi), np.where(above, lo, xi_c)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                newton = xi_c - (lam - level) / l1
-            xi_c = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
-        _, l1, l2, l3 = lam_at(xi_c)
+    if n_knots > 2:  # path knots: where λ(ξ) = λ_k
+        _, l1, l2, l3 = _lam_at(m, n_motion, _knot_crossings(motion_ordinates, m, breaks[1:-1]))
         k = np.arange(1, n_knots - 1)
         P1 = np.moveaxis(c[2, k], 0, 1)  # (n_pop, n_knots − 2, n_dof); P' and P'' are continuous at a knot
         P2 = 2 * np.moveaxis(c[1, k], 0, 1)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trajplan.admissible import AdmissibleSet, admissible_durations, limit_usage, torque_band
+from trajplan.admissible import AdmissibleSet, TorqueBand, admissible_durations, limit_usage, torque_band
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
 from trajplan.dynamics import gravity_torques, inverse_dynamics, torque_terms
@@ -22,6 +22,7 @@ from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
 from trajplan.profile import (
     Derivatives,
     breakpoint_jerk,
+    knot_crossing_samples,
     motion_slope_minimum,
     path_range,
     profile_derivatives,
@@ -147,17 +148,20 @@ def evaluate_profiles(
     model, limits = problem.robot, problem.limits
     xi = xi_grid(n_xi)
     Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi)
+    # The limits are checked at the grid and where λ crosses a path knot: Q'' has a kink there, and a
+    # torque peak between two samples would otherwise go unseen by the search (README §3).
+    X = _with_samples(Q, knot_crossing_samples(path_ordinates, motion_ordinates))
     # τ(T) = h/T² + Fv∘Q'/T + G + Fs∘sign(Q'): h is the RNEA without gravity (quadratic in Q', linear
     # in Q''), G the RNEA of gravity alone; one recursion gives both (README §3).
-    terms = torque_terms(model, Q.value, Q.first, Q.second, gravity=problem.gravity)
-    band = torque_band(Q.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
-    jerk_samples = Q.third
+    terms = torque_terms(model, X.value, X.first, X.second, gravity=problem.gravity)
+    band = torque_band(X.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
+    jerk_samples = X.third
     if np.any(np.isfinite(limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
-        jerk_samples = np.concatenate([Q.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
+        jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
     admissible = admissible_durations(
-        Q.value,
-        Q.first,
-        Q.second,
+        X.value,
+        X.first,
+        X.second,
         jerk_samples,
         lam.first,
         terms.h,
@@ -175,11 +179,27 @@ def evaluate_profiles(
         path_range=path_range(path_ordinates),
         lam1_min=motion_slope_minimum(motion_ordinates),
     )
+    band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
     best = best_duration(coefficients, admissible, problem.alpha, problem.beta)
     return Evaluation(Q=Q, admissible=admissible, duration=best.duration, value=best.value)
+
+
+def _with_samples(Q: Derivatives, extra: Derivatives) -> Derivatives:
+    """The grid's samples (n_pop, n_xi, n_dof) followed by ``extra`` ones, kept joint-major in memory.
+
+    The dynamics and the bands run along each joint's contiguous row of samples (see profile.py).
+    """
+    return Derivatives(
+        *(
+            np.moveaxis(np.concatenate([np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)], axis=-1), 0, -1)
+            for a, b in zip(
+                (Q.value, Q.first, Q.second, Q.third), (extra.value, extra.first, extra.second, extra.third)
+            )
+        )
+    )
 
 
 def sample_trajectory(problem: Problem, Q: Derivatives, xi: np.ndarray, duration: float) -> Trajectory:

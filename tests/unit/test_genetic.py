@@ -264,3 +264,32 @@ def test_never_feasible_reports_the_least_violation() -> None:
     np.testing.assert_array_equal(result.history_feasible, 0.0)
     # Minimising the violation drives the genes to the origin (violation 1).
     assert result.best_violation - 1.0 < 1e-6
+
+
+def test_half_the_initial_population_is_drawn_around_the_seeds() -> None:
+    seen = []
+
+    def evaluate(genes: np.ndarray) -> Fitness:
+        seen.append(genes.copy())
+        return Fitness(value=_sphere(genes, np.zeros(6)), violation=np.zeros(genes.shape[0]))
+
+    lower, upper = np.full(6, -10.0), np.full(6, 10.0)
+    seed = np.full((1, 6), 3.0)
+    settings = GeneticSettings(population=41, generations=0)
+    evolve(evaluate, lower, upper, settings, np.random.default_rng(8), initial=seed)
+    initial = seen[0]
+    np.testing.assert_array_equal(initial[0], seed[0])
+    distance = np.max(np.abs(initial[1:] - seed[0]) / (upper - lower), axis=1)
+    # 20 of the 40 others are within a few σ ≤ 0.3 of the seed; uniform ones are spread over the box
+    near = distance[:20]
+    assert np.all(near < 5 * 0.3) and np.median(near) < 0.3
+    assert np.median(distance[20:]) > 0.3
+    none = evolve(
+        evaluate,
+        lower,
+        upper,
+        GeneticSettings(population=41, generations=0, seed_share=0.0),
+        np.random.default_rng(8),
+        initial=seed,
+    )
+    assert none.evaluations == 41
