@@ -254,20 +254,21 @@ def _knot_crossings(motion_ordinates: np.ndarray, m: np.ndarray, levels: np.ndar
     level = np.broadcast_to(levels, (n_pop, levels.size))
     h = 1.0 / (n_motion - 1)
     first = np.clip(np.sum(motion_ordinates[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_motion - 2)
-    lo, hi = first * h, (first + 1) * h
-    lam_lo = np.take_along_axis(motion_ordinates, first, axis=1)
-    lam_hi = np.take_along_axis(motion_ordinates, first + 1, axis=1)
+    m3, m2, m1, m0 = (np.take_along_axis(m[f].T, first, axis=1) for f in range(4))  # that piece's cubic
+    target = level - m0
     with np.errstate(divide="ignore", invalid="ignore"):
-        xi_c = np.clip(lo + h * (level - lam_lo) / (lam_hi - lam_lo), lo, hi)  # the chord's crossing
-    xi_c = np.where(np.isfinite(xi_c), xi_c, 0.5 * (lo + hi))
-    for _ in range(20):  # Newton inside the bracket, bisection when a step would leave it
-        lam, l1, _, _ = _lam_at(m, n_motion, np.minimum(xi_c, hi - 1e-15 * (hi > lo)))
-        above = lam > level
-        hi, lo = np.where(above, xi_c, hi), np.where(above, lo, xi_c)
+        s = np.clip(h * target / (np.take_along_axis(motion_ordinates, first + 1, axis=1) - m0), 0.0, h)  # chord
+    s = np.where(np.isfinite(s), s, 0.5 * h)
+    lo, hi = np.zeros_like(s), np.full_like(s, h)
+    for _ in range(12):  # Newton inside the bracket, bisection when a step would leave it
+        excess = ((m3 * s + m2) * s + m1) * s - target
+        slope = (3 * m3 * s + 2 * m2) * s + m1
+        above = excess > 0
+        hi, lo = np.where(above, s, hi), np.where(above, lo, s)
         with np.errstate(divide="ignore", invalid="ignore"):
-            newton = xi_c - (lam - level) / l1
-        xi_c = np.where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
-    return xi_c
+            newton = s - excess / slope
+        s = np.where((newton >= lo) & (newton <= hi), newton, 0.5 * (lo + hi))  # a converged step stays
+    return first * h + s
 
 
 def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> Derivatives:
