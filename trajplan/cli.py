@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
 import warnings
@@ -34,7 +33,7 @@ from trajplan.output import read_solution, write_solution
 from trajplan.plotting import plot_solution
 from trajplan.robot import load_robot
 from trajplan.solution import LIMIT_KINDS, Solution
-from trajplan.solver import Problem, build_problem, solve_problem, verify_profile
+from trajplan.solver import Problem, build_problem, file_sha256, solve_problem, verify_profile
 from trajplan.task import load_task, parse_task, with_overrides
 
 app = typer.Typer(
@@ -256,7 +255,7 @@ def verify(
             table.add_row(kind, *(f"{u:.6f}" for u in check.usage[kind]))
         console.print(table)
         problems = list(check.broken)
-        if robot.path.is_file() and solution.robot_sha256 != _sha256(robot.path):
+        if robot.path.is_file() and solution.robot_sha256 != file_sha256(robot.path):
             problems.append(f"the robot file {robot.path} changed since the solve (sha256 differs)")
         if abs(check.value - solution.value) > VERIFY_RELATIVE * abs(solution.value):
             problems.append(f"stored J = {solution.value:.12g} but the trajectory gives {check.value:.12g}")
@@ -269,10 +268,6 @@ def verify(
                 typer.echo(f"error: {result}: {line}", err=True)
             raise typer.Exit(code=EXIT_INPUT)
         typer.echo("ok: every limit holds on the dense grid and the stored figures agree")
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @app.command()

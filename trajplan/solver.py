@@ -10,6 +10,7 @@ import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -245,6 +246,11 @@ def binding_limit(usage: dict[str, np.ndarray], joint_names: tuple[str, ...]) ->
     return ", ".join(bound) if bound else "none"
 
 
+def file_sha256(path: Path) -> str:
+    """The SHA-256 (hex) of a file: a result names the exact robot file it was computed with."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def diagnose_infeasibility(problem: Problem, violation: float) -> str:
     """Explain why no profile was found: the limit that binds wherever it can be named for certain."""
     model, effort, names = problem.robot, problem.limits.effort, problem.robot.joint_names
@@ -345,7 +351,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         task_text=task.text,
         task_path=str(task.path),
         robot_path=str(robot.path),
-        robot_sha256=hashlib.sha256(robot.path.read_bytes()).hexdigest(),
+        robot_sha256=file_sha256(robot.path),
         joint_names=robot.joint_names,
         joint_units=tuple("m" if kind == "prismatic" else "rad" for kind in robot.joint_types),
         trajectory=trajectory,
