@@ -82,7 +82,7 @@ class GeneticSettings:
     # generation (it is kept all the same): a converged search stops instead of polishing the last digits.
     stall_tolerance: float = 1e-5
     # Share of the random initial individuals drawn around the seed individuals instead of uniformly in the
-    # box (Gaussian steps of 1 % to 30 % of each gene's range): a uniform box of 10-20 path genes holds almost
+    # box (Gaussian steps of 0.2 % to 10 % of each gene's range): a uniform box of 10-20 path genes holds almost
     # no profile better than a good seed, and the search would spend its first generations finding one.
     seed_share: float = 0.5
 
@@ -388,13 +388,13 @@ def _around_seeds(
     """Replace the first ``share`` of the rows of ``random`` by seeds plus Gaussian steps, clipped to the box.
 
     Each new individual takes a seed in turn and a step of scale σ·(upper − lower), σ log-uniform in
-    [0.01, 0.3], so the initial population spans from close neighbours of the seeds to far ones.
+    [0.002, 0.1], so the initial population spans from close neighbours of the seeds to far ones.
     """
     n_around = int(round(share * random.shape[0]))
     if n_around == 0 or seeds.shape[0] == 0:
         return random
     base = seeds[np.arange(n_around) % seeds.shape[0]]
-    sigma = np.exp(rng.uniform(np.log(0.01), np.log(0.3), size=(n_around, 1)))
+    sigma = np.exp(rng.uniform(np.log(0.002), np.log(0.1), size=(n_around, 1)))
     around = np.clip(base + sigma * (upper - lower) * rng.standard_normal(base.shape), lower, upper)
     return np.concatenate([around, random[n_around:]])
 

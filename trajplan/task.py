@@ -39,9 +39,9 @@ DEFAULT_GRAVITY = (0.0, 0.0, -9.81)  # m/s², base frame
 DEFAULT_ALPHA = 1.0  # weight of time in the criterion, 1 = minimum time (eq. 3.14)
 DEFAULT_BETA = 1.0  # share of quadratic effort vs quadratic power (eq. 3.14)
 DEFAULT_KNOTS = 5  # control points per spline, ends included
-DEFAULT_POPULATION = 100  # individuals
-DEFAULT_GENERATIONS = 200  # generations, at most
-DEFAULT_STALL_GENERATIONS = 50  # generations without improvement of the best before stopping
+DEFAULT_POPULATION = 200  # individuals (the thesis: 100; see the README's convergence study)
+DEFAULT_GENERATIONS = 400  # generations, at most
+DEFAULT_STALL_GENERATIONS = 100  # generations without improvement of the best before stopping
 DEFAULT_CROSSOVER = 0.65  # probability per mating
 DEFAULT_MUTATION = 0.04  # probability per gene
 DEFAULT_ELITISM = 2  # best individuals copied unchanged into the next generation (generational survival)

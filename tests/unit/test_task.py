@@ -167,7 +167,7 @@ def test_defaults(tmp_path: Path) -> None:
     assert (task.objective.alpha, task.objective.beta) == (1.0, 1.0)
     opt = task.optimizer
     assert (opt.knots, opt.path_knots, opt.motion_knots) == (5, 5, 5)
-    assert (opt.population, opt.generations, opt.stall_generations) == (100, 200, 50)
+    assert (opt.population, opt.generations, opt.stall_generations) == (200, 400, 100)
     assert (opt.crossover, opt.mutation, opt.elitism, opt.samples, opt.seed) == (0.65, 0.04, 2, 101, 0)
     assert opt.survival == "plus"
     # Defaulted output is relative to the working directory, not to the task file.
@@ -233,7 +233,7 @@ def test_with_overrides_revalidates_and_knots_follow(tmp_path: Path) -> None:
     assert (opt.knots, opt.path_knots, opt.motion_knots) == (7, 7, 4)
     assert (opt.population, opt.generations, opt.crossover, opt.mutation, opt.seed) == (10, 3, 0.5, 0.1, 9)
     assert opt.samples == 101  # None means "not given"
-    assert task.optimizer.population == 100  # the original is untouched
+    assert task.optimizer.population == task_module.DEFAULT_POPULATION  # the original is untouched
     assert new.text == task.text and new.start is task.start
     with pytest.raises(TaskError, match=r"task\.toml: optimizer\.population: expected an integer ≥ 4, got 1$"):
         with_overrides(task, population=1)
