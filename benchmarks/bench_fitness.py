@@ -2,13 +2,14 @@
 
 Run: ``python benchmarks/bench_fitness.py [--repeat 100] [--number 1]``. For each thesis task below
 (loaded with ``load_task``, its robot with ``load_robot``, bound with ``build_problem``), a population
-of 100 individuals (the seed chromosomes plus genes drawn near them, as the GA's population is once it
-has started to converge; about half of it feasible) is evaluated on the task's 101 samples. Printed:
-the time of every stage of ``trajplan.solver.evaluate_profiles`` (profile splines, the RNEA without
-gravity, the gravity RNEA, the admissible set of T, the torque band, the criterion's coefficients and
-the exact best T) and of the whole call. Each time is the minimum over ``repeat`` runs of the mean of
-``number`` calls: the machine is shared, and the minimum of many short runs is the least disturbed
-measurement. No assertions: tests check the numbers, this measures speed.
+of the task's size (200 at the defaults: the seed chromosomes plus genes drawn near them, as the GA's
+population is once it has started to converge; about a third of it feasible) is evaluated on the task's
+101 samples. Printed: the time of every stage of ``trajplan.solver.evaluate_profiles`` (profile splines,
+the RNEA without gravity, the gravity RNEA, both in one pass as the solver runs them, the admissible set
+of T, the torque band, the criterion's coefficients, the exact best T, the extra samples where λ crosses
+a path knot and the one-sided jerks at the knots) and of the whole call. Each time is the minimum over
+``repeat`` runs of the mean of ``number`` calls: the machine is shared, and the minimum of many short runs
+is the least disturbed measurement. No assertions: tests check the numbers, this measures speed.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from trajplan.admissible import admissible_durations, torque_band
 from trajplan.chromosome import chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
 from trajplan.dynamics import gravity_torques, rigid_body_torques, torque_terms
-from trajplan.profile import profile_derivatives, quadrature_weights, xi_grid
+from trajplan.profile import breakpoint_jerk, knot_crossing_samples, profile_derivatives, quadrature_weights, xi_grid
 from trajplan.robot import InertiaWarning, load_robot
 from trajplan.solver import build_problem, evaluate_profiles
 from trajplan.task import load_task
@@ -32,39 +33,6 @@ from trajplan.task import load_task
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ("ex1-ibm7535-alpha0.5", "ex5-puma560")
 GENE_SPREAD = 0.15  # fraction of each gene's range: the spread of the benchmark population around the seeds
-
-
-def evaluate_shared(problem, path: np.ndarray, motion: np.ndarray, n_xi: int):
-    """``evaluate_profiles`` with h and G from one recursion and the torque band computed once.
-
-    The same numbers (the benchmark prints the largest difference); timed to show what the solver
-    would gain by calling ``torque_terms`` and passing ``band=`` to ``admissible_durations``.
-    """
-    model, limits = problem.robot, problem.limits
-    Q, lam = profile_derivatives(path, motion, xi_grid(n_xi))
-    terms = torque_terms(model, Q.value, Q.first, Q.second, gravity=problem.gravity)
-    band = torque_band(Q.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
-    admissible = admissible_durations(
-        Q.value,
-        Q.first,
-        Q.second,
-        Q.third,
-        lam.first,
-        terms.h,
-        terms.G,
-        lower=limits.lower,
-        upper=limits.upper,
-        velocity=limits.velocity,
-        acceleration=limits.acceleration,
-        jerk=limits.jerk,
-        effort=limits.effort,
-        coulomb=model.coulomb,
-        viscous=model.viscous,
-        band=band,
-    )
-    Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
-    coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
-    return best_duration(coefficients, admissible, problem.alpha, problem.beta)
 
 
 def population(problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +88,9 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
         "torque band": lambda: torque_band(Q.first, h, G, **friction),
         "criterion coefficients": lambda: criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights),
         "exact best T": lambda: best_duration(coefficients, admissible, problem.alpha, problem.beta),
+        "knot-crossing samples": lambda: knot_crossing_samples(path, motion),
+        "breakpoint jerk": lambda: breakpoint_jerk(path, motion),
         "evaluate_profiles (all)": lambda: evaluate_profiles(problem, path, motion, n_xi),
-        "same, h+G shared, band once": lambda: evaluate_shared(problem, path, motion, n_xi),
     }
     return {
         name: min(timeit.repeat(call, number=number, repeat=repeat)) / number * 1e3 for name, call in stages.items()
@@ -143,12 +112,8 @@ def main() -> None:
         path, motion = population(problem, np.random.default_rng(2012))
         n_xi = task.optimizer.samples
         evaluation = evaluate_profiles(problem, path, motion, n_xi)
-        shared = evaluate_shared(problem, path, motion, n_xi)
-        finite = np.isfinite(evaluation.value)
-        gap = np.max(np.abs(shared.value[finite] - evaluation.value[finite]), initial=0.0)
         feasible = np.count_nonzero(evaluation.admissible.feasible)
         print(f"{name}: {path.shape[0]} individuals x {n_xi} samples x {robot.n_dof} joints, feasible {feasible}")
-        print(f"  (shared-terms evaluation: largest J difference {gap:.1e})")
         for stage, ms in stage_times(problem, path, motion, args.repeat, args.number).items():
             print(f"  {stage:32s} {ms:7.2f} ms")
 

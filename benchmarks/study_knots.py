@@ -1,6 +1,6 @@
 """How the best J falls as the knots, the population and the generations grow (the README's convergence table).
 
-    python benchmarks/study_knots.py [--jobs 2] [--seeds 3] [--out study.csv] TASK.toml ...
+    python benchmarks/study_knots.py [--jobs 2] [--seeds 3] [--budgets 100x200,200x400] [--out study.csv] TASK.toml ...
 
 Solves every task at knots 5, 7, 9, 13 and at each (population, generations) budget, for several seeds, on a pool
 of processes, and prints one line per (task, knots, budget): best, median and worst J over the seeds, and the
@@ -46,9 +46,13 @@ def main() -> None:
     parser.add_argument("tasks", nargs="+")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--budgets", default=",".join(f"{p}x{g}" for p, g in BUDGETS), help="POPxGENS,...")
     parser.add_argument("--out", default="study_knots.csv")
     args = parser.parse_args()
-    jobs = [(t, k, p, g, s) for t in args.tasks for k in KNOTS for p, g in BUDGETS for s in range(args.seeds)]
+    budgets = [tuple(int(x) for x in b.split("x")) for b in args.budgets.split(",")]
+    jobs = [(t, k, p, g, s) for t in args.tasks for k in KNOTS for p, g in budgets for s in range(args.seeds)]
+    # the longest solves first, so that the pool's last minutes are not one long solve on one core
+    jobs.sort(key=lambda job: -job[1] * job[2] * job[3])
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(_solve, jobs))
     with open(args.out, "w", newline="") as f:
@@ -58,7 +62,7 @@ def main() -> None:
     print(f"{'task':34s} knots  pop  gens   best J  median J  worst J  wall [s]")
     for task in args.tasks:
         for knots in KNOTS:
-            for population, generations in BUDGETS:
+            for population, generations in budgets:
                 runs = [r for r in rows if r[:4] == (task, knots, population, generations)]
                 values = sorted(r[5] for r in runs)
                 print(

@@ -252,7 +252,8 @@ def _stationary_points(a: np.ndarray) -> np.ndarray:
             if group.size == 0:
                 continue
             if halved:  # N(u) = M(u²), M of degree d/2 with coefficients n₀, n₂, n₄, …
-                roots[group, : d // 2] = np.sqrt(_polynomial_roots(n[group, 0 : d + 1 : 2]))
+                with np.errstate(invalid="ignore"):  # unused (nan) root slots stay nan
+                    roots[group, : d // 2] = np.sqrt(_polynomial_roots(n[group, 0 : d + 1 : 2]))
             else:
                 roots[group, :d] = _polynomial_roots(n[group, : d + 1])
     real = np.abs(roots.imag) <= _REAL_TOLERANCE * np.abs(roots)

@@ -368,7 +368,8 @@ def _cubic_extrema(c: np.ndarray, width: float, derivative: bool) -> tuple[np.nd
             roots = np.where(disc >= 0, roots, np.nan)
     inside = (roots > 0) & (roots < width)
     candidates = np.concatenate([np.zeros((1, *c0.shape)), np.full((1, *c0.shape), width), roots])
-    values = value(candidates)
+    with np.errstate(invalid="ignore", over="ignore"):  # roots at ±inf (c0 = 0) are masked out just below
+        values = value(candidates)
     low = np.where(np.concatenate([np.ones((2, *c0.shape), bool), inside]), values, np.inf)
     high = np.where(np.concatenate([np.ones((2, *c0.shape), bool), inside]), values, -np.inf)
     return low.min(axis=0), high.max(axis=0)

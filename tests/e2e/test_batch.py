@@ -284,20 +284,21 @@ def test_sigint_to_the_command(tmp_path: Path) -> None:
 
 
 # Upper bounds on J, as a multiple of the task's published J (J = T for α = 1), for the tasks on the thesis's own
-# robot models. The lead tightens them to what the README claims.
+# robot models: the worst ratio over seeds 0-9 of the README's results table, plus 2 %, rounded up. A bound can
+# fail: the defaults' seed-0 result of example 1 (α = 1, 5 knots) is its worst of ten, at 0.825.
 THESIS_BOUNDS = {
-    "ex1-ibm7535-alpha0.25": 1.0,
-    "ex1-ibm7535-alpha0.5": 1.0,
-    "ex1-ibm7535-alpha0.75": 1.0,
-    "ex1-ibm7535-alpha1-knots4": 1.0,
-    "ex1-ibm7535-alpha1-knots5": 1.0,
-    "ex1-ibm7535-alpha1-knots6": 1.0,
-    "ex2-ibm7535": 1.0,
-    "ex3-planar3r-alpha0.3-beta0.5": 1.0,
-    "ex3-planar3r-alpha0.5": 1.0,
-    "ex3-planar3r-alpha0.75": 1.0,
-    "ex3-planar3r-alpha1": 1.0,
-    "ex5-puma560": 1.0,
+    "ex1-ibm7535-alpha0.25": 0.84,
+    "ex1-ibm7535-alpha0.5": 0.94,
+    "ex1-ibm7535-alpha0.75": 0.90,
+    "ex1-ibm7535-alpha1-knots4": 0.84,
+    "ex1-ibm7535-alpha1-knots5": 0.85,
+    "ex1-ibm7535-alpha1-knots6": 0.84,
+    "ex2-ibm7535": 0.50,
+    "ex3-planar3r-alpha0.3-beta0.5": 0.69,
+    "ex3-planar3r-alpha0.5": 0.61,
+    "ex3-planar3r-alpha0.75": 0.55,
+    "ex3-planar3r-alpha1": 0.61,
+    "ex5-puma560": 0.45,
 }
 
 
