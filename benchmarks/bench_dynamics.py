@@ -26,6 +26,7 @@ import pinocchio as pin  # noqa: E402
 
 from trajplan.dynamics import inverse_dynamics  # noqa: E402
 from trajplan.robot import InertiaWarning, load_robot  # noqa: E402
+from trajplan.solver import reuse_freed_memory  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_ROBOTS = Path(
@@ -90,6 +91,7 @@ def bench(urdf: Path) -> None:
 
 
 def main() -> None:
+    reuse_freed_memory()  # the allocator setting every solve runs with
     print("states/s (higher is better); ratios > 1 mean trajplan is faster")
     print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     puma = ROOT / "robots" / "puma560.urdf"

@@ -27,7 +27,7 @@ from trajplan.criterion import best_duration, criterion_coefficients
 from trajplan.dynamics import gravity_torques, rigid_body_torques, torque_terms
 from trajplan.profile import breakpoint_jerk, knot_crossing_samples, profile_derivatives, quadrature_weights, xi_grid
 from trajplan.robot import InertiaWarning, load_robot
-from trajplan.solver import build_problem, evaluate_profiles
+from trajplan.solver import build_problem, evaluate_profiles, reuse_freed_memory
 from trajplan.task import load_task
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -102,6 +102,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=100)
     parser.add_argument("--number", type=int, default=1)
     args = parser.parse_args()
+    reuse_freed_memory()  # the allocator setting every solve runs with
     for name in TASKS:
         task = load_task(ROOT / "tasks" / "thesis" / f"{name}.toml")
         with warnings.catch_warnings():

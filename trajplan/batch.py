@@ -13,7 +13,6 @@ input, infeasible) is reported in its row and never stops the others.
 from __future__ import annotations
 
 import csv
-import ctypes
 import dataclasses
 import hashlib
 import io
@@ -25,7 +24,6 @@ import shutil
 import signal
 import socket
 import statistics
-import sys
 import tempfile
 import time
 import warnings
@@ -48,9 +46,6 @@ _LOGGER = logging.getLogger(__name__)
 RESULT_FILE = "result.json"  # written last, inside the folder before it is renamed into place
 CONNECT_TIMEOUT = 5.0  # s: a scheduler that does not answer this fast is reported as unreachable
 DEFAULT_RETRIES = 1  # times a job whose worker was lost is submitted again
-# glibc's mallopt parameters, and the values restored when an environment has pinned the trim threshold
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-_TRIM_THRESHOLD, _MMAP_THRESHOLD = 128 * 2**20, 32 * 2**20  # bytes; 32 MiB is glibc's largest mmap threshold
 
 
 class SchedulerError(TrajplanError):
@@ -175,24 +170,6 @@ def plan_jobs(
     return jobs
 
 
-def keep_freed_memory() -> bool:
-    """Let this process reuse freed memory when ``MALLOC_TRIM_THRESHOLD_`` is set; return whether it changed anything.
-
-    Dask's nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``. Setting it turns off glibc's adaptive
-    mmap threshold, so every array above 128 KiB, i.e. most of a generation's temporaries, is mapped and unmapped
-    again by the kernel on each use, and a solve runs about twice as slowly (measured: 1.05 s against 0.51 s for
-    one example-1 solve). Restoring large thresholds with ``mallopt`` gives the speed back; elsewhere (no such
-    variable, not glibc) nothing is touched.
-    """
-    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
-        return False
-    try:
-        mallopt = ctypes.CDLL("libc.so.6").mallopt
-    except (OSError, AttributeError):
-        return False
-    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
-
-
 def run_job(job: Job) -> RunResult:
     """Solve one job and put its result folder in place; return its row. Runs in a worker.
 
@@ -200,7 +177,6 @@ def run_job(job: Job) -> RunResult:
     interrupted or killed worker leaves no result folder behind, only a hidden ``.partial`` one that the
     next batch removes.
     """
-    keep_freed_memory()
     started = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     common = dict(key=job.key, run=job.run, seed=job.seed, attempt=job.attempt, worker=worker)

@@ -6,7 +6,9 @@ The pipeline of the README's method section: profile (§2) → admissible set of
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,6 +39,9 @@ from trajplan.task import Task
 
 DENSE_FACTOR = 10  # the final re-check grid is this many times denser than the optimizer's (README §4)
 BINDING_TOLERANCE = 1e-6  # a limit whose normalised use is within this of 1 is reported as binding
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameter numbers
+TRIM_THRESHOLD = 128 * 2**20  # bytes of free heap kept before any is returned to the system
+MMAP_THRESHOLD = 32 * 2**20  # bytes: arrays below this come from the heap (glibc's largest allowed value)
 
 Progress = Callable[[int, float, float, float], None]
 
@@ -288,6 +293,24 @@ def solve_task(task: Task, robot: RobotModel, progress: Progress | None = None) 
     return solve_problem(build_problem(task, robot), progress)
 
 
+def reuse_freed_memory() -> bool:
+    """Let this process reuse the memory of freed arrays (glibc on Linux); return whether the allocator was set.
+
+    A generation allocates and frees hundreds of temporaries of 0.1-5 MB. glibc's default (an mmap threshold that
+    adapts from 128 KiB) and, worse, Dask's workers, started with ``MALLOC_TRIM_THRESHOLD_=65536`` (which pins
+    it), hand many of them back to the kernel and fault them in again on the next use. Fixed large thresholds
+    keep them in the heap: one default solve of example 5 takes 10.0 s instead of 13.1 s, a Dask worker's solve
+    half the time (README, Performance). The numbers computed do not change. Elsewhere nothing is touched.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):  # not glibc (e.g. musl)
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
 def solve_problem(problem: Problem, progress: Progress | None = None) -> Solution:
     """Search the profiles of a bound task with the GA, then re-check the winner on the dense grid.
 
@@ -298,6 +321,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
     InfeasibleTaskError
         No profile satisfies every limit; the message names the binding limit where it can.
     """
+    reuse_freed_memory()
     started = time.perf_counter()
     task, robot = problem.task, problem.robot
     settings = task.optimizer

@@ -23,7 +23,7 @@ import pytest
 from distributed import Client, LocalCluster
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, cluster_workers, keep_freed_memory, plan_jobs, run_batch
+from trajplan.batch import RESULT_FILE, cluster_workers, plan_jobs, run_batch
 from trajplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -140,20 +140,6 @@ def test_shipped_robot_text(local_run: tuple[Path, Path], cluster: LocalCluster,
 
 
 @pytest.mark.filterwarnings("ignore::ResourceWarning")  # the killed worker's sockets, closed by the scheduler
-def _worker_allocator() -> tuple[str | None, bool]:
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), keep_freed_memory()
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator settings")
-def test_workers_get_their_allocator_back(cluster: LocalCluster) -> None:
-    # Dask's nanny pins the trim threshold in every worker (which makes solves ~2x slower); trajplan's jobs undo
-    # it there, and leave a process without the variable alone.
-    with Client(cluster.scheduler_address, set_as_default=False) as client:
-        pinned, changed = client.submit(_worker_allocator, pure=False).result()
-    assert pinned is not None and changed
-    assert "MALLOC_TRIM_THRESHOLD_" in os.environ or not keep_freed_memory()
-
-
 def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None:
     # ~0.7 s per solve, 6 tasks on 2 workers: a worker is busy when the first result appears.
     n = 6
