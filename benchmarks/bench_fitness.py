@@ -61,16 +61,9 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
     Q, lam = profile_derivatives(path, motion, xi)
     h = rigid_body_torques(model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0))
     G = gravity_torques(model, Q.value, gravity=problem.gravity)
-    kinematic = dict(
-        lower=limits.lower,
-        upper=limits.upper,
-        velocity=limits.velocity,
-        acceleration=limits.acceleration,
-        jerk=limits.jerk,
-    )
-    friction = dict(effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
-    band = torque_band(Q.first, h, G, **friction)
-    admissible = admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **kinematic, **friction)
+    friction = dict(coulomb=model.coulomb, viscous=model.viscous)
+    band = torque_band(Q.first, h, G, effort=limits.effort, **friction)
+    admissible = admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, limits=limits, **friction)
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights)
     stages = {
@@ -83,9 +76,9 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
             model, Q.value, Q.first, Q.second, gravity=problem.gravity
         ),
         "admissible set of T": lambda: admissible_durations(
-            Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **kinematic, **friction
+            Q.value, Q.first, Q.second, Q.third, lam.first, h, G, limits=limits, **friction
         ),
-        "torque band": lambda: torque_band(Q.first, h, G, **friction),
+        "torque band": lambda: torque_band(Q.first, h, G, effort=limits.effort, **friction),
         "criterion coefficients": lambda: criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights),
         "exact best T": lambda: best_duration(coefficients, admissible, problem.alpha, problem.beta),
         "knot-crossing samples": lambda: knot_crossing_samples(path, motion),

@@ -38,7 +38,7 @@ def _solve(args: tuple[str, int, int, int, int]) -> tuple[str, int, int, int, in
     )
     started = time.perf_counter()
     solution = solve_task(task, load_robot(task.robot_path, task.tip_link))
-    return path, knots, population, generations, seed, solution.value, solution.duration, time.perf_counter() - started
+    return path, knots, population, generations, seed, solution.J, solution.T, time.perf_counter() - started
 
 
 def main() -> None:

@@ -9,19 +9,23 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "trajplan"
 
-# module → the trajplan modules it may import (the package root only for __version__)
+# module → the trajplan modules it may import at its top level (the package root only for __version__)
 ALLOWED = {
-    "__init__": set(),
+    "__init__": {"errors"},
     "errors": set(),
     "task": {"errors"},
     "robot": {"errors"},
     "dynamics": {"robot"},
+    "collision": {"dynamics"},
     "profile": set(),
     "admissible": set(),
     "criterion": {"admissible"},
     "chromosome": {"profile"},
     "genetic": set(),
-    "solution": set(),
+    "local": set(),
+    "problem": {"errors", "task", "robot", "dynamics", "admissible"},
+    "solution": {"admissible", "dynamics", "profile", "problem", "robot", "task"},
+    "refinement": {"profile", "admissible", "criterion", "dynamics", "problem", "local", "solution", "errors"},
     "solver": {
         "errors",
         "task",
@@ -32,13 +36,39 @@ ALLOWED = {
         "criterion",
         "chromosome",
         "genetic",
+        "local",
+        "problem",
+        "refinement",
         "solution",
     },
-    "output": {"__init__", "errors", "solution"},
-    "plotting": {"solution"},
-    "batch": {"__init__", "errors", "task", "robot", "solver", "output", "plotting", "solution"},
-    "cli": {"__init__", "errors", "task", "robot", "solver", "output", "plotting", "solution", "batch", "dynamics"},
+    "plotting": {"solution", "dynamics"},
+    "output": {"__init__", "errors", "admissible", "profile", "task", "solution", "plotting"},
+    "export": {"solution"},
+    "summary": set(),
+    "batch": {"__init__", "errors", "task", "robot", "problem", "solver", "solution", "output", "plotting", "summary"},
+    "cli": {
+        "__init__",
+        "errors",
+        "task",
+        "robot",
+        "dynamics",
+        "admissible",
+        "problem",
+        "solution",
+        "solver",
+        "output",
+        "plotting",
+        "summary",
+        "batch",
+    },
     "__main__": {"cli"},
+}
+# Imports inside a function body (or for type names only, under TYPE_CHECKING) that point downstream: only the
+# facades of the public API may have them, never at import time. `trajplan/__init__.py` loads the API lazily;
+# `Solution`'s convenience methods (save, plot, verify) call the writers and the verifier downstream of it.
+DEFERRED = {
+    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output"},
+    "solution": {"output", "solver"},
 }
 # third-party library → the only modules that may import it (numpy and scipy: anywhere)
 RESTRICTED = {
@@ -56,16 +86,36 @@ RESTRICTED = {
 FORBIDDEN_NAMES = {"utils", "helpers", "common"}
 
 
-def _imports(path: Path) -> set[str]:
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-            if node.module == "trajplan":
-                names.update(f"trajplan.{alias.name}" for alias in node.names if alias.name != "__version__")
+def _names(node: ast.Import | ast.ImportFrom) -> set[str]:
+    if isinstance(node, ast.Import):
+        return {alias.name for alias in node.names}
+    if node.level != 0 or not node.module:
+        return set()
+    names = {node.module}
+    if node.module == "trajplan":
+        names.update(f"trajplan.{alias.name}" for alias in node.names if alias.name != "__version__")
     return names
+
+
+def _imports(path: Path) -> tuple[set[str], set[str]]:
+    """The modules ``path`` imports when it is loaded, and those it imports later (in functions, for types)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    top, deferred = set(), set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            deferred |= _names(node)
+    for node in tree.body:  # module level, outside `if TYPE_CHECKING:`
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            top |= _names(node)
+        elif isinstance(node, ast.Try):
+            for inner in node.body + [h for handler in node.handlers for h in handler.body]:
+                if isinstance(inner, ast.Import | ast.ImportFrom):
+                    top |= _names(inner)
+    return top, deferred - top
+
+
+def _target(name: str) -> str:
+    return name.split(".")[1] if "." in name else "__init__"
 
 
 def _modules() -> list[str]:
@@ -79,13 +129,29 @@ def test_every_module_is_on_the_map() -> None:
 
 @pytest.mark.parametrize("module", _modules())
 def test_imports_follow_the_module_map(module: str) -> None:
-    for name in _imports(PACKAGE / f"{module}.py"):
-        top = name.split(".")[0]
-        if top == "trajplan":
-            target = name.split(".")[1] if "." in name else "__init__"
-            assert target in ALLOWED[module], f"trajplan/{module}.py imports {name}"
-        elif top in RESTRICTED:
-            assert module in RESTRICTED[top], f"trajplan/{module}.py imports {top}, allowed only in {RESTRICTED[top]}"
+    top, deferred = _imports(PACKAGE / f"{module}.py")
+    for name in top | deferred:
+        root = name.split(".")[0]
+        if root == "trajplan":
+            target = _target(name)
+            allowed = ALLOWED[module] | (DEFERRED.get(module, set()) if name in deferred else set())
+            assert target in allowed, f"trajplan/{module}.py imports {name}"
+        elif root in RESTRICTED:
+            assert module in RESTRICTED[root], (
+                f"trajplan/{module}.py imports {root}, allowed only in {RESTRICTED[root]}"
+            )
+
+
+def test_the_module_map_is_one_way() -> None:
+    # Top-level imports form no cycle: each module's allowed imports are modules listed before it. The package
+    # root is the exception both ways: it imports only `errors` (which imports nothing), others only __version__.
+    order = list(ALLOWED)
+    for module, allowed in ALLOWED.items():
+        if module == "__init__":
+            assert allowed == {"errors"} and not ALLOWED["errors"]
+            continue
+        later = {m for m in allowed if order.index(m) > order.index(module) and m != "__init__"}
+        assert not later, f"{module} may import {later}, listed after it"
 
 
 def test_the_project_never_names_the_shared_folder() -> None:

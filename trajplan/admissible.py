@@ -23,6 +23,24 @@ import numpy as np
 POSITION_TOLERANCE = 1e-12  # rad or m
 MONOTONE_TOLERANCE = 1e-12  # λ' is dimensionless
 
+LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk", "effort")  # the fields of LimitUsage, in order
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """Every limit of every joint (method §1), each an array of shape (n_dof,); ±inf where a joint has none.
+
+    ``lower``, ``upper`` in rad or m; ``velocity`` rad/s (m/s), ``acceleration`` rad/s² (m/s²), ``jerk`` rad/s³
+    (m/s³); ``effort`` τmax in N·m (N), positive and finite (it normalises the torques of the criterion).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    effort: np.ndarray
+
 
 @dataclass(frozen=True, eq=False)
 class TorqueBand:
@@ -72,7 +90,7 @@ class LimitUsage:
     velocity: np.ndarray  # max |q̇| / v
     acceleration: np.ndarray  # max |q̈| / a
     jerk: np.ndarray  # max |q⃛| / j
-    torque: np.ndarray  # max |τ| / τmax
+    effort: np.ndarray  # max |τ| / τmax
 
 
 def kinematic_bound(
@@ -171,12 +189,7 @@ def admissible_durations(
     h: np.ndarray,
     G: np.ndarray,
     *,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
-    jerk: np.ndarray,
-    effort: np.ndarray,
+    limits: JointLimits,
     coulomb: np.ndarray,
     viscous: np.ndarray,
     max_intervals: int = 4,
@@ -203,16 +216,15 @@ def admissible_durations(
         λ' at the samples.
     h, G : array, shape (n_pop, n_xi, n_dof)
         Velocity-and-acceleration torque at T = 1 s and gravity torque (see :func:`torque_band`).
-    lower, upper : array, shape (n_dof,)
-        Position limits (rad or m); ∓inf where none.
-    velocity, acceleration, jerk : array, shape (n_dof,)
-        Kinematic limits; +inf where none.
-    effort, coulomb, viscous : array, shape (n_dof,)
-        τmax (positive, finite) and friction coefficients (zeros when absent).
+    limits : JointLimits
+        Position limits (rad or m, ∓inf where none), kinematic limits (+inf where none) and τmax
+        (positive, finite).
+    coulomb, viscous : array, shape (n_dof,)
+        Friction coefficients Fs and Fv (zeros when absent): a property of the robot, not a limit.
     max_intervals : int
         Number of interval slots per profile.
     band : TorqueBand, optional
-        ``torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)`` when the caller has
+        ``torque_band(Q1, h, G, effort=limits.effort, coulomb=coulomb, viscous=viscous)`` when the caller has
         it already (the criterion needs it too); computed here when omitted.
     path_range : (array, array), each shape (n_pop, n_dof), optional
         The exact smallest and largest value of each joint's path over the whole profile
@@ -233,9 +245,9 @@ def admissible_durations(
         dimensionless, continuous in the profile, and shrinks to 0 as the profile approaches
         feasibility.
     """
-    t_star = kinematic_bound(Q1, Q2, Q3, velocity, acceleration, jerk)
+    t_star = kinematic_bound(Q1, Q2, Q3, limits.velocity, limits.acceleration, limits.jerk)
     if band is None:
-        band = torque_band(Q1, h, G, effort=effort, coulomb=coulomb, viscous=viscous)
+        band = torque_band(Q1, h, G, effort=limits.effort, coulomb=coulomb, viscous=viscous)
     a, b, c = band.h_bar, band.k_bar, band.g_bar  # (n_pop, n_xi, n_dof), any memory layout
 
     n_pop = Q.shape[0]
@@ -260,7 +272,7 @@ def admissible_durations(
         path_low, path_high = -_sample_max(-Q), _sample_max(Q)
     else:
         path_low, path_high = path_range
-    position = _position_violation(path_low, path_high, lower, upper)
+    position = _position_violation(path_low, path_high, limits.lower, limits.upper)
     slope = np.min(lam1, axis=1) if lam1_min is None else lam1_min
     monotone = np.maximum(-slope - MONOTONE_TOLERANCE, 0.0)
     empty = np.isnan(lower_T[:, 0])
@@ -286,13 +298,7 @@ def limit_usage(
     qdd: np.ndarray,
     qddd: np.ndarray,
     tau: np.ndarray,
-    *,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    velocity: np.ndarray,
-    acceleration: np.ndarray,
-    jerk: np.ndarray,
-    effort: np.ndarray,
+    limits: JointLimits,
 ) -> LimitUsage:
     """Return the largest normalised use of every limit along a time-domain trajectory (method §1).
 
@@ -304,14 +310,15 @@ def limit_usage(
     ----------
     q, qd, qdd, qddd, tau : array, shape (..., n_xi, n_dof)
         Trajectory samples: position, velocity, acceleration, jerk, torque (SI units).
-    lower, upper, velocity, acceleration, jerk, effort : array, shape (n_dof,)
-        Limits; ±inf where absent.
+    limits : JointLimits
+        ±inf where absent.
 
     Returns
     -------
     LimitUsage
         Arrays of shape (..., n_dof).
     """
+    lower, upper = limits.lower, limits.upper
     bounded = np.isfinite(lower) & np.isfinite(upper)
     lo, up = np.where(bounded, lower, -1.0), np.where(bounded, upper, 1.0)  # no inf - inf
     mid, half = 0.5 * (lo + up), 0.5 * (up - lo)
@@ -320,10 +327,10 @@ def limit_usage(
     one_sided = np.where(excess > 0.0, 1.0 + excess, 0.0)
     return LimitUsage(
         position=np.where(bounded, two_sided, one_sided),
-        velocity=np.max(np.abs(qd), axis=-2) / velocity,
-        acceleration=np.max(np.abs(qdd), axis=-2) / acceleration,
-        jerk=np.max(np.abs(qddd), axis=-2) / jerk,
-        torque=np.max(np.abs(tau), axis=-2) / effort,
+        velocity=np.max(np.abs(qd), axis=-2) / limits.velocity,
+        acceleration=np.max(np.abs(qdd), axis=-2) / limits.acceleration,
+        jerk=np.max(np.abs(qddd), axis=-2) / limits.jerk,
+        effort=np.max(np.abs(tau), axis=-2) / limits.effort,
     )
 
 

@@ -5,29 +5,26 @@ One code path for both: jobs go to a `concurrent.futures.Executor` (a `ProcessPo
 was lost, and summarises in task order. Each job is self-contained: the client parses the task once and the parsed
 task travels with the job; the worker reads the robot's URDF from the path the task names (a path the workers
 share) or, with ``ship=True``, receives the URDF text with the job as well. The worker that solves a job writes its
-result folder, atomically: it fills a hidden ``.<name>.<id>.partial`` folder and renames it into place, so a
-result folder either is complete (``result.json`` inside, written last) or does not exist. A job that fails (bad
+result folder, atomically (`trajplan.output.write_result`): it fills a hidden ``.<name>.<random>.partial`` folder
+and renames it into place, so a result folder either is complete (``result.json`` inside, written last) or does
+not exist. A job that fails (bad
 input, infeasible) is reported in its row and never stops the others.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import json
 import logging
 import os
-import secrets
 import shutil
 import signal
 import socket
-import statistics
 import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -35,11 +32,27 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from trajplan.errors import InfeasibleTaskError, TrajplanError
-from trajplan.output import partial_path, write_solution
-from trajplan.plotting import plot_solution
+from trajplan.output import RESULT_H5, write_result, write_text
 from trajplan.robot import load_robot
-from trajplan.solver import solve_task
+from trajplan.solver import reuse_freed_memory, solve_task
+from trajplan.summary import RunResult, summary_csv, summary_markdown, summary_rows
 from trajplan.task import Task, parse_task, with_overrides
+
+__all__ = [
+    "DEFAULT_RETRIES",
+    "BatchReport",
+    "Job",
+    "RunResult",
+    "SchedulerError",
+    "Workers",
+    "cluster_workers",
+    "local_workers",
+    "plan_jobs",
+    "reclaim_finished",
+    "run_batch",
+    "run_job",
+    "write_summary",
+]
 
 _LOGGER = logging.getLogger(__name__)
 
@@ -69,36 +82,6 @@ class Job:
     attempt: int = 1  # 1 for the first submission, 2 for the first retry …
 
 
-@dataclass(frozen=True, eq=False)
-class RunResult:
-    """The outcome of one job: a summary row, or the error that stopped it."""
-
-    key: str
-    run: int
-    seed: int
-    status: str  # "ok", "infeasible", "error" or "not run" (the batch was interrupted first)
-    message: str = ""
-    fingerprint: str = ""
-    robot: str = ""
-    n_dof: int = 0
-    alpha: float = float("nan")
-    beta: float = float("nan")
-    knots: str = ""
-    population: int = 0
-    generations: int = 0
-    T: float = float("nan")
-    J: float = float("nan")
-    binding: str = ""
-    evaluations: int = 0
-    wall_time: float = 0.0  # s, in the worker, from receiving the job to its folder in place
-    reference_source: str = ""
-    reference_T: float = float("nan")
-    reference_J: float = float("nan")
-    warnings: tuple[str, ...] = ()  # warnings raised while solving (e.g. unrealisable inertia), for the client
-    attempt: int = 1
-    worker: str = ""  # host:pid of the process that solved it
-
-
 def discover_tasks(directory: Path) -> list[Path]:
     """Every ``*.toml`` under ``directory``, recursively, in sorted order (hidden folders skipped)."""
     directory = Path(directory)
@@ -107,7 +90,13 @@ def discover_tasks(directory: Path) -> list[Path]:
 
 
 def plan_jobs(
-    directory: Path, output: Path, runs: int = 1, seed: int | None = None, ship: bool = False, plots: bool = True
+    directory: Path,
+    output: Path,
+    runs: int = 1,
+    seed: int | None = None,
+    ship: bool = False,
+    plots: bool = True,
+    overrides: Mapping[str, int | float | bool] | None = None,
 ) -> list[Job]:
     """The jobs of a batch: ``runs`` solves per task with seeds ``seed + k`` (or the task's own seed + k).
 
@@ -125,8 +114,12 @@ def plan_jobs(
         Put the robot's URDF text into the job, for workers that cannot read the robot's path.
     plots : bool
         Draw the figures of each result (a result without them is not reused by a batch that wants them).
+    overrides : mapping, optional
+        ``[optimizer]`` settings applied to every task, as `trajplan.task.with_overrides` takes them (the
+        command line's ``--population``, ``--no-refine`` …).
     """
     directory, output = Path(directory), Path(output)
+    overrides = dict(overrides or {})
     jobs = []
     for path in discover_tasks(directory):
         text = path.read_text(encoding="utf-8", errors="replace")
@@ -148,10 +141,11 @@ def plan_jobs(
             run_task, run_error = task, error
             if task is not None:
                 try:
-                    run_task = with_overrides(task, seed=run_seed)
+                    run_task = with_overrides(task, **overrides, seed=run_seed)
                 except TrajplanError as err:  # e.g. a seed out of range
                     run_task, run_error = None, str(err)
-            made_from = f"{text}\0seed={run_seed}\0robot={robot_sha}\0plots={plots:d}"
+            settings = "".join(f"\0{k}={v!r}" for k, v in sorted(overrides.items()))
+            made_from = f"{text}\0seed={run_seed}\0robot={robot_sha}\0plots={plots:d}{settings}"
             fingerprint = hashlib.sha256(made_from.encode()).hexdigest()
             jobs.append(
                 Job(
@@ -175,8 +169,10 @@ def run_job(job: Job) -> RunResult:
 
     The folder is filled under a hidden temporary name and renamed into place only when complete, so an
     interrupted or killed worker leaves no result folder behind, only a hidden ``.partial`` one that the
-    next batch removes.
+    next batch removes. A worker process belongs to the batch, so it sets the allocator for its solves
+    (`trajplan.solver.reuse_freed_memory`; Dask's workers need it most, see the README).
     """
+    reuse_freed_memory()
     started = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     common = dict(key=job.key, run=job.run, seed=job.seed, attempt=job.attempt, worker=worker)
@@ -194,15 +190,10 @@ def run_job(job: Job) -> RunResult:
             local.write_text(job.robot_text, encoding="utf-8")
             rename = {str(local): str(task.robot_path)}
             task = dataclasses.replace(task, robot_path=local)
-        partial = folder.with_name(f".{folder.name}.{os.getpid()}-{secrets.token_hex(4)}.partial")
         try:
             solution = solve_task(task, load_robot(task.robot_path, task.tip_link))
             if rename:
                 solution = dataclasses.replace(solution, robot_path=str(job.task.robot_path))
-            partial.mkdir(parents=True)
-            write_solution(partial / "trajectory.h5", solution)
-            if job.plots:
-                plot_solution(partial, solution, task.output.format)
             opt, ref = task.optimizer, task.reference
             result = RunResult(
                 status="ok",
@@ -214,8 +205,8 @@ def run_job(job: Job) -> RunResult:
                 knots=f"{opt.path_knots}/{opt.motion_knots}",
                 population=opt.population,
                 generations=solution.history.generations,
-                T=solution.duration,
-                J=solution.value,
+                T=solution.T,
+                J=solution.J,
                 binding=solution.binding,
                 evaluations=solution.history.evaluations,
                 reference_source=ref.source if ref else "",
@@ -224,15 +215,13 @@ def run_job(job: Job) -> RunResult:
                 **common,
             )
             result = dataclasses.replace(result, warnings=_messages(caught, rename))
-            _write_json(partial / RESULT_FILE, asdict(result))
-            _move_into_place(partial, folder)
+            record = json.dumps(asdict(result), indent=1, allow_nan=True)
+            write_result(folder, solution, task.output.format if job.plots else None, extra_files={RESULT_FILE: record})
             return dataclasses.replace(result, wall_time=time.perf_counter() - started)
         except InfeasibleTaskError as err:
             status, message = "infeasible", _renamed(str(err), rename)
         except TrajplanError as err:
             status, message = "error", _renamed(str(err), rename)
-        finally:
-            shutil.rmtree(partial, ignore_errors=True)  # only left when something failed before the rename
     return RunResult(
         status=status,
         message=message,
@@ -252,25 +241,6 @@ def _messages(caught: list[warnings.WarningMessage], rename: dict[str, str]) -> 
     return tuple(dict.fromkeys(_renamed(str(w.message), rename) for w in caught))
 
 
-def _move_into_place(partial: Path, folder: Path) -> None:
-    """Rename the complete ``partial`` folder to ``folder``, replacing an older result there."""
-    old = None
-    if folder.exists():
-        # A directory cannot be replaced by a rename, so move the old one aside first; a crash between the
-        # two renames leaves it under a hidden name, never a half folder under the result's name.
-        old = folder.with_name(f".{folder.name}.{secrets.token_hex(4)}.old")
-        folder.replace(old)
-    partial.replace(folder)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def _write_json(path: Path, data: dict) -> None:
-    temporary = partial_path(path)
-    temporary.write_text(json.dumps(data, indent=1, allow_nan=True))
-    temporary.replace(path)
-
-
 def _discard_leftovers(job: Job) -> None:
     """Remove hidden ``.partial`` / ``.old`` folders that a killed earlier batch left beside this job's folder."""
     folder = Path(job.output_dir)
@@ -283,7 +253,7 @@ def _discard_leftovers(job: Job) -> None:
 def completed_result(job: Job) -> RunResult | None:
     """The stored result of ``job`` if its folder is complete and was computed from the same task and seed."""
     marker = Path(job.output_dir) / RESULT_FILE
-    if not (marker.is_file() and (marker.parent / "trajectory.h5").is_file()):
+    if not (marker.is_file() and (marker.parent / RESULT_H5).is_file()):
         return None
     try:
         stored = json.loads(marker.read_text())
@@ -468,118 +438,12 @@ def cluster_workers(address: str, timeout: float = CONNECT_TIMEOUT) -> Iterator[
         client.close()
 
 
-SUMMARY_COLUMNS = (
-    "task",
-    "robot",
-    "joints",
-    "alpha",
-    "beta",
-    "knots",
-    "population",
-    "generations",
-    "T",
-    "J",
-    "binding",
-    "runs",
-    "J_best",
-    "J_median",
-    "J_worst",
-    "J_spread_pct",
-    "evaluations",
-    "wall_time",
-    "status",
-    "reference",
-    "T_ref",
-    "J_ref",
-    "J_ratio",
-)
-
-
-def summary_rows(results: Iterable[RunResult]) -> list[dict[str, object]]:
-    """One row per task: its best run's figures, the best/median/worst J over its runs, and the reference.
-
-    ``J_spread_pct`` is (median − best) / best in per cent, the reproducibility figure of the README.
-    Without a published J, a minimum-time task (α = 1) compares its T, since then J = T (Bendali 2012, eq. 3.14).
-    """
-    by_task: dict[str, list[RunResult]] = {}
-    for r in results:
-        by_task.setdefault(r.key, []).append(r)
-    rows = []
-    for key, runs in by_task.items():
-        ok = [r for r in runs if r.status == "ok"]
-        failed = [r for r in runs if r.status != "ok"]
-        status = "ok" if not failed else f"{failed[0].status}: {failed[0].message}"
-        if len(failed) > 1:
-            status += f" (+{len(failed) - 1} more failed runs)"
-        if not ok:
-            rows.append({"task": key, "runs": len(runs), "status": status})
-            continue
-        best = min(ok, key=lambda r: (r.J, r.run))
-        values = sorted(r.J for r in ok)
-        median = statistics.median(values)
-        reference_J = best.reference_J if best.reference_J == best.reference_J else None
-        if reference_J is None and best.alpha == 1.0 and best.reference_T == best.reference_T:
-            reference_J = best.reference_T
-        rows.append(
-            {
-                "task": key,
-                "robot": best.robot,
-                "joints": best.n_dof,
-                "alpha": best.alpha,
-                "beta": best.beta,
-                "knots": best.knots,
-                "population": best.population,
-                "generations": best.generations,
-                "T": best.T,
-                "J": best.J,
-                "binding": best.binding,
-                "runs": len(runs),
-                "J_best": values[0],
-                "J_median": median,
-                "J_worst": values[-1],
-                "J_spread_pct": 100.0 * (median - values[0]) / values[0],
-                "evaluations": best.evaluations,
-                "wall_time": statistics.median(r.wall_time for r in ok),
-                "status": status,
-                "reference": best.reference_source,
-                "T_ref": best.reference_T,
-                "J_ref": reference_J,
-                "J_ratio": best.J / reference_J if reference_J else None,
-            }
-        )
-    return rows
-
-
-def _cell(value: object) -> str:
-    if value is None or (isinstance(value, float) and value != value):
-        return ""
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
 def write_summary(output: Path, results: Iterable[RunResult]) -> tuple[Path, Path]:
-    """Write ``summary.csv`` (full precision) and ``summary.md`` (4 digits) into ``output`` atomically."""
+    """Write ``summary.csv`` (full precision) and ``summary.md`` (4 digits) into ``output``, each atomically."""
     rows = summary_rows(results)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: ("" if row.get(k) is None else row.get(k, "")) for k in SUMMARY_COLUMNS})
-    lines = [
-        "| " + " | ".join(SUMMARY_COLUMNS) + " |",
-        "|" + "---|" * len(SUMMARY_COLUMNS),
-        *(
-            "| " + " | ".join(_cell(row.get(k)).replace("|", "\\|").replace("\n", " ") for k in SUMMARY_COLUMNS) + " |"
-            for row in rows
-        ),
-    ]
-    paths = []
-    Path(output).mkdir(parents=True, exist_ok=True)
-    for name, text in (("summary.csv", buffer.getvalue()), ("summary.md", "\n".join(lines) + "\n")):
-        path = Path(output) / name
-        temporary = partial_path(path)
-        temporary.write_text(text)
-        temporary.replace(path)
-        paths.append(path)
-    return paths[0], paths[1]
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    return (
+        write_text(output / "summary.csv", summary_csv(rows)),
+        write_text(output / "summary.md", summary_markdown(rows)),
+    )

@@ -1,58 +1,66 @@
-"""The `trajplan` command line: parse the arguments, call the library, report. No logic of its own."""
+"""The `trajplan` command line: parse the arguments, call the library, report. No logic of its own.
+
+Each command imports what it uses when it runs: ``trajplan --help`` and ``--version`` must not pay for the robot
+loader (yourdfpy, trimesh), the solver (scipy), the plots (matplotlib), HDF5 or Dask, ~2 s together. The commands
+own their process, so those that solve set its allocator (`trajplan.solver.reuse_freed_memory`).
+"""
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from trajplan import __version__
-from trajplan.batch import (
-    DEFAULT_RETRIES,
-    RunResult,
-    SchedulerError,
-    cluster_workers,
-    local_workers,
-    plan_jobs,
-    reclaim_finished,
-    run_batch,
-    write_summary,
-)
 from trajplan.errors import InfeasibleTaskError, TrajplanError
-from trajplan.output import read_solution, write_solution
-from trajplan.plotting import plot_solution
-from trajplan.robot import load_robot
-from trajplan.solution import LIMIT_KINDS, Solution
-from trajplan.solver import Problem, build_problem, file_sha256, solve_problem, verify_profile
-from trajplan.task import load_task, parse_task, with_overrides
 
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from trajplan.problem import Problem
+    from trajplan.solution import Solution
+
+# Plain click help and usage errors (rich_markup_mode=None): rich's help formatter costs ~0.2 s of start-up.
 app = typer.Typer(
-    add_completion=False, no_args_is_help=True, help="Optimal point-to-point trajectories for robot arms."
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    help="Optimal point-to-point trajectories for robot arms.",
 )
 
 EXIT_INPUT = 1  # bad input (task, robot or result file), or a result that fails verification
 EXIT_INFEASIBLE = 3  # no profile satisfies every limit
 
-_BAR = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+
+def _bar() -> tuple:
+    """The columns of a progress bar: description, bar, done/total, elapsed time."""
+    from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+
+    return (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
 
 
 def _console(stderr: bool = False) -> Console:
     """A rich console; tables keep their columns when the output is a file or a pipe (no terminal width)."""
+    from rich.console import Console
+
     stream = sys.stderr if stderr else sys.stdout
     return Console(stderr=stderr, width=None if stream.isatty() else 160, highlight=False)
 
 
 TaskArgument = Annotated[Path, typer.Argument(help="Task file (TOML).", show_default=False)]
+_REFINE_OPTION = typer.Option(
+    "--refine/--no-refine",
+    help="Refine the search's best locally (default: the task's optimizer.refine, true); "
+    "--no-refine is the thesis's method alone.",
+    show_default=False,
+)
 
 
 @contextmanager
@@ -99,9 +107,17 @@ def solve(
     knots: Annotated[int | None, typer.Option(help="Control points per spline, ends included.")] = None,
     crossover: Annotated[float | None, typer.Option(help="Crossover probability per mating.")] = None,
     mutation: Annotated[float | None, typer.Option(help="Mutation probability per gene.")] = None,
+    refine: Annotated[bool | None, _REFINE_OPTION] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no summary.")] = False,
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
+    from trajplan.output import check_result_folder, write_result
+    from trajplan.problem import build_problem
+    from trajplan.robot import load_robot
+    from trajplan.solver import reuse_freed_memory
+    from trajplan.task import load_task, with_overrides
+
+    reuse_freed_memory()  # this process is the command's own
     with _reported(quiet):
         overrides = {
             k: v
@@ -112,52 +128,72 @@ def solve(
                 knots=knots,
                 crossover=crossover,
                 mutation=mutation,
+                refine=refine,
             ).items()
             if v is not None
         }
         task = with_overrides(load_task(task_path), **overrides)
+        directory = output if output is not None else task.output.directory
+        check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         robot = load_robot(task.robot_path, task.tip_link)
         solution = _solve_with_progress(build_problem(task, robot), quiet)
-        directory = output if output is not None else task.output.directory
-        directory.mkdir(parents=True, exist_ok=True)  # only now is there something to write
-        h5 = write_solution(directory / "trajectory.h5", solution)
-        plot_solution(directory, solution, task.output.format)
+        folder = write_result(directory, solution, task.output.format)  # only now is there something to write
         if not quiet:
-            _print_summary(solution, h5)
+            _print_summary(solution, folder)
 
 
 def _solve_with_progress(problem: Problem, quiet: bool) -> Solution:
+    from rich.progress import Progress, TextColumn
+
+    from trajplan.solver import solve_problem
+
     if quiet:
         return solve_problem(problem)
-    columns = (*_BAR, TextColumn("best J {task.fields[best]}"))
+    columns = (*_bar(), TextColumn("best J {task.fields[best]}"))
     with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
         job = bar.add_task(problem.task.name, total=problem.task.optimizer.generations, best="-")
 
         def advance(generation: int, best: float, mean: float, feasible: float) -> None:
-            bar.update(job, completed=generation, best=f"{best:.6g}" if np.isfinite(best) else "-")
+            bar.update(job, completed=generation, best=f"{best:.6g}" if math.isfinite(best) else "-")
 
         return solve_problem(problem, progress=advance)
 
 
-def _print_summary(solution: Solution, h5: Path) -> None:
-    table = Table(title=f"trajplan: {solution.task_name}", show_header=False)
-    table.add_row("T [s]", f"{solution.duration:.6g}")
-    table.add_row("J", f"{solution.value:.6g}")
-    if solution.reference:
-        ref = solution.reference
-        shown = ", ".join(f"{k} = {ref[k]:.6g}" for k in ("T", "J") if k in ref)
-        table.add_row("reference", f"{shown} ({ref.get('source', '')})")
-    table.add_row("binding limit", solution.binding)
-    table.add_row("admissible T [s]", f"[{solution.interval[0]:.6g}, {solution.interval[1]:.6g}]")
-    table.add_row("evaluations", f"{solution.history.evaluations} in {solution.history.generations} generations")
-    table.add_row("wall time [s]", f"{solution.history.wall_time:.2f}")
-    table.add_row("written", str(h5.parent))
+def _print_summary(solution: Solution, folder: Path) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    history = solution.history
+    rows = [("T [s]", f"{solution.T:.6g}"), ("J", f"{solution.J:.6g}")]
+    ref = solution.reference
+    if ref is not None:
+        shown = ", ".join(f"{k} = {v:.6g}" for k, v in (("T", ref.T), ("J", ref.J)) if v is not None)
+        rows.append(("reference", f"{shown} ({ref.source})"))
+    rows += [
+        ("binding limit", solution.binding),
+        ("admissible T [s]", f"[{solution.interval[0]:.6g}, {solution.interval[1]:.6g}]"),
+        ("evaluations", f"{history.evaluations} in {history.generations} generations"),
+        ("search alone", f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"),
+    ]
+    if history.stages:
+        path = " → ".join(f"{stage.knots}: {stage.J:.6g}" for stage in history.stages)
+        rows.append(("refinement (knots: J)", f"{path} ({sum(s.seconds for s in history.stages):.2f} s)"))
+    rows += [("wall time [s]", f"{history.wall_time:.2f}"), ("written", str(folder))]
+    table = Table(title=f"trajplan: {escape(solution.task_name)}", show_header=False)
+    for label, value in rows:  # "[s]" would otherwise be read as rich markup (strike-through) and vanish
+        table.add_row(escape(label), escape(value))
     _console().print(table)
 
 
 @app.command()
 def check(task_path: TaskArgument) -> None:
     """Validate a task and its robot and print them; solve nothing."""
+    from rich.table import Table
+
+    from trajplan.problem import build_problem
+    from trajplan.robot import load_robot
+    from trajplan.task import load_task
+
     with _reported():
         task = load_task(task_path)
         robot = load_robot(task.robot_path, task.tip_link)
@@ -176,7 +212,7 @@ def check(task_path: TaskArgument) -> None:
             "accel.",
             "jerk",
             "effort",
-            "mass [kg]",
+            r"mass \[kg]",  # escaped: rich reads "[kg]" as markup
         ):
             table.add_column(column, justify="right")
         for i, name in enumerate(model.joint_names):
@@ -222,15 +258,13 @@ def plot(
     """Redraw the plots of a result."""
     if fmt not in ("png", "svg", "pdf"):
         raise typer.BadParameter(f"expected png, svg or pdf, got {fmt!r}", param_hint="--format")
+    from trajplan.output import read_solution
+
     with _reported():
         solution = read_solution(result)
         directory = output if output is not None else result.parent
-        directory.mkdir(parents=True, exist_ok=True)
-        for path in plot_solution(directory, solution, fmt):
+        for path in solution.plot(directory, fmt):
             typer.echo(str(path))
-
-
-VERIFY_RELATIVE = 1e-9  # stored T and J against their recomputation: the same arithmetic, rounding only
 
 
 @app.command()
@@ -238,33 +272,26 @@ def verify(
     result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
 ) -> None:
     """Rebuild a result from its profile, recompute its torques with its robot, and check every limit and J."""
+    from rich.table import Table
+
+    from trajplan.admissible import LIMIT_KINDS
+    from trajplan.output import read_solution
+    from trajplan.solver import reuse_freed_memory, verify_solution
+
+    reuse_freed_memory()  # this process is the command's own
     with _reported():
         solution = read_solution(result)
-        task = parse_task(solution.task_text, Path(solution.task_path))
-        robot = load_robot(task.robot_path, task.tip_link)
-        problem = build_problem(task, robot)
-        check = verify_profile(
-            problem, solution.path_ordinates, solution.motion_ordinates, solution.duration, solution.xi.size
-        )
-        console = _console()
+        check = verify_solution(solution)
         table = Table(title=f"verify {result}")
         table.add_column("limit")
-        for name in robot.joint_names:
+        for name in solution.joint_names:
             table.add_column(name, justify="right")
         for kind in LIMIT_KINDS:
-            table.add_row(kind, *(f"{u:.6f}" for u in check.usage[kind]))
-        console.print(table)
-        problems = list(check.broken)
-        if robot.path.is_file() and solution.robot_sha256 != file_sha256(robot.path):
-            problems.append(f"the robot file {robot.path} changed since the solve (sha256 differs)")
-        if abs(check.value - solution.value) > VERIFY_RELATIVE * abs(solution.value):
-            problems.append(f"stored J = {solution.value:.12g} but the trajectory gives {check.value:.12g}")
-        tau_gap = np.max(np.abs(check.trajectory.tau - solution.trajectory.tau))
-        if not tau_gap <= VERIFY_RELATIVE * max(1.0, np.max(np.abs(solution.trajectory.tau))):
-            problems.append(f"stored torques differ from the recomputed ones by {tau_gap:.3g}")
-        typer.echo(f"T = {solution.duration:.6g} s, J = {check.value:.6g} (stored {solution.value:.6g})")
-        if problems:
-            for line in problems:
+            table.add_row(kind, *(f"{u:.6f}" for u in getattr(check.usage, kind)))
+        _console().print(table)
+        typer.echo(f"T = {check.T:.6g} s, J = {check.J:.6g} (stored {check.stored_J:.6g})")
+        if not check.ok:
+            for line in check.problems:
                 typer.echo(f"error: {result}: {line}", err=True)
             raise typer.Exit(code=EXIT_INPUT)
         typer.echo("ok: every limit holds on the dense grid and the stored figures agree")
@@ -291,16 +318,40 @@ def batch(
         bool, typer.Option("--ship", help="Send each robot's URDF text with its jobs (workers without the files).")
     ] = False,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw each result's figures.")] = True,
+    population: Annotated[int | None, typer.Option(help="Individuals per generation, for every task.")] = None,
+    generations: Annotated[int | None, typer.Option(help="Largest number of generations, for every task.")] = None,
+    knots: Annotated[int | None, typer.Option(help="Control points per spline, for every task.")] = None,
+    refine: Annotated[bool | None, _REFINE_OPTION] = None,
     retries: Annotated[
-        int, typer.Option(min=0, help="Resubmissions of a job whose worker was lost.")
-    ] = DEFAULT_RETRIES,
+        int | None,
+        typer.Option(
+            min=0, help="Resubmissions of a job whose worker was lost (default: the batch's, 1).", show_default=False
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no table.")] = False,
 ) -> None:
     """Solve every task under DIRECTORY; write one folder per task and summary.csv / summary.md."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from trajplan.batch import (
+        DEFAULT_RETRIES,
+        SchedulerError,
+        cluster_workers,
+        local_workers,
+        plan_jobs,
+        reclaim_finished,
+        run_batch,
+        write_summary,
+    )
+    from trajplan.summary import RunResult
+
     if not directory.is_dir():
         typer.echo(f"error: {directory}: expected a folder of task files", err=True)
         raise typer.Exit(code=EXIT_INPUT)
-    planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots)
+    given = dict(population=population, generations=generations, knots=knots, refine=refine)
+    overrides = {k: v for k, v in given.items() if v is not None}
+    planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots, overrides=overrides)
     if not planned:
         typer.echo(f"error: {directory}: expected *.toml task files, found none", err=True)
         raise typer.Exit(code=EXIT_INPUT)
@@ -308,7 +359,7 @@ def batch(
     try:
         # Connect (or start the pool) before creating anything: an unreachable scheduler writes nothing.
         pool = cluster_workers(scheduler) if scheduler else local_workers(jobs or os.cpu_count() or 1)
-        with pool as workers, Progress(*_BAR, console=console, transient=True) as bar:
+        with pool as workers, Progress(*_bar(), console=console, transient=True) as bar:
             output.mkdir(parents=True, exist_ok=True)
             progress = bar.add_task("solves", total=len(planned))
 
@@ -320,7 +371,13 @@ def batch(
                     line = f"{result.status}: {result.key} (seed {result.seed}): {result.message}"
                     console.print(line, style="red", markup=False, highlight=False)
 
-            report = run_batch(planned, workers, resume=resume, on_result=advance, retries=retries)
+            report = run_batch(
+                planned,
+                workers,
+                resume=resume,
+                on_result=advance,
+                retries=DEFAULT_RETRIES if retries is None else retries,
+            )
             if report.interrupted:
                 console.print("interrupted: waiting for the running solves to finish", markup=False)
     except SchedulerError as err:

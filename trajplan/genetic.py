@@ -6,10 +6,9 @@ One generation:
 1. rank the population: feasible before infeasible, feasible by value, infeasible by violation
    (Deb's rules, `rank_order`);
 2. choose parents by binary tournament on the rank ("better chromosomes reproduce more");
-3. cross each mating with probability ``crossover`` (0.65, the thesis's): a quarter of the crossed
-   matings by simulated binary crossover (SBX), the rest by differential crossover;
-4. mutate each gene of each child with probability ``mutation`` (0.04, the thesis's) by polynomial
-   mutation;
+3. cross each mating with probability ``crossover``: a quarter of the crossed matings by simulated
+   binary crossover (SBX), the rest by differential crossover;
+4. mutate each gene of each child with probability ``mutation`` by polynomial mutation;
 5. evaluate all the children in one call;
 6. survival: by default ("plus") the best ``population`` distinct individuals among parents and
    children go on, so the best is never lost; "generational" keeps only the ``elitism`` best parents.
@@ -31,10 +30,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
+# The survival rules `evolve` implements. A task file names one of them (``optimizer.survival``): `trajplan.task`
+# mirrors this Literal to validate the file, because the module map lets it import only `trajplan.errors`, and
+# this module, generic, imports no trajplan module; tests/unit/test_task.py checks that the two agree.
 Survival = Literal["plus", "generational"]
 
 # SBX leaves a gene alone when its two parents differ by less than this (relative to the gene's range,
@@ -64,16 +66,21 @@ class Fitness:
 
 @dataclass(frozen=True, eq=False)
 class GeneticSettings:
-    """Settings of `evolve`; the crossover and mutation probabilities are the thesis's (Bendali 2012, §3.3.3)."""
+    """Settings of `evolve` (Bendali 2012, §3.3.3).
 
-    population: int = 100
-    generations: int = 200  # at most this many generations after the initial population
-    stall_generations: int = 50  # stop after this many generations without a better best
-    crossover: float = 0.65  # probability that a mating is crossed (else the children copy the parents)
-    mutation: float = 0.04  # probability that a gene of a child is mutated
-    elitism: int = 2  # best parents copied unchanged into the next generation ("generational" survival)
+    The settings a task file can give have no default here: their one source is `trajplan.task` (the
+    ``DEFAULT_*`` constants a user gets), and a caller passes them all, so the two can never disagree. The
+    operators' own parameters, which no task sets, keep their defaults.
+    """
+
+    population: int
+    generations: int  # at most this many generations after the initial population
+    stall_generations: int  # stop after this many generations without a better best
+    crossover: float  # probability that a mating is crossed (else the children copy the parents)
+    mutation: float  # probability that a gene of a child is mutated
+    elitism: int  # best parents copied unchanged into the next generation ("generational" survival)
+    survival: Survival  # "plus": the best distinct parents and children survive; "generational": the children
     sbx_share: float = 0.25  # share of crossed matings crossed by SBX, the rest by differential crossover
-    survival: Survival = "plus"
     differential_weight: float = 0.6  # F of the differential crossover
     differential_rate: float = 0.9  # share of genes a differential child takes from its trial vector
     crossover_eta: float = 15.0  # SBX distribution index: larger keeps children closer to their parents
@@ -95,6 +102,8 @@ class GeneticSettings:
             raise ValueError(f"expected probabilities in [0, 1], got {self}")
         if self.generations < 0 or self.stall_generations < 1:
             raise ValueError(f"expected generations ≥ 0 and stall_generations ≥ 1, got {self}")
+        if self.survival not in get_args(Survival):
+            raise ValueError(f"expected survival in {get_args(Survival)}, got {self.survival!r}")
 
 
 @dataclass(frozen=True, eq=False)

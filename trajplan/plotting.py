@@ -1,19 +1,24 @@
-"""`Solution` → figures for a report: one panel per joint, SI units, limits dashed (matplotlib, Agg)."""
+"""`Solution` → figures for a report: one panel per joint, SI units, limits dashed.
+
+Figures are plain `matplotlib.figure.Figure` objects, never pyplot's: no backend is chosen and no global figure
+state is touched, so importing or calling this module changes nothing in a notebook or a GUI application that
+uses matplotlib itself. A Figure renders to a file without a backend of its own (``savefig`` uses Agg, or the
+vector backends for SVG and PDF). matplotlib is imported on first use: it costs ~0.3 s that commands which draw
+nothing should not pay. The files are written by `trajplan.output.write_plots`, atomically.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import IO, TYPE_CHECKING, Literal
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # files only, never a window: the tool runs in batch scripts and on servers
+from trajplan.solution import Solution
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from trajplan.solution import Solution  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 Series = Literal["q", "qd", "qdd", "tau"]
 PlotFormat = Literal["png", "svg", "pdf"]
@@ -37,7 +42,15 @@ def _limit_lines(solution: Solution, series: Series, i: int) -> tuple[float, flo
     return -bound, bound
 
 
-def _draw_series(axes: np.ndarray, solution: Solution, series: Series) -> None:
+def _new_figure(n_rows: int, n_columns: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
+    """A detached Figure (no pyplot) with a grid of shared-x axes, shape (n_rows, n_columns)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    return fig, fig.subplots(n_rows, n_columns, sharex=True, squeeze=False)
+
+
+def _draw_series(axes: list[Axes] | np.ndarray, solution: Solution, series: Series) -> None:
     t = solution.trajectory.t
     values = getattr(solution.trajectory, series)
     for i, ax in enumerate(axes):
@@ -62,22 +75,29 @@ def _layout(fig: Figure, top: float = 0.55, wspace: float = 0.35) -> None:
 def figure_series(solution: Solution, series: Series) -> Figure:
     """One panel per joint of q, q̇, q̈ or τ against time, the ± limits dashed."""
     n_dof = len(solution.joint_names)
-    fig, axes = plt.subplots(n_dof, 1, sharex=True, figsize=(7.0, 1.6 + 1.5 * n_dof), squeeze=False)
+    fig, axes = _new_figure(n_dof, 1, (7.0, 1.6 + 1.5 * n_dof))
     _draw_series(axes[:, 0], solution, series)
-    fig.suptitle(
-        f"{solution.task_name}: joint {_LABELS[series]} (T = {solution.duration:.4g} s, J = {solution.value:.4g})"
-    )
+    fig.suptitle(f"{solution.task_name}: joint {_LABELS[series]} (T = {solution.T:.4g} s, J = {solution.J:.4g})")
     _layout(fig)
     return fig
 
 
 def figure_convergence(solution: Solution) -> Figure:
-    """Best and mean J per generation, and the feasible fraction of the population."""
+    """Best and mean J per generation, the refinement's stages after them, and the feasible fraction."""
     history = solution.history
     generation = np.arange(history.best.size)
-    fig, (ax_j, ax_f) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.0))
+    fig, axes = _new_figure(2, 1, (7.0, 5.0))
+    ax_j, ax_f = axes[:, 0]
     ax_j.plot(generation, history.best, label="best J")
     ax_j.plot(generation, history.mean, label="mean J (feasible)")
+    if history.stages:  # after the search, one point per refinement stage, labelled with its knots
+        step = max(1, generation[-1] // 20)
+        x = generation[-1] + step * np.arange(1, len(history.stages) + 1)
+        J = [stage.J for stage in history.stages]
+        ax_j.plot(x, J, "o-", color="C3", markersize=3, label="refinement stages (knots)")
+        for x_k, J_k, stage in zip(x, J, history.stages):
+            ax_j.annotate(str(stage.knots), (x_k, J_k), textcoords="offset points", xytext=(0, 5), ha="center",
+                          fontsize=7)  # fmt: skip
     ax_j.set_ylabel("J [s]")
     if np.all(history.best[np.isfinite(history.best)] > 0):
         ax_j.set_yscale("log")  # the mean starts orders of magnitude above the best
@@ -96,13 +116,11 @@ def figure_convergence(solution: Solution) -> Figure:
 def figure_summary(solution: Solution) -> Figure:
     """q, q̇ and τ of every joint on one page, for a report."""
     n_dof = len(solution.joint_names)
-    fig, axes = plt.subplots(n_dof, 3, sharex=True, figsize=(11.0, 1.6 + 1.6 * n_dof), squeeze=False)
+    fig, axes = _new_figure(n_dof, 3, (11.0, 1.6 + 1.6 * n_dof))
     for column, series in enumerate(("q", "qd", "tau")):
         _draw_series(axes[:, column], solution, series)
         axes[0, column].set_title(_LABELS[series])
-    fig.suptitle(
-        f"{solution.task_name}: T = {solution.duration:.4g} s, J = {solution.value:.4g}, binding: {solution.binding}"
-    )
+    fig.suptitle(f"{solution.task_name}: T = {solution.T:.4g} s, J = {solution.J:.4g}, binding: {solution.binding}")
     _layout(fig, top=0.8, wspace=0.45)
     return fig
 
@@ -115,17 +133,6 @@ def figures(solution: Solution) -> dict[str, Figure]:
     return result
 
 
-def plot_solution(directory: Path, solution: Solution, fmt: PlotFormat = "png") -> list[Path]:
-    """Write every figure into ``directory`` as ``<stem>.<fmt>``, each atomically; return the paths."""
-    written = []
-    for stem, fig in figures(solution).items():
-        path = Path(directory) / f"{stem}.{fmt}"
-        temporary = path.with_name(f".{path.name}.partial")
-        try:
-            fig.savefig(temporary, format=fmt, dpi=120)
-            temporary.replace(path)
-        finally:
-            plt.close(fig)
-            temporary.unlink(missing_ok=True)
-        written.append(path)
-    return written
+def save_figure(fig: Figure, target: Path | IO[bytes], fmt: PlotFormat = "png") -> None:
+    """Render ``fig`` to a file or a binary stream in ``fmt`` (120 dpi for PNG), not atomically: see `write_plots`."""
+    fig.savefig(target, format=fmt, dpi=120)

@@ -30,6 +30,33 @@ class Derivatives:
     third: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class CompositeProfile:
+    """The thesis's profile Q(ξ) = P(λ(ξ)) (Bendali 2012, eqs. 3.1-3.3): a path and a motion along it."""
+
+    path_ordinates: np.ndarray  # (path_knots, n_dof): natural spline P(λ) control points, ends included
+    motion_ordinates: np.ndarray  # (motion_knots,): clamped spline λ(ξ) control points, ends (0, 1) included
+
+
+@dataclass(frozen=True, eq=False)
+class SplineProfile:
+    """The refinement's profile (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint."""
+
+    ordinates: np.ndarray  # (n_knots, n_dof): control points at ξ_k = k/(n_knots - 1), ends included
+
+
+Profile = CompositeProfile | SplineProfile
+
+
+def sample_profile(profile: Profile, xi: np.ndarray) -> Derivatives:
+    """Evaluate Q and its three ξ-derivatives of one profile of either kind at ``xi`` (n_xi,); each (n_xi, n_dof)."""
+    if isinstance(profile, SplineProfile):
+        Q = spline_profile_derivatives(profile.ordinates[None], xi)
+    else:
+        Q, _ = profile_derivatives(profile.path_ordinates[None], profile.motion_ordinates[None], xi)
+    return Derivatives(*(np.ascontiguousarray(d[0]) for d in (Q.value, Q.first, Q.second, Q.third)))
+
+
 class TimeSamples(NamedTuple):
     """A profile run in a duration T: t = ξT, q = Q, q̇ = Q'/T, q̈ = Q''/T², q⃛ = Q'''/T³ (eq. 3.4)."""
 
@@ -460,3 +487,110 @@ def _clamped_basis(n_knots: int, xi_bytes: bytes) -> np.ndarray:
     basis[1, (xi == 0.0) | (xi == 1.0)] = 0.0
     basis.setflags(write=False)
     return basis
+
+
+# The refinement's representation (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint
+# through uniform knots, ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0). It is linear in
+# its ordinates, so every sampled quantity is a fixed matrix times them; Q'' is piecewise linear (its
+# extremes are at the knots) and Q''' piecewise constant (its values are the pieces' constants).
+
+
+def spline_basis(n_knots: int, xi: np.ndarray) -> np.ndarray:
+    """Return the clamped cardinal basis of Q(ξ) and its three ξ-derivatives on a grid (README §Refinement).
+
+    Parameters
+    ----------
+    n_knots : int
+        Control points of each joint's spline, ends included, at ξ_k = k/(n_knots - 1).
+    xi : array, shape (n_xi,)
+        Normalised times in [0, 1].
+
+    Returns
+    -------
+    array, shape (4, n_xi, n_knots), read-only
+        ``basis[d] @ ordinates`` is the d-th ξ-derivative at ``xi`` of the spline through ``ordinates``.
+    """
+    return _clamped_basis(n_knots, np.ascontiguousarray(xi, dtype=float).tobytes())
+
+
+def spline_jerk_basis(n_knots: int) -> np.ndarray:
+    """Return the matrix, shape (n_knots - 1, n_knots), of each piece's constant Q''' from the ordinates.
+
+    Q''' of a cubic piece is 6 c₃: its left and right values at a knot are the two neighbouring
+    pieces' constants, so these are all the one-sided jerks of the profile.
+    """
+    return 6.0 * _clamped_spline(n_knots).c[0]
+
+
+def spline_coefficients(n_knots: int) -> np.ndarray:
+    """Return the clamped cardinal basis's piecewise coefficients, shape (4 powers, n_knots - 1 pieces, n_knots).
+
+    On piece g (ξ from g/(n_knots - 1)), with s the offset into it, Q = Σ_f (c[f, g] @ ordinates) s^(3-f).
+    """
+    return _clamped_spline(n_knots).c
+
+
+def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivatives:
+    """Sample Q, Q', Q'', Q''' of a population of spline profiles (README §Refinement).
+
+    Parameters
+    ----------
+    ordinates : array, shape (n_pop, n_knots, n_dof)
+        Control ordinates at ξ_k = k/(n_knots - 1), ends (q_start, q_goal) included; rad or m.
+    xi : array, shape (n_xi,)
+
+    Returns
+    -------
+    Derivatives
+        Each of shape (n_pop, n_xi, n_dof).
+    """
+    basis = spline_basis(ordinates.shape[1], xi)
+    return Derivatives(*(np.matmul(basis[d], ordinates) for d in range(4)))
+
+
+def spline_breakpoint_jerk(ordinates: np.ndarray) -> np.ndarray:
+    """Return Q''' of every piece of a population of spline profiles, shape (n_pop, n_knots - 1, n_dof)."""
+    return np.matmul(spline_jerk_basis(ordinates.shape[1]), ordinates)
+
+
+def spline_range(ordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the exact smallest and largest value of each joint's spline Q(ξ) over [0, 1], each (n_pop, n_dof).
+
+    As :func:`path_range`, for the clamped spline of the refinement: per piece, a cubic's extremes are at its
+    ends or at the roots of its derivative.
+    """
+    n_knots = ordinates.shape[1]
+    c = np.einsum("fgk,pkd->fgpd", _clamped_spline(n_knots).c, ordinates)  # (4 powers, n_pieces, n_pop, n_dof)
+    low, high = _cubic_extrema(c, 1.0 / (n_knots - 1), derivative=False)
+    return low.min(axis=0), high.max(axis=0)
+
+
+def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int) -> np.ndarray:
+    """Return the spline ordinates (n_knots, n_dof) closest in least squares to ``values`` at ``xi``, ends kept.
+
+    This is how a profile of another form (the genetic search's P(λ(ξ))) becomes a spline profile: the end
+    ordinates are the first and last samples (q_start and q_goal), the interior ones minimise
+    Σ_ξ |Q(ξ) - values(ξ)|².
+
+    Parameters
+    ----------
+    values : array, shape (n_xi, n_dof)
+        Q at ``xi``, with ξ = 0 and ξ = 1 as the first and last samples.
+    xi : array, shape (n_xi,)
+    n_knots : int
+    """
+    B = spline_basis(n_knots, xi)[0]
+    ends = values[[0, -1]]
+    rhs = values - B[:, [0, -1]] @ ends
+    interior, *_ = np.linalg.lstsq(B[:, 1:-1], rhs, rcond=None)
+    return np.concatenate([ends[:1], interior, ends[1:]])
+
+
+def resample_spline(ordinates: np.ndarray, n_knots: int) -> np.ndarray:
+    """Return the ordinates (n_knots, n_dof) of the same profile on more knots (exact when nested).
+
+    With (n_knots - 1) a multiple of the coarse spline's pieces, the coarse spline is a clamped C² cubic
+    spline on the finer knots too, so interpolating its values there gives it back exactly.
+    """
+    knots = np.linspace(0.0, 1.0, n_knots)
+    return spline_basis(ordinates.shape[0], knots)[0] @ ordinates

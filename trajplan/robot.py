@@ -30,13 +30,15 @@ import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 
 from trajplan.errors import RobotError
+
+if TYPE_CHECKING:
+    import yourdfpy
+    from lxml import etree
 
 JointType = Literal["revolute", "continuous", "prismatic"]
 
@@ -254,6 +256,11 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
 
 def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element]]:
     """Parse strictly (no recovery), then let yourdfpy read and validate; return it and the raw <link>s."""
+    # Imported here, not at the top: yourdfpy brings trimesh and scipy.spatial (~1 s), which modules that only
+    # use a RobotModel (dynamics, the solver, the plots of a stored result) never need.
+    import yourdfpy
+    from lxml import etree
+
     if not path.is_file():
         raise RobotError(path, "file", "an existing URDF file", str(path))
     try:

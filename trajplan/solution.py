@@ -2,20 +2,31 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk", "effort")
+from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
+from trajplan.dynamics import inverse_dynamics
+from trajplan.profile import Profile, sample_profile, time_scale
+
+if TYPE_CHECKING:
+    from trajplan.problem import Problem
+    from trajplan.robot import RobotModel
+    from trajplan.solver import Verification
+    from trajplan.task import PlotFormat, Reference
+
+__all__ = ["LIMIT_KINDS", "History", "RefinementStage", "SolveSettings", "Solution", "Trajectory"]
 
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A trajectory sampled in time, time-major.
+    """A trajectory sampled in time.
 
-    ``t`` has shape (n_t,) in s; ``q, qd, qdd, qddd, tau`` have shape (n_t, n_dof) in rad (m), rad/s, rad/s²,
-    rad/s³ and N·m (N for prismatic joints).
+    ``t`` has shape (...) in s (``(n_t,)`` for a solve's dense grid); ``q, qd, qdd, qddd, tau`` have shape
+    (..., n_dof) in rad (m), rad/s, rad/s², rad/s³ and N·m (N for prismatic joints).
     """
 
     t: np.ndarray
@@ -27,20 +38,21 @@ class Trajectory:
 
 
 @dataclass(frozen=True, eq=False)
-class Limits:
-    """Per-joint limits, each shape (n_dof,); ±inf where a joint has none."""
+class RefinementStage:
+    """One stage of the local refinement (README §Refinement): its spline, where it ended, and why."""
 
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    jerk: np.ndarray
-    effort: np.ndarray
+    knots: int  # control points per joint spline, ends included
+    samples: int  # ξ samples of the stage's grid
+    T: float  # s, at the stage's optimum
+    J: float  # at the stage's optimum, on the stage's grid
+    iterations: int  # SQP iterations
+    status: str  # "converged", "iteration limit", "stalled" or "infeasible" (`trajplan.local.Status`)
+    seconds: float  # wall time of the stage
 
 
 @dataclass(frozen=True, eq=False)
 class History:
-    """The search, generation by generation (index 0 is the initial population)."""
+    """How the result was found: the search by generation (index 0: the initial population), then the refinement."""
 
     best: np.ndarray  # best fitness J per generation (inf while nothing is feasible)
     mean: np.ndarray  # mean J of the feasible individuals (nan when none)
@@ -48,11 +60,42 @@ class History:
     evaluations: int  # profiles evaluated
     generations: int  # generations run
     wall_time: float  # s, the whole solve
+    search_T: float = float("nan")  # s: the genetic search's best alone, on the dense grid (the thesis's method)
+    search_J: float = float("nan")
+    search_time: float = float("nan")  # s: the search and its dense re-check
+    stages: tuple[RefinementStage, ...] = ()  # the refinement's, in order; none when it is off
+
+
+@dataclass(frozen=True, eq=False)
+class SolveSettings:
+    """The settings a solution was computed with: the task's ``[optimizer]`` after overrides, and the dense grid."""
+
+    path_knots: int
+    motion_knots: int
+    population: int
+    generations: int  # the largest number allowed (``History.generations`` is the number run)
+    stall_generations: int
+    crossover: float
+    mutation: float
+    elitism: int
+    survival: str  # "plus" or "generational"
+    samples: int  # ξ samples of the search
+    dense_samples: int  # ξ samples of the final re-check and of the stored trajectory
+    seed: int
+    refine: bool = False  # the local refinement ran after the search
+    refine_tolerance: float = 0.0  # relative gain in J below which the refinement stops doubling the knots
+    refine_knots: int = 0  # the finest spline it may use, knots per joint
 
 
 @dataclass(frozen=True, eq=False)
 class Solution:
-    """The optimal trajectory of one task and everything needed to rebuild and check it."""
+    """The optimal trajectory of one task and everything needed to rebuild and check it.
+
+    ``T`` and ``J`` are the transfer time T_Q (s) and the criterion J(T_Q) (Bendali 2012, eq. 3.14) in the notation
+    of the README's method section. The methods are conveniences over the library's functions: `sample` (the
+    profile's splines at any time, `save` (`trajplan.output.write_result`), `plot` (`trajplan.output.write_plots`)
+    and `verify` (`trajplan.solver.verify_solution`).
+    """
 
     task_name: str
     task_text: str  # the task's TOML text, as read
@@ -62,17 +105,84 @@ class Solution:
     joint_names: tuple[str, ...]
     joint_units: tuple[str, ...]  # "rad" or "m" per joint
     trajectory: Trajectory  # on the dense grid
-    limits: Limits
-    path_ordinates: np.ndarray  # (path_knots, n_dof): natural spline P(λ) control points, ends included
-    motion_ordinates: np.ndarray  # (motion_knots,): clamped spline λ(ξ) control points, ends included
+    limits: JointLimits
+    profile: Profile  # the thesis's P(λ(ξ)) (search alone), or the refinement's spline Q(ξ)
     xi: np.ndarray  # (n_t,): the dense ξ grid of ``trajectory``
-    duration: float  # T_Q, s
-    value: float  # J(T_Q)
+    T: float  # T_Q, s
+    J: float  # J(T_Q), s (the criterion is a time: α = 1 gives J = T)
     alpha: float
     beta: float
     interval: tuple[float, float]  # the admissible interval of T that holds T_Q, s (upper may be inf)
-    binding: str  # the limit that fixes T_Q, or "none" for an interior optimum
-    usage: Mapping[str, np.ndarray]  # LIMIT_KINDS → (n_dof,) largest normalised use on the dense grid
+    binding: str  # the limits met with equality, or "none" for an interior optimum
+    usage: LimitUsage  # largest normalised use of each limit, (n_dof,) each, on the dense grid
     history: History
-    settings: Mapping[str, float | int | str] = field(default_factory=dict)  # optimizer settings, seed included
-    reference: Mapping[str, float | str] = field(default_factory=dict)  # a published result: source, T, J
+    settings: SolveSettings
+    reference: Reference | None = None  # a published result for the same task
+    # The task bound to the robot the solve used (payload and dynamics overrides applied), for `sample`'s torques;
+    # None when the solution was read from a file: it is then rebuilt from the stored task text and robot path.
+    problem: Problem | None = field(default=None, repr=False)
+
+    def sample(self, t: np.ndarray | float) -> Trajectory:
+        """Evaluate q, q̇, q̈, q⃛ and τ at times ``t`` from the profile's splines and inverse dynamics.
+
+        Parameters
+        ----------
+        t : float or array, shape (...)
+            Times in s, within [0, T].
+
+        Returns
+        -------
+        Trajectory
+            ``t`` of shape (...) and ``q, qd, qdd, qddd, tau`` of shape (..., n_dof): exact spline values
+            (q(t) = Q(t/T), q̇ = Q'/T, … ; Bendali 2012, eq. 3.4), not an interpolation of the stored samples.
+
+        Raises
+        ------
+        ValueError
+            A time outside [0, T].
+        """
+        t = np.asarray(t, dtype=float)
+        if not np.all((t >= 0.0) & (t <= self.T)):
+            raise ValueError(f"expected times in [0, T] = [0, {self.T:.6g}] s, got values from {t.min()} to {t.max()}")
+        problem = self.problem if self.problem is not None else _rebuild_problem(self)
+        xi = (t / self.T).ravel()
+        run = time_scale(sample_profile(self.profile, xi), self.T, xi)
+        tau = inverse_dynamics(problem.robot, run.q, run.qd, run.qdd, gravity=problem.gravity)
+        shape = (*t.shape, len(self.joint_names))
+        return Trajectory(
+            t=t,
+            q=run.q.reshape(shape),
+            qd=run.qd.reshape(shape),
+            qdd=run.qdd.reshape(shape),
+            qddd=run.qddd.reshape(shape),
+            tau=tau.reshape(shape),
+        )
+
+    def save(self, directory: Path | str, format: PlotFormat | None = "png") -> Path:  # noqa: A002 (the API's name)
+        """Write the result folder (``trajectory.h5`` and, unless ``format`` is None, the plots) atomically.
+
+        See `trajplan.output.write_result`; returns the folder.
+        """
+        from trajplan.output import write_result  # deferred: output is downstream of this module (see its map)
+
+        return write_result(Path(directory), self, plot_format=format)
+
+    def plot(self, directory: Path | str, format: PlotFormat = "png") -> list[Path]:  # noqa: A002 (the API's name)
+        """Write every figure into ``directory`` (created if missing) as ``<stem>.<format>``; return the paths."""
+        from trajplan.output import write_plots  # deferred: output is downstream of this module
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        return write_plots(directory, self, format)
+
+    def verify(self, robot: RobotModel | None = None) -> Verification:
+        """Re-check this result from its profile alone (`trajplan.solver.verify_solution`)."""
+        from trajplan.solver import verify_solution  # deferred: the solver is downstream of this module
+
+        return verify_solution(self, robot)
+
+
+def _rebuild_problem(solution: Solution) -> Problem:
+    from trajplan.solver import solution_problem  # deferred: the solver is downstream of this module
+
+    return solution_problem(solution)

@@ -1,7 +1,8 @@
-"""A task and its robot → the optimal trajectory: population fitness, the GA run, the dense re-check.
+"""A task and its robot → the optimal trajectory: population fitness, the GA run, the refinement, the dense re-check.
 
 The pipeline of the README's method section: profile (§2) → admissible set of T (§3) → exact best T (§4)
-→ genetic search over profiles (§5); the winner is re-checked on a grid ten times denser (§4).
+→ genetic search over profiles (§5) → local refinement of spline profiles (§Refinement); the winner is
+re-checked on a grid ten times denser (§4), where its T is computed exactly once more.
 """
 
 from __future__ import annotations
@@ -16,26 +17,43 @@ from pathlib import Path
 
 import numpy as np
 
-from trajplan.admissible import AdmissibleSet, TorqueBand, admissible_durations, limit_usage, torque_band
+from trajplan.admissible import (
+    LIMIT_KINDS,
+    AdmissibleSet,
+    LimitUsage,
+    TorqueBand,
+    admissible_durations,
+    limit_usage,
+    torque_band,
+)
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
 from trajplan.dynamics import gravity_torques, inverse_dynamics, torque_terms
-from trajplan.errors import InfeasibleTaskError, TaskError
+from trajplan.errors import InfeasibleTaskError
 from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
+from trajplan.problem import Problem, build_problem
 from trajplan.profile import (
+    CompositeProfile,
     Derivatives,
+    Profile,
+    SplineProfile,
     breakpoint_jerk,
     knot_crossing_samples,
     motion_slope_minimum,
     path_range,
     profile_derivatives,
     quadrature_weights,
+    sample_profile,
+    spline_breakpoint_jerk,
+    spline_profile_derivatives,
+    spline_range,
     time_scale,
     xi_grid,
 )
-from trajplan.robot import RobotModel, attach_payload, replace_joint_data
-from trajplan.solution import LIMIT_KINDS, History, Limits, Solution, Trajectory
-from trajplan.task import Task
+from trajplan.refinement import refine_profile, spline_seeds
+from trajplan.robot import RobotModel, load_robot
+from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
+from trajplan.task import Task, parse_task
 
 DENSE_FACTOR = 10  # the final re-check grid is this many times denser than the optimizer's (README §4)
 BINDING_TOLERANCE = 1e-6  # a limit whose normalised use is within this of 1 is reported as binding
@@ -44,20 +62,6 @@ TRIM_THRESHOLD = 128 * 2**20  # bytes of free heap kept before any is returned t
 MMAP_THRESHOLD = 32 * 2**20  # bytes: arrays below this come from the heap (glibc's largest allowed value)
 
 Progress = Callable[[int, float, float, float], None]
-
-
-@dataclass(frozen=True, eq=False)
-class Problem:
-    """A task bound to its robot: every per-joint quantity resolved to arrays in chain order."""
-
-    task: Task
-    robot: RobotModel  # with the task's dynamics overrides and payload applied
-    start: np.ndarray  # (n_dof,)
-    goal: np.ndarray  # (n_dof,)
-    limits: Limits
-    gravity: np.ndarray  # (3,) m/s² in the root frame
-    alpha: float
-    beta: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,120 +74,78 @@ class Evaluation:
     value: np.ndarray  # (n_pop,) J(T_Q) (inf when infeasible)
 
 
-def build_problem(task: Task, robot: RobotModel) -> Problem:
-    """Resolve the task's per-joint values against the robot's joints and check them once."""
-    names, path = robot.joint_names, task.path
-    overrides = {}
-    for key in ("armature", "coulomb", "viscous"):
-        values = getattr(task.dynamics, key)
-        if values is not None:
-            overrides[key] = values.resolve(names, path, default=getattr(robot, key), partial=True)
-    lower, upper = task.limits.resolve_position(names, path, robot.lower, robot.upper)
-    limit_values = {"lower": lower, "upper": upper}
-    unlimited = np.full(robot.n_dof, np.inf)
-    for key, default in (
-        ("velocity", robot.velocity),
-        ("effort", robot.effort),
-        ("acceleration", unlimited),
-        ("jerk", unlimited),
-    ):
-        values = getattr(task.limits, key)
-        limit_values[key] = default if values is None else values.resolve(names, path, default=default, partial=True)
-    unlimited_effort = [n for n, e in zip(names, limit_values["effort"]) if not np.isfinite(e)]
-    if unlimited_effort:
-        raise TaskError(
-            path, "limits.effort", f"an effort limit for every joint (the robot gives none for {unlimited_effort})"
-        )
-    beta = task.objective.beta
-    no_velocity = [n for n, v in zip(names, limit_values["velocity"]) if not np.isfinite(v)]
-    if beta < 1 and no_velocity:
-        raise TaskError(
-            path,
-            "objective.beta",
-            f"beta = 1 when joints lack a velocity limit (power is normalised by it): {no_velocity}",
-            beta,
-        )
-    start = task.start.resolve(names, path)
-    goal = task.goal.resolve(names, path)
-    for field, q in (("motion.start", start), ("motion.goal", goal)):
-        outside = (q < limit_values["lower"]) | (q > limit_values["upper"])
-        if np.any(outside):
-            i = int(np.argmax(outside))
-            raise TaskError(
-                path,
-                f"{field}[{i}]",
-                f"a value within the position limits [{limit_values['lower'][i]:.6g}, {limit_values['upper'][i]:.6g}] "
-                f"of joint '{names[i]}'",
-                float(q[i]),
-            )
-    model = replace_joint_data(
-        robot,
-        **overrides,
-        lower=limit_values["lower"],
-        upper=limit_values["upper"],
-        velocity=limit_values["velocity"],
-        effort=limit_values["effort"],
-    )
-    if task.payload is not None:
-        model = attach_payload(model, task.payload.mass, task.payload.com, task.payload.inertia)
-    limits = Limits(
-        **{
-            k: np.asarray(limit_values[k], dtype=float)
-            for k in ("lower", "upper", "velocity", "acceleration", "jerk", "effort")
-        }
-    )
-    return Problem(
-        task=task,
-        robot=model,
-        start=start,
-        goal=goal,
-        limits=limits,
-        gravity=np.asarray(task.gravity, float),
-        alpha=task.objective.alpha,
-        beta=beta,
-    )
-
-
 def evaluate_profiles(
     problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, n_xi: int
 ) -> Evaluation:
-    """Evaluate profiles on an ``n_xi``-sample grid: admissible set of T and exact best T (README §3, §4).
+    """Evaluate thesis profiles P(λ(ξ)) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §3, §4).
 
     path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots).
     """
-    model, limits = problem.robot, problem.limits
-    xi = xi_grid(n_xi)
-    Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi)
+    Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi_grid(n_xi))
     # The limits are checked at the grid and where λ crosses a path knot: Q'' has a kink there, and a
     # torque peak between two samples would otherwise go unseen by the search (README §3).
     X = _with_samples(Q, knot_crossing_samples(path_ordinates, motion_ordinates))
+    jerk_samples = X.third
+    if np.any(np.isfinite(problem.limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
+        jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
+    # Position and λ' ≥ 0 do not depend on T: checked exactly on the splines, not only at the samples.
+    return _evaluate_samples(
+        problem, Q, X, jerk_samples, lam.first, path_range(path_ordinates), motion_slope_minimum(motion_ordinates)
+    )
+
+
+def evaluate_splines(problem: Problem, ordinates: np.ndarray, n_xi: int) -> Evaluation:
+    """Evaluate spline profiles Q(ξ) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §Refinement).
+
+    The same exact machinery as for the thesis's profiles (README §3, §4), with the spline's own extra samples:
+    Q'' is piecewise linear, so its extremes are at the knots, which are added to the grid; Q''' is constant on
+    each piece, and those constants are every one-sided jerk; the position range is exact per cubic piece. λ(ξ) = ξ:
+    the motion is monotone by construction.
+
+    ordinates: shape (n_pop, n_knots, n_dof), ends included.
+    """
+    n_pop, n_knots, _ = ordinates.shape
+    Q = spline_profile_derivatives(ordinates, xi_grid(n_xi))
+    X = _with_samples(Q, spline_profile_derivatives(ordinates, np.linspace(0.0, 1.0, n_knots)))
+    ones = np.ones((n_pop, n_xi))
+    jerk_samples = spline_breakpoint_jerk(ordinates)
+    return _evaluate_samples(problem, Q, X, jerk_samples, ones, spline_range(ordinates), ones[:, 0])
+
+
+def _evaluate_samples(
+    problem: Problem,
+    Q: Derivatives,
+    X: Derivatives,
+    jerk_samples: np.ndarray,
+    lam1: np.ndarray,
+    position_range: tuple[np.ndarray, np.ndarray],
+    lam1_min: np.ndarray,
+) -> Evaluation:
+    """The admissible set and exact best T of profiles from their samples (README §3, §4).
+
+    Q holds the grid's samples (n_pop, n_xi, n_dof), which J integrates; X the samples at which the limits are
+    checked (the grid's first, then extra ones); ``jerk_samples`` every Q''' to check, (n_pop, m, n_dof).
+    """
+    model, limits = problem.robot, problem.limits
+    n_xi = Q.value.shape[1]
     # τ(T) = h/T² + Fv∘Q'/T + G + Fs∘sign(Q'): h is the RNEA without gravity (quadratic in Q', linear
     # in Q''), G the RNEA of gravity alone; one recursion gives both (README §3).
     terms = torque_terms(model, X.value, X.first, X.second, gravity=problem.gravity)
     band = torque_band(X.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
-    jerk_samples = X.third
-    if np.any(np.isfinite(limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
-        jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
     admissible = admissible_durations(
         X.value,
         X.first,
         X.second,
         jerk_samples,
-        lam.first,
+        lam1,
         terms.h,
         terms.G,
-        lower=limits.lower,
-        upper=limits.upper,
-        velocity=limits.velocity,
-        acceleration=limits.acceleration,
-        jerk=limits.jerk,
-        effort=limits.effort,
+        limits=limits,
         coulomb=model.coulomb,
         viscous=model.viscous,
         band=band,
-        # Position and λ' ≥ 0 do not depend on T: checked exactly on the splines, not only at the samples.
-        path_range=path_range(path_ordinates),
-        lam1_min=motion_slope_minimum(motion_ordinates),
+        path_range=position_range,
+        lam1_min=lam1_min,
     )
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
@@ -215,37 +177,30 @@ def sample_trajectory(problem: Problem, Q: Derivatives, xi: np.ndarray, duration
     return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, tau=tau)
 
 
-def trajectory_usage(problem: Problem, trajectory: Trajectory) -> dict[str, np.ndarray]:
-    """The largest normalised use of every limit (LIMIT_KINDS), per joint, on the trajectory's samples."""
-    limits = problem.limits
-    usage = limit_usage(
-        trajectory.q,
-        trajectory.qd,
-        trajectory.qdd,
-        trajectory.qddd,
-        trajectory.tau,
-        lower=limits.lower,
-        upper=limits.upper,
-        velocity=limits.velocity,
-        acceleration=limits.acceleration,
-        jerk=limits.jerk,
-        effort=limits.effort,
-    )
-    return {
-        "position": usage.position,
-        "velocity": usage.velocity,
-        "acceleration": usage.acceleration,
-        "jerk": usage.jerk,
-        "effort": usage.torque,
-    }
+def trajectory_usage(problem: Problem, trajectory: Trajectory) -> LimitUsage:
+    """The largest normalised use of every limit, per joint, on the trajectory's samples (1 = on the limit)."""
+    return limit_usage(trajectory.q, trajectory.qd, trajectory.qdd, trajectory.qddd, trajectory.tau, problem.limits)
 
 
-def binding_limit(usage: dict[str, np.ndarray], joint_names: tuple[str, ...]) -> str:
-    """Name the limits used to within BINDING_TOLERANCE of 1, or "none" for an interior optimum of J."""
+def binding_limit(usage: LimitUsage, joint_names: tuple[str, ...]) -> str:
+    """Name the limits used to within BINDING_TOLERANCE of 1, or "none" for an interior optimum of J.
+
+    Parameters
+    ----------
+    usage : LimitUsage
+        Largest normalised use of each limit, shape (n_dof,) each.
+    joint_names : tuple of str
+        One per joint, in chain order.
+
+    Returns
+    -------
+    str
+        E.g. ``"effort of joint 'j2', velocity of joint 'j1'"``, in the order of LIMIT_KINDS then joints.
+    """
     bound = [
         f"{kind} of joint '{name}'"
         for kind in LIMIT_KINDS
-        for name, use in zip(joint_names, usage[kind])
+        for name, use in zip(joint_names, getattr(usage, kind))
         if use >= 1.0 - BINDING_TOLERANCE
     ]
     return ", ".join(bound) if bound else "none"
@@ -296,6 +251,10 @@ def solve_task(task: Task, robot: RobotModel, progress: Progress | None = None) 
 def reuse_freed_memory() -> bool:
     """Let this process reuse the memory of freed arrays (glibc on Linux); return whether the allocator was set.
 
+    It changes the allocator of the whole process, so only entry points that own their process call it: the
+    commands of `trajplan.cli` and the batch workers (`trajplan.batch.run_job`). The library (`solve_problem`,
+    `trajplan.solve`) never does: a notebook or a ROS node keeps its own allocator settings.
+
     A generation allocates and frees hundreds of temporaries of 0.1-5 MB. glibc's default (an mmap threshold that
     adapts from 128 KiB) and, worse, Dask's workers, started with ``MALLOC_TRIM_THRESHOLD_=65536`` (which pins
     it), hand many of them back to the kernel and fault them in again on the next use. Fixed large thresholds
@@ -311,20 +270,26 @@ def reuse_freed_memory() -> bool:
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
 
 
-def solve_problem(problem: Problem, progress: Progress | None = None) -> Solution:
-    """Search the profiles of a bound task with the GA, then re-check the winner on the dense grid.
+def dense_samples(samples: int) -> int:
+    """The ξ samples of the final re-check: DENSE_FACTOR times denser than the search's grid (README §4)."""
+    return DENSE_FACTOR * (samples - 1) + 1
 
-    ``progress(generation, best J, mean J, feasible fraction)`` is called after every generation.
+
+def solve_problem(problem: Problem, progress: Progress | None = None) -> Solution:
+    """Search the profiles of a bound task with the GA, refine the best, and re-check the winner on the dense grid.
+
+    ``progress(generation, best J, mean J, feasible fraction)`` is called after every generation of the search.
+    With ``optimizer.refine`` (the default), the search's best distinct profiles are refined (README
+    §Refinement) and the refined profile replaces the search's only if its J, recomputed exactly on the dense
+    grid, is lower: the refinement never makes a result worse.
 
     Raises
     ------
     InfeasibleTaskError
         No profile satisfies every limit; the message names the binding limit where it can.
     """
-    reuse_freed_memory()
     started = time.perf_counter()
-    task, robot = problem.task, problem.robot
-    settings = task.optimizer
+    settings = problem.task.optimizer
     layout = chromosome_layout(
         problem.start,
         problem.goal,
@@ -358,16 +323,93 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
     )
     if result.best_violation > 0:
         raise InfeasibleTaskError(diagnose_infeasibility(problem, result.best_violation))
-    n_dense = DENSE_FACTOR * (settings.samples - 1) + 1
-    path, motion = decode(layout, _dense_recheck(problem, layout, result.population_genes, result.population_fitness))
+    n_dense = dense_samples(settings.samples)
+    path, motion = decode(layout, dense_recheck(problem, layout, result.population_genes, result.population_fitness))
+    profile: Profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0])
     evaluation = evaluate_profiles(problem, path, motion, n_dense)
+    search_T, search_J = float(evaluation.duration[0]), float(evaluation.value[0])
+    search_time = time.perf_counter() - started
+    stages: tuple[RefinementStage, ...] = ()
+    if settings.refine:
+        refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness)
+        if refined is not None:
+            refined_evaluation = evaluate_splines(problem, refined.ordinates[None], n_dense)
+            if refined_evaluation.value[0] < evaluation.value[0]:
+                profile, evaluation = refined, refined_evaluation
+    history = History(
+        best=result.history_best,
+        mean=result.history_mean,
+        feasible=result.history_feasible,
+        evaluations=result.evaluations,
+        generations=result.generations,
+        wall_time=time.perf_counter() - started,
+        search_T=search_T,
+        search_J=search_J,
+        search_time=search_time,
+        stages=stages,
+    )
+    return _solution(problem, profile, evaluation, history)
+
+
+REFINE_STARTS = (
+    2  # distinct profiles refined: the search's best and the straight line, or another basin (README §Refinement)
+)
+
+
+def refine_search(
+    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
+) -> tuple[SplineProfile | None, tuple[RefinementStage, ...]]:
+    """Refine the final population's best distinct profiles and the straight line; return the refined one, the stages.
+
+    The result is feasible on the dense grid (README §4): a refined profile that breaks a limit between the
+    stage's samples where T cannot help (a position overshoot) is re-optimised once on the dense grid itself;
+    None when that fails too, and the search's profile stands.
+    """
+    settings = problem.task.optimizer
+    order = rank_order(fitness)
+    order = order[fitness.violation[order] == 0]
+    # The search's best, then the thesis's seed (the straight line, rest-to-rest cubic: a population converges to
+    # one basin, and on example 4 the straight line's is the better one), then the rest of the population.
+    candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], genes[order[1:]]])
+    path, motion = decode(layout, candidates)
+    T = evaluate_profiles(problem, path, motion, settings.samples).duration
+    feasible = np.isfinite(T)
+    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS)
+    refinement = refine_profile(
+        problem,
+        seeds,
+        max_knots=settings.refine_knots,
+        tolerance=settings.refine_tolerance,
+        min_samples=settings.samples,
+    )
+    if refinement is None:
+        return None, ()
+    n_dense = dense_samples(settings.samples)
+    stages = refinement.stages
+    ordinates = refinement.ordinates
+    if evaluate_splines(problem, ordinates[None], n_dense).admissible.violation[0] > 0:
+        tightened = refine_profile(
+            problem, [(ordinates, refinement.T)], max_knots=ordinates.shape[0], tolerance=0.0, min_samples=n_dense
+        )
+        if tightened is None:
+            return None, stages
+        stages, ordinates = stages + tightened.stages, tightened.ordinates
+        if evaluate_splines(problem, ordinates[None], n_dense).admissible.violation[0] > 0:
+            return None, stages
+    return SplineProfile(ordinates=ordinates), stages
+
+
+def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, history: History) -> Solution:
+    """The Solution of the profile evaluated (row 0 of ``evaluation``) on the dense grid."""
+    task, robot, settings = problem.task, problem.robot, problem.task.optimizer
+    n_dense = dense_samples(settings.samples)
     xi = xi_grid(n_dense)
     duration = float(evaluation.duration[0])
     Q = Derivatives(*(d[0] for d in (evaluation.Q.value, evaluation.Q.first, evaluation.Q.second, evaluation.Q.third)))
     trajectory = sample_trajectory(problem, Q, xi, duration)
     usage = trajectory_usage(problem, trajectory)
     # The dense T_Q lies in the dense admissible set, so the limits hold there up to rounding.
-    assert all(np.all(u <= 1.0 + 1e-9) for u in usage.values()), usage
+    assert all(np.all(getattr(usage, kind) <= 1.0 + 1e-9) for kind in LIMIT_KINDS), usage
     lower, upper = evaluation.admissible.lower[0], evaluation.admissible.upper[0]
     k = int(np.nanargmax(np.where(lower <= duration * (1 + 1e-12), lower, np.nan)))
     return Solution(
@@ -380,60 +422,62 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         joint_units=tuple("m" if kind == "prismatic" else "rad" for kind in robot.joint_types),
         trajectory=trajectory,
         limits=problem.limits,
-        path_ordinates=path[0],
-        motion_ordinates=motion[0],
+        profile=profile,
         xi=xi,
-        duration=duration,
-        value=float(evaluation.value[0]),
+        T=duration,
+        J=float(evaluation.value[0]),
         alpha=problem.alpha,
         beta=problem.beta,
         interval=(float(lower[k]), float(upper[k])),
         binding=binding_limit(usage, robot.joint_names),
         usage=usage,
-        history=History(
-            best=result.history_best,
-            mean=result.history_mean,
-            feasible=result.history_feasible,
-            evaluations=result.evaluations,
-            generations=result.generations,
-            wall_time=time.perf_counter() - started,
+        history=history,
+        settings=SolveSettings(
+            path_knots=settings.path_knots,
+            motion_knots=settings.motion_knots,
+            population=settings.population,
+            generations=settings.generations,
+            stall_generations=settings.stall_generations,
+            crossover=settings.crossover,
+            mutation=settings.mutation,
+            elitism=settings.elitism,
+            survival=settings.survival,
+            samples=settings.samples,
+            dense_samples=n_dense,
+            seed=settings.seed,
+            refine=settings.refine,
+            refine_tolerance=settings.refine_tolerance,
+            refine_knots=settings.refine_knots,
         ),
-        settings={
-            "path_knots": settings.path_knots,
-            "motion_knots": settings.motion_knots,
-            "population": settings.population,
-            "generations": settings.generations,
-            "stall_generations": settings.stall_generations,
-            "crossover": settings.crossover,
-            "mutation": settings.mutation,
-            "elitism": settings.elitism,
-            "survival": settings.survival,
-            "samples": settings.samples,
-            "dense_samples": n_dense,
-            "seed": settings.seed,
-        },
-        reference={}
-        if task.reference is None
-        else {
-            k: v
-            for k, v in (("source", task.reference.source), ("T", task.reference.T), ("J", task.reference.J))
-            if v is not None
-        },
+        reference=task.reference,
+        problem=problem,
     )
 
 
 RECHECK_CANDIDATES = 32  # best individuals of the final population re-checked on the dense grid
 
 
-def _dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray:
+def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray:
     """Re-evaluate the best feasible individuals on the dense grid and return the genes (1, n_genes) of the best there.
 
-    Raises InfeasibleTaskError when none of them is feasible between the optimizer's samples (README §4).
+    Parameters
+    ----------
+    problem : Problem
+    layout : ChromosomeLayout
+    genes : array, shape (n_pop, n_genes)
+        The final population.
+    fitness : Fitness
+        Its fitness on the optimizer's grid: the RECHECK_CANDIDATES best feasible individuals are re-checked.
+
+    Raises
+    ------
+    InfeasibleTaskError
+        None of them is feasible between the optimizer's samples (README §4).
     """
     order = rank_order(fitness)
     order = order[fitness.violation[order] == 0][:RECHECK_CANDIDATES]
     path, motion = decode(layout, genes[order])
-    n_dense = DENSE_FACTOR * (problem.task.optimizer.samples - 1) + 1
+    n_dense = dense_samples(problem.task.optimizer.samples)
     evaluation = evaluate_profiles(problem, path, motion, n_dense)
     value = np.where(evaluation.admissible.violation == 0, evaluation.value, np.inf)
     if not np.isfinite(value).any():
@@ -461,34 +505,101 @@ def trajectory_criterion(problem: Problem, trajectory: Trajectory) -> float:
     return float(duration * quadrature_weights(trajectory.t.size) @ integrand)
 
 
+VERIFY_TOLERANCE = 1e-9  # normalised use allowed above 1: rounding of the torque sums, nothing more
+VERIFY_RELATIVE = 1e-9  # stored J and τ against their recomputation: the same arithmetic, rounding only
+
+
 @dataclass(frozen=True, eq=False)
 class Verification:
-    """A stored result re-checked from its profile alone."""
+    """A result re-checked from its profile alone: the limits on the rebuilt trajectory, J, the stored figures."""
 
-    trajectory: Trajectory
-    usage: dict[str, np.ndarray]  # LIMIT_KINDS → (n_dof,) largest normalised use
-    value: float  # J recomputed from the trajectory
+    trajectory: Trajectory  # rebuilt from the stored profile and T, on the stored ξ grid, τ by inverse dynamics
+    usage: LimitUsage  # largest normalised use of each limit, (n_dof,) each
+    T: float  # s, as stored (the profile is run in this time)
+    J: float  # recomputed from the trajectory (`trajectory_criterion`)
+    stored_J: float  # as stored in the result
     broken: tuple[str, ...]  # limits exceeded, e.g. "effort of joint 'j2' (1.02)"
+    problems: tuple[str, ...]  # everything that fails: the broken limits, then disagreements with what is stored
 
-
-VERIFY_TOLERANCE = 1e-9  # normalised use allowed above 1: rounding of the torque sums, nothing more
+    @property
+    def ok(self) -> bool:
+        """Whether every limit holds and the stored figures agree with the recomputed ones."""
+        return not self.problems
 
 
 def verify_profile(
-    problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, duration: float, n_xi: int
-) -> Verification:
-    """Rebuild a trajectory from its control points and T, recompute its torques and check every limit on it."""
+    problem: Problem, profile: Profile, duration: float, n_xi: int
+) -> tuple[Trajectory, LimitUsage, tuple[str, ...]]:
+    """Rebuild a trajectory from its profile's control points and T, recompute its torques, check every limit on it.
+
+    Returns the trajectory on an ``n_xi``-sample ξ grid, the use of each limit and the limits exceeded (by more
+    than VERIFY_TOLERANCE).
+    """
     xi = xi_grid(n_xi)
-    Q, _ = profile_derivatives(path_ordinates[None], motion_ordinates[None], xi)
-    Q = Derivatives(*(d[0] for d in (Q.value, Q.first, Q.second, Q.third)))
-    trajectory = sample_trajectory(problem, Q, xi, duration)
+    trajectory = sample_trajectory(problem, sample_profile(profile, xi), xi, duration)
     usage = trajectory_usage(problem, trajectory)
     broken = tuple(
         f"{kind} of joint '{name}' ({use:.6g})"
         for kind in LIMIT_KINDS
-        for name, use in zip(problem.robot.joint_names, usage[kind])
+        for name, use in zip(problem.robot.joint_names, getattr(usage, kind))
         if use > 1.0 + VERIFY_TOLERANCE
     )
+    return trajectory, usage, broken
+
+
+def solution_problem(solution: Solution, robot: RobotModel | None = None) -> Problem:
+    """Bind a stored solution's task (its TOML text) to its robot again, as the solve did.
+
+    ``robot`` is the model read from the URDF (`trajplan.robot.load_robot` with the task's tip link); by default
+    it is loaded from the path the solution names.
+
+    Raises
+    ------
+    TaskError, RobotError
+        The stored task or the robot file no longer reads (e.g. the URDF was moved).
+    """
+    task = parse_task(solution.task_text, Path(solution.task_path))
+    if robot is None:
+        robot = load_robot(task.robot_path, task.tip_link)
+    return build_problem(task, robot)
+
+
+def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Verification:
+    """Re-check a result from its profile alone: rebuild it, recompute its torques, check every limit and J.
+
+    The trajectory is rebuilt from the stored control points and T on the stored ξ grid, the torques recomputed by
+    inverse dynamics with the task's robot (``robot``, by default loaded from the stored path), and J integrated
+    straight from them (`trajectory_criterion`, independent of the coefficients the optimizer used).
+
+    Returns
+    -------
+    Verification
+        ``ok`` when every limit holds (to VERIFY_TOLERANCE), the robot file is the one the solve used, and the stored
+        J and torques agree with the recomputed ones to VERIFY_RELATIVE.
+
+    Raises
+    ------
+    TaskError, RobotError
+        The stored task or its robot cannot be read any more.
+    """
+    problem = solution_problem(solution, robot)
+    trajectory, usage, broken = verify_profile(problem, solution.profile, solution.T, solution.xi.size)
+    J = trajectory_criterion(problem, trajectory)
+    problems = list(broken)
+    robot_path = problem.robot.path
+    if robot_path.is_file() and solution.robot_sha256 != file_sha256(robot_path):
+        problems.append(f"the robot file {robot_path} changed since the solve (sha256 differs)")
+    if not abs(J - solution.J) <= VERIFY_RELATIVE * abs(solution.J):
+        problems.append(f"stored J = {solution.J:.12g} but the trajectory gives {J:.12g}")
+    tau_gap = float(np.max(np.abs(trajectory.tau - solution.trajectory.tau)))
+    if not tau_gap <= VERIFY_RELATIVE * max(1.0, float(np.max(np.abs(solution.trajectory.tau)))):
+        problems.append(f"stored torques differ from the recomputed ones by {tau_gap:.3g}")
     return Verification(
-        trajectory=trajectory, usage=usage, value=trajectory_criterion(problem, trajectory), broken=broken
+        trajectory=trajectory,
+        usage=usage,
+        T=solution.T,
+        J=J,
+        stored_J=solution.J,
+        broken=broken,
+        problems=tuple(problems),
     )

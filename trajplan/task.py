@@ -5,21 +5,24 @@ value out of range raises `TaskError` naming the file and the dotted field (``li
 vectors may be written before the joint names are known (a list in chain order, or a table keyed by joint name);
 they are kept as `JointValues` and checked against the robot's joints by `JointValues.resolve`.
 
-Joint values may be numbers or tiny expressions in ``pi`` (``"2*pi/3"``, ``"-(pi/6)"``), read by a recursive-descent
-parser of numbers, ``pi``, unary ``+``/``-``, ``* / + -`` and parentheses; nothing is ever passed to ``eval``.
+Joint values may be numbers or tiny expressions in ``pi`` (``"2*pi/3"``, ``"-(pi/6)"``): numbers, ``pi``, unary
+``+``/``-``, ``* / + -`` and parentheses, parsed by `ast.parse` and walked against that whitelist; nothing is ever
+passed to ``eval``.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import math
+import operator
 import re
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from dataclasses import field as dataclass_field
 from pathlib import Path
-from typing import Any, Literal, cast
+from typing import Any, Literal, cast, get_args
 
 import numpy as np
 
@@ -31,6 +34,9 @@ else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
 PlotFormat = Literal["png", "svg", "pdf"]
+# The survival rules of the genetic search, as `trajplan.genetic.Survival` defines them. Mirrored, not imported:
+# the module map lets this module import only `trajplan.errors`, and the GA, generic, imports no trajplan module.
+# tests/unit/test_task.py checks that the two Literals agree, so a new rule cannot be added to one of them only.
 Survival = Literal["plus", "generational"]
 
 # Defaults of the optional keys. The GA values are the thesis's (Bendali 2012, §3.3.3 and §4.1: five knots,
@@ -39,9 +45,17 @@ DEFAULT_GRAVITY = (0.0, 0.0, -9.81)  # m/s², base frame
 DEFAULT_ALPHA = 1.0  # weight of time in the criterion, 1 = minimum time (eq. 3.14)
 DEFAULT_BETA = 1.0  # share of quadratic effort vs quadratic power (eq. 3.14)
 DEFAULT_KNOTS = 5  # control points per spline, ends included
-DEFAULT_POPULATION = 200  # individuals (the thesis: 100; see the README's convergence study)
+# The search's budget, alone (refine = false, the thesis's method) and before the refinement (the default), where
+# it only has to find the basin: see the README's convergence study.
+DEFAULT_POPULATION = 200  # individuals (the thesis: 100)
 DEFAULT_GENERATIONS = 400  # generations, at most
 DEFAULT_STALL_GENERATIONS = 100  # generations without improvement of the best before stopping
+REFINED_POPULATION = 40  # individuals, when the refinement follows
+REFINED_GENERATIONS = 60  # generations at most, when the refinement follows
+REFINED_STALL_GENERATIONS = 20  # generations without improvement, when the refinement follows
+DEFAULT_REFINE = True  # the local refinement after the search (README §Refinement)
+DEFAULT_REFINE_TOLERANCE = 1e-3  # relative gain in J below which the knots stop doubling
+DEFAULT_REFINE_KNOTS = 17  # the finest refinement spline, knots per joint (9, 17, 33: 2^k + 1)
 DEFAULT_CROSSOVER = 0.65  # probability per mating
 DEFAULT_MUTATION = 0.04  # probability per gene
 DEFAULT_ELITISM = 2  # best individuals copied unchanged into the next generation (generational survival)
@@ -85,7 +99,12 @@ _OPTIMIZER_KEYS = (
     "survival",
     "samples",
     "seed",
+    "refine",
+    "refine_tolerance",
+    "refine_knots",
 )
+# The search's budget follows ``refine`` unless set: these keys take the defaults of the mode chosen.
+_SEARCH_BUDGET_KEYS = ("population", "generations", "stall_generations")
 
 
 # ---------------------------------------------------------------------------------------------------- data objects
@@ -155,7 +174,7 @@ class JointValues:
 
 
 @dataclass(frozen=True, eq=False)
-class Limits:
+class LimitOverrides:
     """Per-joint limits that override the robot's (method §1): None where the file leaves the robot's value.
 
     Units: velocity rad/s or m/s, acceleration rad/s² or m/s², jerk rad/s³ or m/s³, effort N·m or N, lower and
@@ -237,15 +256,18 @@ class OptimizerSettings:
     knots: int = DEFAULT_KNOTS
     path_knots: int = DEFAULT_KNOTS
     motion_knots: int = DEFAULT_KNOTS
-    population: int = DEFAULT_POPULATION
-    generations: int = DEFAULT_GENERATIONS
-    stall_generations: int = DEFAULT_STALL_GENERATIONS
+    population: int = REFINED_POPULATION
+    generations: int = REFINED_GENERATIONS
+    stall_generations: int = REFINED_STALL_GENERATIONS
     crossover: float = DEFAULT_CROSSOVER
     mutation: float = DEFAULT_MUTATION
     elitism: int = DEFAULT_ELITISM
     survival: Survival = DEFAULT_SURVIVAL
     samples: int = DEFAULT_SAMPLES
     seed: int = DEFAULT_SEED
+    refine: bool = DEFAULT_REFINE
+    refine_tolerance: float = DEFAULT_REFINE_TOLERANCE
+    refine_knots: int = DEFAULT_REFINE_KNOTS
     # Keys set explicitly (in the file, or by an earlier override): path_knots and motion_knots follow an
     # overridden ``knots`` only if they are not in this set.
     explicit: frozenset[str] = dataclass_field(default_factory=frozenset)
@@ -281,7 +303,7 @@ class Task:
     gravity: np.ndarray  # (3,) m/s², in the base frame
     start: JointValues  # rad or m
     goal: JointValues  # rad or m
-    limits: Limits
+    limits: LimitOverrides
     dynamics: DynamicsOverrides
     payload: Payload | None
     objective: Objective
@@ -418,6 +440,10 @@ def with_overrides(task: Task, **overrides: int | float | None) -> Task:
         for key in ("path_knots", "motion_knots"):
             if key not in current.explicit and key not in given:
                 raw[key] = given["knots"]
+    if "refine" in given:  # the search's budget follows the mode unless it was set
+        for key in _SEARCH_BUDGET_KEYS:
+            if key not in current.explicit and key not in given:
+                del raw[key]
     # Validate every key again (not only the given ones): cross-rules such as elitism < population involve both.
     settings = _optimizer(raw, task.path, current.explicit | frozenset(given), explicit_from_raw=False)
     return replace(task, optimizer=settings)
@@ -434,90 +460,81 @@ def task_hash(task: Task) -> str:
 def parse_expression(text: str) -> float:
     """Evaluate a tiny arithmetic expression in ``pi``: numbers, ``pi``, unary ``+ -``, ``* / + -``, parentheses.
 
-    Operators associate to the left and ``* /`` bind tighter than ``+ -``, as in Python, so ``"2*pi/3"`` gives
-    exactly ``2 * math.pi / 3``. Never uses ``eval``.
+    The text is parsed by Python's own parser (`ast.parse` in ``"eval"`` mode), so operators associate to the
+    left and ``* /`` bind tighter than ``+ -`` exactly as in Python, and ``"2*pi/3"`` gives exactly
+    ``2 * math.pi / 3``. The tree is then walked against a whitelist; nothing is ever passed to ``eval``.
 
     Raises
     ------
     ValueError
-        Anything else (names other than ``pi``, calls, ``**``, a division by zero, an empty string).
+        Anything else (names other than ``pi``, calls, attributes, ``**``, a division by zero, an empty string).
     """
-    return _ExpressionParser(text).parse()
+    source = _normalised(text)
+    if "#" in source:
+        # The one token Python's parser drops without a trace in the tree: "pi # x" would read as pi.
+        raise ValueError("unexpected '#'")
+    try:
+        tree = ast.parse(source, mode="eval")
+        return _evaluate(tree.body, source)
+    except SyntaxError as err:
+        raise ValueError(f"not an expression: {text!r} ({err.msg})") from err
+    except (RecursionError, MemoryError) as err:
+        # CPython's parser reports nesting deeper than its stack as MemoryError; the walk recurses once per node.
+        raise ValueError(f"expression nested too deeply: {text[:20]!r}…") from err
 
 
-# ------------------------------------------------------------------------------------------------ expression parser
+# ------------------------------------------------------------------------------------------------ expression walker
 
-# ASCII only: \d would accept other scripts' digits, which float() would then read.
-_TOKEN = re.compile(
-    r"\s*(?:(?P<number>(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)|(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[-+*/()]))"
-)
+# The grammar's numbers: ASCII digits, an optional point and exponent. Python's parser also reads hexadecimal,
+# octal and binary literals, "1_000", "1j" and (NFKC-normalised) full-width "ｐｉ"; each leaf's source text is
+# matched again here so that the grammar stays exactly this one. \d would accept other scripts' digits.
+_NUMBER = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_BINARY: dict[type[ast.operator], Callable[[float, float], float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+}
 
 
-class _ExpressionParser:
-    """Recursive descent over: expr = term {(+|-) term}; term = factor {(*|/) factor}; factor = (+|-) factor | atom;
-    atom = number | pi | ( expr )."""
+def _normalised(text: str) -> str:
+    """Return ``text`` as one line, without leading zeros, so that Python's parser reads what the grammar allows.
 
-    def __init__(self, text: str) -> None:
-        self.tokens: list[tuple[str, str]] = []
-        position, stripped = 0, text.rstrip()
-        while position < len(stripped):
-            match = _TOKEN.match(stripped, position)
-            if match is None:
-                raise ValueError(f"unexpected character {stripped[position:].lstrip()[:1]!r}")
-            kind = match.lastgroup
-            assert kind is not None  # one of the three groups matched
-            self.tokens.append((kind, match.group(kind)))
-            position = match.end()
-        self.index = 0
+    The grammar allows any whitespace between tokens (Python's parser refuses a leading space or a line break
+    outside parentheses) and integers written with leading zeros such as ``"05"`` (Python refuses them, as
+    octal look-alikes). A zero is dropped only at the start of a number: not after a digit, a letter (an
+    exponent or a name) or a decimal point.
+    """
+    one_line = re.sub(r"\s+", " ", text).strip()
+    return re.sub(r"(?<![0-9A-Za-z_.])0+(?=[0-9])", "", one_line)
 
-    def parse(self) -> float:
-        value = self._expr()
-        if self.index != len(self.tokens):
-            raise ValueError(f"unexpected {self.tokens[self.index][1]!r}")
-        return value
 
-    def _peek(self) -> str | None:
-        return self.tokens[self.index][1] if self.index < len(self.tokens) else None
+def _evaluate(node: ast.expr, source: str) -> float:
+    """Return the value of a whitelisted node: a number, ``pi``, unary ``+ -`` or binary ``+ - * /``.
 
-    def _take(self) -> tuple[str, str]:
-        if self.index >= len(self.tokens):
-            raise ValueError("unexpected end of expression")
-        self.index += 1
-        return self.tokens[self.index - 1]
+    ``source`` is the text ``node`` was parsed from (for the leaves' spelling and for error messages).
 
-    def _expr(self) -> float:
-        value = self._term()
-        while self._peek() in ("+", "-"):
-            op = self._take()[1]
-            value = value + self._term() if op == "+" else value - self._term()
-        return value
-
-    def _term(self) -> float:
-        value = self._factor()
-        while self._peek() in ("*", "/"):
-            op = self._take()[1]
-            right = self._factor()
-            if op == "/" and right == 0.0:
-                raise ValueError("division by zero")
-            value = value * right if op == "*" else value / right
-        return value
-
-    def _factor(self) -> float:
-        if self._peek() in ("+", "-"):
-            op = self._take()[1]
-            value = self._factor()
-            return value if op == "+" else -value
-        kind, token = self._take()
-        if kind == "number":
-            return float(token)
-        if kind == "name" and token == "pi":
-            return math.pi
-        if token == "(":
-            value = self._expr()
-            if self._take()[1] != ")":
-                raise ValueError("missing ')'")
-            return value
-        raise ValueError(f"unexpected {token!r}")
+    Raises
+    ------
+    ValueError
+        Any other node (a name, call, attribute, subscript, lambda, comprehension, string, power …), or a
+        division by zero.
+    """
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+        left, right = _evaluate(node.left, source), _evaluate(node.right, source)
+        if isinstance(node.op, ast.Div) and right == 0.0:
+            raise ValueError("division by zero")
+        return _BINARY[type(node.op)](left, right)
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.UAdd | ast.USub):
+        value = _evaluate(node.operand, source)
+        return -value if isinstance(node.op, ast.USub) else value
+    spelling = ast.get_source_segment(source, node) or ""
+    # A bool is an int to Python, and "True" a Constant: the spelling check refuses both.
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float) and _NUMBER.fullmatch(spelling):
+        return float(spelling)  # as the grammar reads a number: float("1" * 400) is inf, float(int) would raise
+    if isinstance(node, ast.Name) and spelling == "pi":
+        return math.pi
+    raise ValueError(f"unexpected {spelling or type(node).__name__!r}")
 
 
 # ----------------------------------------------------------------------------------------------------- validation
@@ -643,7 +660,7 @@ def _motion_end(motion: Mapping[str, Any], key: str, path: Path) -> JointValues:
     return _joint_values(motion[key], f"motion.{key}", path, math.isfinite, f"a finite value: {_EXPRESSION}")
 
 
-def _limits(table: Mapping[str, Any], path: Path) -> Limits:
+def _limits(table: Mapping[str, Any], path: Path) -> LimitOverrides:
     rates = ("velocity", "acceleration", "jerk")
     _check_keys(table, (*rates, "effort", "lower", "upper"), "limits", path)
     read: dict[str, JointValues | None] = dict.fromkeys(("effort", "lower", "upper", *rates))
@@ -667,13 +684,13 @@ def _limits(table: Mapping[str, Any], path: Path) -> Limits:
             table["upper"], "limits.upper", path, lambda v: v > -math.inf, f'{_EXPRESSION}, or "inf"', allow_inf=True
         )
     _check_order(read["lower"], read["upper"], path)
-    return Limits(**read)
+    return LimitOverrides(**read)
 
 
 def _check_order(lower: JointValues | None, upper: JointValues | None, path: Path) -> None:
     """Check lower < upper wherever the file alone pairs them: same list index or same joint name.
 
-    A list paired with a table, or a bound paired with the robot's, is checked by `Limits.resolve_position`.
+    A list paired with a table, or a bound paired with the robot's, is checked by `LimitOverrides.resolve_position`.
     """
     if lower is None or upper is None or (lower.names is None) != (upper.names is None):
         return
@@ -739,7 +756,15 @@ def _optimizer(
     if explicit_from_raw:
         explicit = frozenset(raw)
     knots = _integer(raw, "knots", DEFAULT_KNOTS, 3, path)
-    population = _integer(raw, "population", DEFAULT_POPULATION, 4, path)
+    refine = raw.get("refine", DEFAULT_REFINE)
+    if not isinstance(refine, bool):
+        raise TaskError(path, "optimizer.refine", "true or false", refine)
+    budget = (
+        (REFINED_POPULATION, REFINED_GENERATIONS, REFINED_STALL_GENERATIONS)
+        if refine
+        else (DEFAULT_POPULATION, DEFAULT_GENERATIONS, DEFAULT_STALL_GENERATIONS)
+    )
+    population = _integer(raw, "population", budget[0], 4, path)
     samples = _integer(raw, "samples", DEFAULT_SAMPLES, 5, path)
     if samples % 2 == 0:
         # Composite Simpson on the ξ grid needs an even number of intervals.
@@ -748,8 +773,8 @@ def _optimizer(
     if elitism >= population:
         raise TaskError(path, "optimizer.elitism", f"an integer below optimizer.population ({population})", elitism)
     survival = raw.get("survival", DEFAULT_SURVIVAL)
-    if survival not in ("plus", "generational"):
-        raise TaskError(path, "optimizer.survival", '"plus" or "generational"', survival)
+    if survival not in get_args(Survival):
+        raise TaskError(path, "optimizer.survival", " or ".join(f'"{rule}"' for rule in get_args(Survival)), survival)
     probability = {
         key: _number(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
         for key, default in (("crossover", DEFAULT_CROSSOVER), ("mutation", DEFAULT_MUTATION))
@@ -759,15 +784,33 @@ def _optimizer(
         path_knots=_integer(raw, "path_knots", knots, 3, path),
         motion_knots=_integer(raw, "motion_knots", knots, 3, path),
         population=population,
-        generations=_integer(raw, "generations", DEFAULT_GENERATIONS, 1, path),
-        stall_generations=_integer(raw, "stall_generations", DEFAULT_STALL_GENERATIONS, 1, path),
+        generations=_integer(raw, "generations", budget[1], 1, path),
+        stall_generations=_integer(raw, "stall_generations", budget[2], 1, path),
         elitism=elitism,
         survival=survival,
         samples=samples,
         seed=_integer(raw, "seed", DEFAULT_SEED, 0, path),
+        refine=refine,
+        refine_tolerance=_number(
+            raw.get("refine_tolerance", DEFAULT_REFINE_TOLERANCE),
+            "optimizer.refine_tolerance",
+            path,
+            lambda v: 0 <= v < 1,
+            "a number in [0, 1)",
+        ),
+        refine_knots=_refine_knots(raw, path),
         explicit=explicit,
         **probability,
     )
+
+
+def _refine_knots(raw: Mapping[str, Any], path: Path) -> int:
+    """``refine_knots``: 2^k + 1 with k ≥ 3 (9, 17, 33, …), since each refinement stage doubles the pieces from 8."""
+    value = raw.get("refine_knots", DEFAULT_REFINE_KNOTS)
+    pieces = value - 1 if isinstance(value, int) and not isinstance(value, bool) else 0
+    if not (pieces >= 8 and pieces & (pieces - 1) == 0):
+        raise TaskError(path, "optimizer.refine_knots", "9, 17, 33, 65, … (2^k + 1 with k ≥ 3)", value)
+    return value
 
 
 def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> OutputSettings:

@@ -6,24 +6,41 @@ from __future__ import annotations
 import csv
 import json
 import os
+import queue
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import Executor, Future
 from pathlib import Path
+from typing import IO
 
 import h5py
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, local_workers, plan_jobs, reclaim_finished, run_batch, write_summary
+from trajplan.batch import (
+    RESULT_FILE,
+    Workers,
+    local_workers,
+    plan_jobs,
+    reclaim_finished,
+    run_batch,
+    write_summary,
+)
 from trajplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "robots"
-TINY = "[optimizer]\npopulation = 12\ngenerations = 5\nsamples = 21\n"  # a solve in ~50 ms: tests check plumbing
+# Seconds after which a wait for a subprocess's state fails the test: a guard against a hung command, never
+# a deadline the machine must meet (each wait ends as soon as the state is reached).
+GUARD = 300.0
+# A solve in ~50 ms: these tests check the batch's plumbing. Without the local refinement (checked by
+# tests/unit/test_refinement.py), which would make each solve seconds long.
+TINY = "[optimizer]\npopulation = 12\ngenerations = 5\nsamples = 21\nrefine = false\n"
 
 IBM_TASK = f"""
 name = "ibm"
@@ -254,33 +271,136 @@ def test_interrupt_keeps_finished_results_and_leaves_nothing_half_written(tmp_pa
         _verify(output / key / "trajectory.h5")
 
 
+class _WorkerLostError(Exception):
+    """What a test executor raises for a job whose worker died (BrokenProcessPool or KilledWorker in a real run)."""
+
+
+class _LosesFirstAttempts(Executor):
+    """Run each job at once in this process, but fail the first attempt of the jobs named in ``lose``."""
+
+    def __init__(self, lose: set[str]) -> None:
+        self.lose = lose
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:  # type: ignore[no-untyped-def]
+        future: Future = Future()
+        (job,) = args
+        if job.attempt == 1 and job.key in self.lose:
+            future.set_exception(_WorkerLostError(f"the worker of {job.key} was killed"))
+        else:
+            future.set_result(fn(*args, **kwargs))
+        return future
+
+
+def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # The retry logic without processes (tests/e2e/test_dask.py kills a real Dask worker, marked slow).
+    folder = _tasks(tmp_path / "tasks", {"a": IBM_TASK, "b": PLANAR_TASK})
+    reference = run_batch(plan_jobs(folder, tmp_path / "reference", plots=False), _LosesFirstAttempts(set()))
+    assert [r.status for r in reference.results] == ["ok", "ok"] and reference.retried == 0
+    lossy = Workers(_LosesFirstAttempts({"b"}), (_WorkerLostError,), "a test executor")
+    report = run_batch(plan_jobs(folder, tmp_path / "retried", plots=False), lossy, retries=1)
+    assert [(r.status, r.attempt) for r in report.results] == [("ok", 1), ("ok", 2)] and report.retried == 1
+    assert "job b (seed 4) lost its worker" in caplog.text
+    assert json.loads((tmp_path / "retried" / "b" / RESULT_FILE).read_text())["attempt"] == 2
+    _assert_same_results(tmp_path / "reference", tmp_path / "retried", ["a", "b"])  # a retry changes no number
+    given_up = run_batch(plan_jobs(folder, tmp_path / "given-up", plots=False), lossy, retries=0)
+    assert given_up.results[1].status == "error" and given_up.results[1].message.startswith(
+        "worker lost after 1 attempt(s): _WorkerLostError: the worker of b was killed"
+    )
+    assert not (tmp_path / "given-up" / "b").exists()
+
+
+def _children(pid: int) -> list[int]:
+    """Return the pids of the processes whose parent is ``pid``, read from /proc (Linux)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:  # the process ended while we looked
+            continue
+        # After the command, in parentheses (it may hold spaces), come the state and the parent's pid.
+        if int(text.rsplit(")", 1)[1].split()[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _lines(stream: IO[str]) -> queue.Queue[str]:
+    """Return a queue that a daemon thread fills with the lines of ``stream`` as they come (None at its end)."""
+    lines: queue.Queue[str] = queue.Queue()
+
+    def read() -> None:
+        for line in stream:
+            lines.put(line)
+        lines.put(None)  # type: ignore[arg-type]
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines
+
+
+def _wait_for(lines: queue.Queue[str], text: str, seen: list[str]) -> None:
+    """Collect lines into ``seen`` until one contains ``text``; fail if the stream ends first."""
+    while True:
+        # The timeout only turns a hung command into a failure; the wait ends at the line, however slow the machine.
+        line = lines.get(timeout=GUARD)
+        assert line is not None, f"the command ended without printing {text!r}: {''.join(seen)}"
+        seen.append(line)
+        if text in line:
+            return
+
+
 def test_sigint_to_the_command(tmp_path: Path) -> None:
-    # ~0.7 s per solve (150 full generations): the SIGINT, sent within ~20 ms of the first result, lands while
-    # one job runs and two wait in the pool's call queue (max_workers + 1 are handed over early); the last two
-    # have not started. Those three finish during shutdown and are listed as done.
-    longer = IBM_TASK.replace("population = 12\ngenerations = 5", "population = 100\ngenerations = 150")
-    longer = longer.replace("seed = 11", "stall_generations = 150\nseed = {k}")
-    folder = _tasks(tmp_path / "tasks", {f"t{k}": longer.format(k=k) for k in range(6)})
+    # The worker is frozen (SIGSTOP) once the first result is in place, so the batch cannot move on while the
+    # SIGINT is handled: at that moment the worker runs one job and the pool holds at most two more (its call
+    # queue takes max_workers + 1 ahead); the rest are cancelled. The worker resumes only once the command says
+    # it was interrupted, so the outcome follows from the state observed, not from how fast the machine is.
+    n = 8
+    longer = IBM_TASK.replace("population = 12\ngenerations = 5", "population = 40\ngenerations = 40")
+    longer = longer.replace("seed = 11", "stall_generations = 40\nseed = {k}")
+    folder = _tasks(tmp_path / "tasks", {f"t{k}": longer.format(k=k) for k in range(n)})
     output = tmp_path / "out"
-    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "-j", "1", "-q", "--no-plots"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not list(output.rglob(RESULT_FILE)) and process.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    os.kill(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
-    assert "interrupted" in stderr
+    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "-j", "1", "--no-plots"]
+    # A shell starts a background job with SIGINT ignored, Python then installs no KeyboardInterrupt handler, and
+    # the command would never see the signal: give it SIGINT's default, as a terminal's Ctrl-C finds it.
+    with subprocess.Popen(
+        command,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    ) as process:
+        lines, seen = _lines(process.stderr), []
+        guard = time.monotonic() + GUARD
+        while not list(output.rglob(RESULT_FILE)):
+            assert process.poll() is None and time.monotonic() < guard, "no result appeared"
+            time.sleep(0.01)
+        workers = _children(process.pid)
+        assert workers, "no worker process"
+        for pid in workers:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            n_done = len(list(output.rglob(RESULT_FILE)))  # stable now: only the worker writes results
+            os.kill(process.pid, signal.SIGINT)
+            _wait_for(lines, "interrupted: waiting for the running solves to finish", seen)
+        finally:
+            for pid in workers:
+                os.kill(pid, signal.SIGCONT)
+        _wait_for(lines, "error: interrupted", seen)
+        while lines.get(timeout=GUARD) is not None:  # read to the end before the pipe is closed
+            pass
+    assert process.returncode == 130, "".join(seen)
     rows = _summary(output)
-    assert sorted(rows) == [f"t{k}" for k in range(6)]
-    assert rows["t0"]["status"] == "ok"
-    assert sum(row["status"] == "not run: interrupted" for row in rows.values()) >= 2
+    assert sorted(rows) == [f"t{k}" for k in range(n)]
+    statuses = [rows[f"t{k}"]["status"] for k in range(n)]
+    n_ok = statuses.count("ok")
+    # Jobs start in order: the finished ones first, then the cancelled ones. The job that was running when the
+    # worker froze, and the ones already handed to the pool, finish during shutdown and are listed as done.
+    assert statuses == ["ok"] * n_ok + ["not run: interrupted"] * (n - n_ok), statuses
+    assert n_done + 1 <= n_ok <= n_done + 3 < n, (n_done, statuses)
     _no_partial(output)
-    finished = [marker.parent for marker in output.rglob(RESULT_FILE)]
-    assert output / "t0" in finished
-    for folder_ in finished:
-        _verify(folder_ / "trajectory.h5")
-    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == sorted(p.name for p in finished)
+    finished = sorted(marker.parent.name for marker in output.rglob(RESULT_FILE))
+    assert finished == [f"t{k}" for k in range(n_ok)]
+    for key in finished:
+        _verify(output / key / "trajectory.h5")
+    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished
 
 
 # Upper bounds on J, as a multiple of the task's published J (J = T for α = 1), for the tasks on the thesis's own

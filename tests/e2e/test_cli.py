@@ -10,39 +10,22 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from data import task_text
 from typer.testing import CliRunner
 
+from trajplan.admissible import LIMIT_KINDS
 from trajplan.cli import app
 from trajplan.dynamics import inverse_dynamics
 from trajplan.output import read_solution
 from trajplan.plotting import figures
 from trajplan.robot import attach_payload, load_robot
+from trajplan.solver import verify_solution
 
 ROOT = Path(__file__).resolve().parents[2]
 IBM = ROOT / "robots" / "ibm7535.urdf"
 PUMA = ROOT / "robots" / "puma560.urdf"
 
-SMALL_TASK = f"""
-name = "ibm-small"
-robot = "{IBM}"
-
-[motion]
-start = [0.0, 0.689]
-goal = [0.433, -0.689]
-
-[payload]
-mass = 6.0
-inertia = [0.01, 0.01, 0.01, 0.0, 0.0, 0.0]
-
-[objective]
-alpha = 0.5
-
-[optimizer]
-population = 20
-generations = 15
-samples = 31
-seed = 7
-"""
+SMALL_TASK = task_text("ibm-small.toml")  # 20 individuals, 15 generations, 6 kg payload, seed 7
 
 runner = CliRunner()
 
@@ -72,8 +55,10 @@ def test_solve_writes_the_layout(solved: Path) -> None:
         assert list(f.attrs["joint_names"]) == list(load_robot(IBM).joint_names)
         assert list(f.attrs["units"]) == ["rad", "rad"]
         assert "robot_sha256" in f.attrs and "task_toml" in f.attrs and "trajplan_version" in f.attrs
-        assert f["profile/path_ordinates"].shape == (5, 2)
-        assert f["profile/motion_ordinates"].shape == (5,)
+        # refine_knots = 9: the refined spline Q(ξ) (9 ordinates per joint) replaced the search's P(λ(ξ))
+        assert f["profile"].attrs["kind"] == "spline" and f["profile/ordinates"].shape == (9, 2)
+        assert f["optimizer/stages/knots"][()].tolist() == [9]
+        assert f["optimizer"].attrs["search_J"] > f["solution"].attrs["J"]
         # the dense grid is ten times the optimizer's: 10·(31 − 1) + 1 samples
         assert n_t == 301 == f["profile/xi"].shape[0]
         for key in ("T", "J", "alpha", "beta", "interval", "binding"):
@@ -95,13 +80,27 @@ def test_every_limit_holds_on_the_dense_grid(solved: Path) -> None:
     np.testing.assert_allclose(traj.q[0], [0.0, 0.689], rtol=0, atol=1e-12)
     np.testing.assert_allclose(traj.q[-1], [0.433, -0.689], rtol=0, atol=1e-12)
     np.testing.assert_allclose(traj.qd[[0, -1]], 0.0, rtol=0, atol=1e-12)
-    assert traj.t[-1] == pytest.approx(solution.duration, rel=1e-15)
+    assert traj.t[-1] == pytest.approx(solution.T, rel=1e-15)
 
 
 def test_verify_passes_on_a_fresh_result(solved: Path) -> None:
     result = runner.invoke(app, ["verify", str(solved / "trajectory.h5")])
     assert result.exit_code == 0, result.output
-    assert "ok" in result.output
+    solution = read_solution(solved / "trajectory.h5")
+    check = verify_solution(solution)  # what the command prints, from the library
+    assert check.ok and check.problems == ()
+    # J recomputed from the torques agrees with the optimizer's to rounding (verify's own tolerance is 1e-9).
+    assert pytest.approx(solution.J, rel=1e-9, abs=0) == check.J
+    lines = result.output.splitlines()
+    header = next(line for line in lines if "limit" in line and "j1" in line)
+    assert header.index("j1") < header.index("j2")  # one column per joint, named as in the URDF
+    for kind in LIMIT_KINDS:
+        row = next(line for line in lines if line.strip("│┃ ").startswith(kind))
+        assert [f"{u:.6f}" for u in getattr(check.usage, kind)] == [
+            cell.strip() for cell in row.strip("│┃ ").split("│")[1:]
+        ], row
+    assert f"T = {solution.T:.6g} s, J = {check.J:.6g} (stored {solution.J:.6g})" in result.output
+    assert "ok: every limit holds on the dense grid and the stored figures agree" in result.output
 
 
 def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None:
@@ -111,7 +110,13 @@ def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None
         f["solution"].attrs["T"] = 0.5 * f["solution"].attrs["T"]  # twice as fast: the torques break
     result = runner.invoke(app, ["verify", str(tampered)])
     assert result.exit_code == 1
-    assert "effort" in result.output
+    check = verify_solution(read_solution(tampered))
+    assert not check.ok and check.broken
+    assert any(line.startswith("effort of joint ") for line in check.broken)
+    for line in check.problems:  # every problem is reported, naming the file
+        assert f"error: {tampered}: {line}" in result.output
+    assert "stored J = " in result.output  # J at half the time no longer matches either
+    assert "ok:" not in result.output
 
 
 def test_plots_exist_and_hold_the_trajectory(solved: Path) -> None:
@@ -142,13 +147,28 @@ def test_plot_command_redraws(solved: Path, tmp_path: Path) -> None:
 def test_check_prints_robot_and_task(tmp_path: Path) -> None:
     result = runner.invoke(app, ["check", str(_write(tmp_path, SMALL_TASK))])
     assert result.exit_code == 0, result.output
-    assert "joint" in result.output and "ibm-small" in result.output
+    robot = load_robot(IBM)
+    rows = {}
+    for line in result.output.splitlines():
+        cells = [c.strip() for c in line.strip("│┃ ").split("│")]
+        if cells[0] in robot.joint_names:
+            rows[cells[0]] = cells
+    assert list(rows) == ["j1", "j2"]  # robots/ibm7535.urdf's joints, base to tip
+    # type, start, goal, lower, upper, velocity, accel., jerk, effort (URDF: 25 and 9 N·m), mass of the body
+    assert rows["j1"][1:10] == ["continuous", "0", "0.433", "-inf", "inf", "inf", "inf", "inf", "25"]
+    assert rows["j2"][1:10] == ["continuous", "0.689", "-0.689", "-inf", "inf", "inf", "inf", "inf", "9"]
+    # body 2 carries the 6 kg payload of the task
+    assert rows["j2"][10] == f"{robot.masses[1] + 6.0:.6g}"
+    assert "root 'base_link', tip 'tool'" in result.output
+    assert "massless links (no <inertial>): tool" in result.output
+    assert "task 'ibm-small': alpha = 0.5, beta = 1.0, gravity = [0.0, 0.0, -9.81] m/s²" in result.output
+    assert "knots 5/5, population 20, generations 15, samples 31, seed 7; payload 6.0 kg" in result.output
     assert not (tmp_path / "outputs").exists()
 
 
 def _datasets(path: Path) -> dict[str, np.ndarray]:
     with h5py.File(path) as f:
-        return {name: f[name][()] for name in ("t", "q", "qd", "qdd", "qddd", "tau", "profile/path_ordinates")}
+        return {name: f[name][()] for name in ("t", "q", "qd", "qdd", "qddd", "tau", "profile/ordinates")}
 
 
 def test_same_seed_same_result_other_seed_other_result(tmp_path: Path) -> None:
@@ -162,7 +182,7 @@ def test_same_seed_same_result_other_seed_other_result(tmp_path: Path) -> None:
         runs[label] = _datasets(out / "trajectory.h5")
     for name in runs["a"]:
         np.testing.assert_array_equal(runs["a"][name], runs["b"][name])
-    assert not np.array_equal(runs["a"]["profile/path_ordinates"], runs["c"]["profile/path_ordinates"])
+    assert not np.array_equal(runs["a"]["profile/ordinates"], runs["c"]["profile/ordinates"])
 
 
 def test_installed_command_and_python_m(tmp_path: Path) -> None:

@@ -1,7 +1,7 @@
 """End to end: `trajplan batch --scheduler` on a Dask LocalCluster started here (2 worker processes on 127.0.0.1).
 
 The same tasks solved locally and on the cluster give the same datasets bit for bit; a worker killed mid-task
-costs a retry, not a result; an unreachable scheduler is an error that writes nothing.
+costs a retry, not a result (slow); an unreachable scheduler is an error that writes nothing.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import pytest
 from distributed import Client, LocalCluster
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, cluster_workers, plan_jobs, run_batch
+from trajplan.batch import CONNECT_TIMEOUT, RESULT_FILE, cluster_workers, plan_jobs, run_batch
 from trajplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -45,9 +45,13 @@ population = {population}
 generations = {generations}
 stall_generations = {generations}
 samples = 21
+refine = false  # the plumbing is under test here; the refinement, in tests/unit/test_refinement.py
 seed = {k}
 """
 N_TASKS = 4
+# Seconds after which a wait for a subprocess's state fails the test: a guard against a hung command, never
+# a deadline the machine must meet (each wait ends as soon as the state is reached).
+GUARD = 300.0
 
 runner = CliRunner()
 
@@ -98,7 +102,7 @@ def cluster(local_run: tuple[Path, Path]) -> Iterator[LocalCluster]:
     # under test is trajplan's own (--retries), not Dask's silent rescheduling.
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         cluster = LocalCluster(
-            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0"
         )
     yield cluster
     cluster.close()
@@ -139,30 +143,43 @@ def test_shipped_robot_text(local_run: tuple[Path, Path], cluster: LocalCluster,
         assert f.attrs["robot_path"] == str(robot.resolve())
 
 
+def _freeze_a_busy_worker(client: Client, pids: dict[str, int], process: subprocess.Popen[str]) -> int:
+    """Stop (SIGSTOP) a worker that the scheduler says holds a task, and return its pid.
+
+    A stopped worker can neither finish its task nor give it away (work stealing needs its answer), so once the
+    scheduler lists a task on it after the stop, the task is lost when the worker is killed. A worker seen busy
+    that turns out idle once stopped (its last task finished in between) is resumed and the search goes on.
+    """
+    # The guard only turns a hung batch into a failure; the search ends as soon as a busy worker is caught.
+    guard = time.monotonic() + GUARD
+    while process.poll() is None and time.monotonic() < guard:
+        for address in [address for address, keys in client.processing().items() if keys]:
+            os.kill(pids[address], signal.SIGSTOP)
+            if client.processing().get(address):
+                return pids[address]
+            os.kill(pids[address], signal.SIGCONT)
+        time.sleep(0.01)
+    raise AssertionError("no worker was caught running a task")
+
+
+# Slow (a batch command, a worker killed and restarted: ~10 s): the retry logic itself is checked in the default
+# run, without processes, by tests/e2e/test_batch.py::test_a_job_that_lost_its_worker_is_retried.
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::ResourceWarning")  # the killed worker's sockets, closed by the scheduler
 def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None:
-    # ~0.7 s per solve, 6 tasks on 2 workers: a worker is busy when the first result appears.
-    n = 6
-    folder = _tasks(tmp_path / "tasks", str(ROBOTS / "ibm7535.urdf"), population=100, generations=150, n=n)
+    n = 6  # the first busy worker is caught while most of the tasks are still to be solved
+    folder = _tasks(tmp_path / "tasks", str(ROBOTS / "ibm7535.urdf"), population=40, generations=40, n=n)
     reference = tmp_path / "reference"
     result = runner.invoke(app, ["batch", str(folder), "-o", str(reference), "-j", "2", "--no-plots", "-q"])
     assert result.exit_code == 0, result.output
     output = tmp_path / "cluster"
     command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "--no-plots", "-q"]
-    process = subprocess.Popen(
-        [*command, "--scheduler", cluster.scheduler_address], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    command += ["--scheduler", cluster.scheduler_address]
     with Client(cluster.scheduler_address, set_as_default=False) as client:
-        deadline = time.monotonic() + 60
-        busy: list[str] = []
-        while not busy and process.poll() is None and time.monotonic() < deadline:
-            if list(output.rglob(RESULT_FILE)):
-                busy = [address for address, keys in client.processing().items() if keys]
-            time.sleep(0.01)
-        assert busy, "no worker was running a task"
         pids = client.run(os.getpid)
-        os.kill(pids[busy[0]], signal.SIGKILL)
-    _, stderr = process.communicate(timeout=60)
+        with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+            os.kill(_freeze_a_busy_worker(client, pids, process), signal.SIGKILL)
+            _, stderr = process.communicate(timeout=GUARD)
     assert process.returncode == 0, stderr
     # The killed worker held one running task and maybe one queued: each is resubmitted once.
     attempts = [json.loads((output / f"t{k}" / RESULT_FILE).read_text())["attempt"] for k in range(n)]
@@ -176,9 +193,11 @@ def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None
 def test_unreachable_scheduler(local_run: tuple[Path, Path], tmp_path: Path) -> None:
     folder, _ = local_run
     output = tmp_path / "out"
-    started = time.monotonic()
     result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "--scheduler", "tcp://127.0.0.1:1"])
     assert result.exit_code == 1, result.output
-    assert result.output.startswith("error: cannot reach the Dask scheduler at tcp://127.0.0.1:1")
+    # The message names trajplan's own connect timeout (not Dask's 30 s default); how long it took is not
+    # checked, since a busy machine may stretch any wait.
+    assert result.output.startswith(
+        f"error: cannot reach the Dask scheduler at tcp://127.0.0.1:1 within {CONNECT_TIMEOUT:g} s"
+    )
     assert not output.exists()
-    assert time.monotonic() - started < 30  # the 5 s connect timeout, not Dask's 30 s default

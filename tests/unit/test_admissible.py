@@ -1,7 +1,7 @@
 """Admissible durations against brute force: the limits evaluated directly on time-domain trajectories.
 
 The dynamics is a closed-form two-link planar arm (point links with inertia, gravity in the arm's
-plane, written out below from Lagrange's equations), independent of trajplan's dynamics.
+plane, from Lagrange's equations: tests/data/arm2r.py), independent of trajplan's dynamics.
 """
 
 from __future__ import annotations
@@ -10,11 +10,13 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from data.arm2r import GOAL, GRAVITY, START, coriolis, gravity, mass_matrix
 
 from trajplan.admissible import (
     MONOTONE_TOLERANCE,
     POSITION_TOLERANCE,
     AdmissibleSet,
+    JointLimits,
     admissible_durations,
     kinematic_bound,
     limit_usage,
@@ -22,29 +24,7 @@ from trajplan.admissible import (
 )
 from trajplan.profile import Derivatives, profile_derivatives, xi_grid
 
-# Two-link arm: masses kg, lengths m, centre-of-mass distances m, inertias about the centre of mass kg·m².
-M1, M2, L1, LC1, LC2, I1, I2 = 3.0, 2.0, 0.5, 0.25, 0.2, 0.08, 0.04
-GRAVITY = 9.81  # m/s², in the plane of the arm (q = 0 is horizontal)
 INF2 = np.full(2, np.inf)
-START, GOAL = np.array([0.0, 0.5]), np.array([1.2, -0.6])  # rad
-
-
-def mass_matrix(q: np.ndarray) -> np.ndarray:
-    c2 = np.cos(q[..., 1])
-    m11 = I1 + I2 + M1 * LC1**2 + M2 * (L1**2 + LC2**2 + 2.0 * L1 * LC2 * c2)
-    m12 = I2 + M2 * (LC2**2 + L1 * LC2 * c2)
-    m22 = np.full_like(c2, I2 + M2 * LC2**2)
-    return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
-
-
-def coriolis(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    s = M2 * L1 * LC2 * np.sin(q[..., 1])
-    return np.stack([-s * (2.0 * qd[..., 0] * qd[..., 1] + qd[..., 1] ** 2), s * qd[..., 0] ** 2], -1)
-
-
-def gravity(q: np.ndarray, g: float) -> np.ndarray:
-    c12 = np.cos(q[..., 0] + q[..., 1])
-    return np.stack([(M1 * LC1 + M2 * L1) * g * np.cos(q[..., 0]) + M2 * LC2 * g * c12, M2 * LC2 * g * c12], -1)
 
 
 def torque(q, qd, qdd, *, g: float, coulomb, viscous) -> np.ndarray:
@@ -114,9 +94,17 @@ def limits_of(**given) -> dict:
     return limits
 
 
+def joint_limits(limits: dict) -> dict:
+    """The keyword arguments of `admissible_durations` for a dict of limits and friction coefficients."""
+    names = ("lower", "upper", "velocity", "acceleration", "jerk", "effort")
+    return dict(
+        limits=JointLimits(**{k: limits[k] for k in names}), coulomb=limits["coulomb"], viscous=limits["viscous"]
+    )
+
+
 def solve(Q: Derivatives, lam: Derivatives, limits: dict, g: float, **kw) -> AdmissibleSet:
     h, G = torque_terms(Q, g)
-    return admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **limits, **kw)
+    return admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **joint_limits(limits), **kw)
 
 
 def assert_matches_brute_force(A: AdmissibleSet, Q: Derivatives, lam: Derivatives, limits: dict, g: float) -> int:
@@ -213,7 +201,7 @@ def test_more_intervals_than_slots_keeps_the_fastest() -> None:
     limits = limits_of(effort=[1.0], viscous=[2.0 * eps], lower=[-np.inf], upper=[np.inf])
     limits |= {k: np.full(1, np.inf) for k in ("velocity", "acceleration", "jerk")}
     limits["coulomb"] = np.zeros(1)
-    full = admissible_durations(zeros, Q1, zeros, zeros, lam1, h, G, **limits, max_intervals=8)
+    full = admissible_durations(zeros, Q1, zeros, zeros, lam1, h, G, **joint_limits(limits), max_intervals=8)
     assert full.n_intervals[0] == 4
 
     def feasible(T: np.ndarray) -> np.ndarray:
@@ -225,7 +213,7 @@ def test_more_intervals_than_slots_keeps_the_fastest() -> None:
     got = list(zip(full.lower[0, :4], full.upper[0, :4], strict=True))
     # Exact ends up to rounding on both sides (see assert_matches_brute_force).
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=0)
-    short = admissible_durations(zeros, Q1, zeros, zeros, lam1, h, G, **limits, max_intervals=2)
+    short = admissible_durations(zeros, Q1, zeros, zeros, lam1, h, G, **joint_limits(limits), max_intervals=2)
     np.testing.assert_array_equal(short.lower[0], full.lower[0, :2])
     np.testing.assert_array_equal(short.upper[0], full.upper[0, :2])
     assert short.feasible[0]
@@ -239,7 +227,7 @@ def test_gravity_beyond_the_limit_leaves_no_duration() -> None:
     violations = []
     for scale in (0.5, 0.7, 0.9):  # τmax₁ below the gravity torque: |Ḡ| > 1, empty set (eq. 3.13)
         limits = limits_of(effort=[scale * worst.min(), 100.0])
-        A = admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **limits)
+        A = admissible_durations(Q.value, Q.first, Q.second, Q.third, lam.first, h, G, **joint_limits(limits))
         assert not np.any(A.feasible)
         assert np.all(np.isnan(A.lower)) and np.all(np.isnan(A.upper))
         if scale == 0.9:  # the closest to feasible is enough for brute force
@@ -301,16 +289,18 @@ def test_limit_usage_of_a_known_trajectory() -> None:
         qdd,
         qddd,
         tau,
-        lower=np.array([-1.0, -np.inf]),
-        upper=np.array([1.0, 2.0]),
-        velocity=np.array([0.5, np.inf]),
-        acceleration=np.array([2.0, 4.0]),
-        jerk=np.array([1.0, 1.0]),
-        effort=np.array([0.25, 10.0]),
+        JointLimits(
+            lower=np.array([-1.0, -np.inf]),
+            upper=np.array([1.0, 2.0]),
+            velocity=np.array([0.5, np.inf]),
+            acceleration=np.array([2.0, 4.0]),
+            jerk=np.array([1.0, 1.0]),
+            effort=np.array([0.25, 10.0]),
+        ),
     )
     # Each is one max and one division: exact up to the last bit.
     np.testing.assert_allclose(usage.position, [np.abs(q[:, 0]).max(), 1.5], rtol=1e-15)
     np.testing.assert_allclose(usage.velocity, [np.abs(qd[:, 0]).max() / 0.5, 0.0], rtol=1e-15)
     np.testing.assert_allclose(usage.acceleration, np.abs(qdd).max(axis=0) / [2.0, 4.0], rtol=1e-15)
     np.testing.assert_allclose(usage.jerk, np.abs(qddd).max(axis=0), rtol=1e-15)
-    np.testing.assert_allclose(usage.torque, np.abs(tau).max(axis=0) / [0.25, 10.0], rtol=1e-15)
+    np.testing.assert_allclose(usage.effort, np.abs(tau).max(axis=0) / [0.25, 10.0], rtol=1e-15)

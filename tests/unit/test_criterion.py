@@ -1,15 +1,16 @@
 """The criterion and its exact best T, against J evaluated directly from time-domain torques.
 
-The dynamics is a closed-form two-link planar arm (as in test_admissible.py), independent of trajplan's.
+The dynamics is a closed-form two-link planar arm (tests/data/arm2r.py), independent of trajplan's.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from data.arm2r import GOAL, GRAVITY, START, coriolis, gravity, mass_matrix
 from scipy.optimize import brentq, minimize_scalar
 
-from trajplan.admissible import AdmissibleSet, admissible_durations, limit_usage, torque_band
+from trajplan.admissible import AdmissibleSet, JointLimits, admissible_durations, limit_usage, torque_band
 from trajplan.criterion import (
     CriterionCoefficients,
     best_duration,
@@ -19,29 +20,8 @@ from trajplan.criterion import (
 )
 from trajplan.profile import Derivatives, profile_derivatives, quadrature_weights, time_scale, xi_grid
 
-M1, M2, L1, LC1, LC2, I1, I2 = 3.0, 2.0, 0.5, 0.25, 0.2, 0.08, 0.04  # kg, m, kg·m² (about the centre of mass)
-GRAVITY = 9.81  # m/s², in the arm's plane
 INF2 = np.full(2, np.inf)
-START, GOAL = np.array([0.0, 0.5]), np.array([1.2, -0.6])  # rad
 N_XI = 41
-
-
-def mass_matrix(q):
-    c2 = np.cos(q[..., 1])
-    m11 = I1 + I2 + M1 * LC1**2 + M2 * (L1**2 + LC2**2 + 2.0 * L1 * LC2 * c2)
-    m12 = I2 + M2 * (LC2**2 + L1 * LC2 * c2)
-    m22 = np.full_like(c2, I2 + M2 * LC2**2)
-    return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
-
-
-def coriolis(q, qd):
-    s = M2 * L1 * LC2 * np.sin(q[..., 1])
-    return np.stack([-s * (2.0 * qd[..., 0] * qd[..., 1] + qd[..., 1] ** 2), s * qd[..., 0] ** 2], -1)
-
-
-def gravity(q, g):
-    c12 = np.cos(q[..., 0] + q[..., 1])
-    return np.stack([(M1 * LC1 + M2 * L1) * g * np.cos(q[..., 0]) + M2 * LC2 * g * c12, M2 * LC2 * g * c12], -1)
 
 
 class Case:
@@ -58,12 +38,13 @@ class Case:
         self.g = g
         self.effort, self.viscous, self.coulomb = (np.asarray(x, dtype=float) for x in (effort, viscous, coulomb))
         self.kin = {k: np.asarray(kin.get(k, INF2), dtype=float) for k in ("velocity", "acceleration", "jerk")}
+        self.limits = JointLimits(lower=-INF2, upper=INF2, effort=self.effort, **self.kin)
         Q = self.Q
         h = np.einsum("...ij,...j->...i", mass_matrix(Q.value), Q.second) + coriolis(Q.value, Q.first)
         G = gravity(Q.value, g)
         self.admissible: AdmissibleSet = admissible_durations(
             Q.value, Q.first, Q.second, Q.third, self.lam.first, h, G,
-            lower=-INF2, upper=INF2, effort=self.effort, coulomb=self.coulomb, viscous=self.viscous, **self.kin,
+            limits=self.limits, coulomb=self.coulomb, viscous=self.viscous,
         )  # fmt: skip
         band = torque_band(Q.first, h, G, effort=self.effort, coulomb=self.coulomb, viscous=self.viscous)
         v = self.kin["velocity"]
@@ -194,10 +175,9 @@ def test_a_binding_limit_is_met_with_equality_and_none_exceeded() -> None:
             T = best.duration[p]
             run = time_scale(Derivatives(*(d[p] for d in (case.Q.value, case.Q.first, case.Q.second, case.Q.third))), T)
             usage = limit_usage(
-                run.q, run.qd, run.qdd, run.qddd, case.torque(p, T),
-                lower=-INF2, upper=INF2, effort=case.effort, **case.kin,
+                run.q, run.qd, run.qdd, run.qddd, case.torque(p, T), case.limits
             )  # fmt: skip
-            worst = max(np.max(getattr(usage, kind)) for kind in ("velocity", "acceleration", "jerk", "torque"))
+            worst = max(np.max(getattr(usage, kind)) for kind in ("velocity", "acceleration", "jerk", "effort"))
             at_bound = (
                 np.isclose(T, case.admissible.lower[p], rtol=1e-14).any()
                 or np.isclose(T, case.admissible.upper[p], rtol=1e-14).any()

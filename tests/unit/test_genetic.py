@@ -35,6 +35,23 @@ def _rosenbrock(genes: np.ndarray) -> np.ndarray:
     return np.sum(100.0 * (genes[:, 1:] - genes[:, :-1] ** 2) ** 2 + (1.0 - genes[:, :-1]) ** 2, axis=1)
 
 
+# The thesis's GA settings (Bendali 2012, §3.3.3) at the sizes the measured bounds below were found with.
+# GeneticSettings gives no defaults for the settings a task file can set: trajplan.task is their one source.
+BASE = {
+    "population": 100,
+    "generations": 200,
+    "stall_generations": 50,
+    "crossover": 0.65,
+    "mutation": 0.04,
+    "elitism": 2,
+    "survival": "plus",
+}
+
+
+def _settings(**given: object) -> GeneticSettings:
+    return GeneticSettings(**{**BASE, **given})
+
+
 RADIUS = 0.3  # the feasible disc of the constrained problem
 TARGET = np.array([2.0, 1.0])  # minimise the squared distance to this point, outside the disc
 
@@ -140,7 +157,7 @@ def test_differential_child_is_a_plus_weighted_differences() -> None:
 def test_same_seed_same_result_other_seed_other_result() -> None:
     evaluate = _unconstrained(functools.partial(_sphere, centre=np.linspace(-1.0, 1.0, 6)))
     lower, upper = np.full(6, -3.0), np.full(6, 3.0)
-    settings = GeneticSettings(population=30, generations=40)
+    settings = _settings(population=30, generations=40)
     one, two = (evolve(evaluate, lower, upper, settings, np.random.default_rng(2012)) for _ in range(2))
     other = evolve(evaluate, lower, upper, settings, np.random.default_rng(2013))
     for field in ("best_genes", "history_best", "history_mean", "population_genes"):
@@ -158,7 +175,7 @@ def test_best_never_gets_worse_and_one_call_per_generation(survival: str) -> Non
         calls.append(genes.shape[0])
         return Fitness(value=_rosenbrock(genes), violation=np.zeros(genes.shape[0]))
 
-    settings = GeneticSettings(population=20, generations=30, stall_generations=30, survival=survival, elitism=1)
+    settings = _settings(population=20, generations=30, stall_generations=30, survival=survival, elitism=1)
     result = evolve(evaluate, np.full(3, -2.0), np.full(3, 2.0), settings, np.random.default_rng(8))
     assert np.all(np.diff(result.history_best) <= 0.0)
     n_children = 20 if survival == "plus" else 19
@@ -172,7 +189,7 @@ def test_best_never_gets_worse_and_one_call_per_generation(survival: str) -> Non
 
 def test_stall_stops_the_run() -> None:
     evaluate = _unconstrained(lambda genes: np.zeros(genes.shape[0]))  # no child can ever be better
-    settings = GeneticSettings(population=10, generations=100, stall_generations=7)
+    settings = _settings(population=10, generations=100, stall_generations=7)
     result = evolve(evaluate, np.zeros(2), np.ones(2), settings, np.random.default_rng(1))
     assert result.generations == 7
     assert result.evaluations == 10 + 7 * 10
@@ -185,8 +202,8 @@ def test_improvements_below_the_stall_tolerance_do_not_reset_the_stall_count() -
     evaluate = _unconstrained(lambda genes: 1.0 + 1e-9 * _sphere(genes, np.zeros(4)))
     base = dict(population=16, generations=300, stall_generations=10)
     lower, upper = np.full(4, -1.0), np.full(4, 1.0)
-    tolerant = evolve(evaluate, lower, upper, GeneticSettings(**base), np.random.default_rng(3))
-    strict = evolve(evaluate, lower, upper, GeneticSettings(**base, stall_tolerance=0.0), np.random.default_rng(3))
+    tolerant = evolve(evaluate, lower, upper, _settings(**base), np.random.default_rng(3))
+    strict = evolve(evaluate, lower, upper, _settings(**base, stall_tolerance=0.0), np.random.default_rng(3))
     assert tolerant.generations == 10
     assert strict.generations > 50
     assert tolerant.best_value <= tolerant.history_best[0]
@@ -201,7 +218,7 @@ def test_initial_rows_replace_the_first_random_ones_and_callback_reports() -> No
 
     seeds = np.array([[0.1, 0.2, 0.3], [5.0, -5.0, 0.0]])  # the second is clipped to the bounds
     reports = []
-    settings = GeneticSettings(population=12, generations=5, stall_generations=5)
+    settings = _settings(population=12, generations=5, stall_generations=5)
     result = evolve(
         evaluate,
         np.full(3, -1.0),
@@ -223,22 +240,22 @@ def test_initial_rows_replace_the_first_random_ones_and_callback_reports() -> No
 def test_shifted_sphere_in_10_dimensions() -> None:
     centre = np.linspace(-2.0, 3.0, 10)
     evaluate = _unconstrained(functools.partial(_sphere, centre=centre))
-    result = evolve(evaluate, np.full(10, -5.0), np.full(10, 5.0), GeneticSettings(), np.random.default_rng(10))
-    # Measured over seeds 0–9 at default settings: best values 2e-14 (median) to 9e-14.
+    result = evolve(evaluate, np.full(10, -5.0), np.full(10, 5.0), _settings(), np.random.default_rng(10))
+    # Measured over seeds 0–9 at BASE settings: best values 2e-14 (median) to 9e-14.
     assert result.best_value < 1e-11
     np.testing.assert_allclose(result.best_genes, centre, rtol=0, atol=1e-5)
 
 
 def test_rosenbrock_in_4_dimensions() -> None:
     evaluate = _unconstrained(_rosenbrock)
-    result = evolve(evaluate, np.full(4, -2.0), np.full(4, 2.0), GeneticSettings(), np.random.default_rng(0))
+    result = evolve(evaluate, np.full(4, -2.0), np.full(4, 2.0), _settings(), np.random.default_rng(0))
     # Measured over seeds 0–5: 0.04 to 0.98 (0.49 for seed 0); the best of the random initial
     # population is ~10. A GA does not solve Rosenbrock's curved valley exactly in 20 000 evaluations.
     assert result.best_value < 1.0
 
 
 def test_constrained_optimum_on_the_disc_boundary() -> None:
-    settings = GeneticSettings(population=40, generations=100)
+    settings = _settings(population=40, generations=100)
     result = evolve(_disc_problem, np.full(2, -3.0), np.full(2, 3.0), settings, np.random.default_rng(21))
     optimum = RADIUS * TARGET / np.linalg.norm(TARGET)  # the point of the disc nearest TARGET
     best = np.sum((optimum - TARGET) ** 2)
@@ -257,7 +274,7 @@ def test_never_feasible_reports_the_least_violation() -> None:
         violation = 1.0 + np.sum(genes**2, axis=1)  # never 0
         return Fitness(value=np.full(genes.shape[0], np.inf), violation=violation)
 
-    settings = GeneticSettings(population=20, generations=60, stall_generations=60)
+    settings = _settings(population=20, generations=60, stall_generations=60)
     result = evolve(evaluate, np.full(2, -1.0), np.full(2, 1.0), settings, np.random.default_rng(3))
     assert result.best_value == np.inf
     assert np.all(np.isinf(result.history_best)) and np.all(np.isnan(result.history_mean))
@@ -275,7 +292,7 @@ def test_half_the_initial_population_is_drawn_around_the_seeds() -> None:
 
     lower, upper = np.full(6, -10.0), np.full(6, 10.0)
     seed = np.full((1, 6), 3.0)
-    settings = GeneticSettings(population=41, generations=0)
+    settings = _settings(population=41, generations=0)
     evolve(evaluate, lower, upper, settings, np.random.default_rng(8), initial=seed)
     initial = seen[0]
     np.testing.assert_array_equal(initial[0], seed[0])
@@ -288,8 +305,16 @@ def test_half_the_initial_population_is_drawn_around_the_seeds() -> None:
         evaluate,
         lower,
         upper,
-        GeneticSettings(population=41, generations=0, seed_share=0.0),
+        _settings(population=41, generations=0, seed_share=0.0),
         np.random.default_rng(8),
         initial=seed,
     )
     assert none.evaluations == 41
+
+
+def test_settings_a_task_gives_are_required_and_checked() -> None:
+    with pytest.raises(TypeError, match="missing 7 required"):
+        GeneticSettings()  # type: ignore[call-arg]
+    for bad in ({"survival": "elitist"}, {"elitism": 100}, {"mutation": 1.5}, {"stall_generations": 0}):
+        with pytest.raises(ValueError, match="expected"):
+            _settings(**bad)

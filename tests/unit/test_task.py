@@ -5,16 +5,19 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+import typing
+from dataclasses import MISSING, fields
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from trajplan import genetic
 from trajplan import task as task_module
 from trajplan.errors import TaskError
 from trajplan.task import (
     JointValues,
-    Limits,
+    LimitOverrides,
     Task,
     load_task,
     parse_expression,
@@ -167,7 +170,9 @@ def test_defaults(tmp_path: Path) -> None:
     assert (task.objective.alpha, task.objective.beta) == (1.0, 1.0)
     opt = task.optimizer
     assert (opt.knots, opt.path_knots, opt.motion_knots) == (5, 5, 5)
-    assert (opt.population, opt.generations, opt.stall_generations) == (200, 400, 100)
+    # With the refinement (the default) the search only has to find the basin: a smaller budget.
+    assert (opt.refine, opt.refine_tolerance, opt.refine_knots) == (True, 1e-3, 17)
+    assert (opt.population, opt.generations, opt.stall_generations) == (40, 60, 20)
     assert (opt.crossover, opt.mutation, opt.elitism, opt.samples, opt.seed) == (0.65, 0.04, 2, 101, 0)
     assert opt.survival == "plus"
     # Defaulted output is relative to the working directory, not to the task file.
@@ -225,6 +230,117 @@ def test_parse_expression_matches_python_on_random_expressions() -> None:
             parse_expression(bad)
 
 
+def test_parse_expression_keeps_the_grammar_of_the_former_parser() -> None:
+    # Python's parser refuses these, the grammar (any whitespace between tokens, integers with leading zeros,
+    # numbers like "1." or ".5e1") allows them; each value is the one Python gives the plain spelling.
+    assert parse_expression("05*pi") == 5 * math.pi
+    assert parse_expression("-007.5") == -7.5
+    assert parse_expression("00") == 0.0
+    assert parse_expression("1e05") == 1e5
+    assert parse_expression(".05") == 0.05
+    assert parse_expression("1.e3") == 1e3
+    assert parse_expression("\tpi/2\n+ 1") == math.pi / 2 + 1
+    assert parse_expression("2\u00a0*\u00a0pi") == 2 * math.pi  # no-break spaces: Unicode whitespace, as before
+    assert parse_expression("1e999") == math.inf  # then refused as "a finite value" by the field's rule
+    assert parse_expression("1" * 400) == math.inf  # read like float("1…1"), not float(int), which would raise
+
+
+# Each is valid Python that the walk must refuse, by node type: nothing of it may be evaluated.
+REFUSED = {
+    "name": "x",
+    "name e": "e",
+    "builtin name": "__import__",
+    "full-width pi (NFKC-normalised to pi by Python)": "\uff50\uff49",
+    "call": "abs(-1)",
+    "import call": "__import__('os')",
+    "import and call": "__import__('os').system('true')",
+    "attribute": "pi.real",
+    "dunder attribute": "(1).__class__",
+    "subscript": "pi[0]",
+    "slice": "(1, 2)[0:1]",
+    "lambda": "lambda: pi",
+    "called lambda": "(lambda: pi)()",
+    "list comprehension": "[x for x in (1, 2)]",
+    "generator": "sum(x for x in (1, 2))",
+    "set comprehension": "{x for x in ()}",
+    "dict": "{1: 2}",
+    "tuple": "(pi, 1)",
+    "empty tuple": "()",
+    "list": "[pi]",
+    "string": "'pi'",
+    "bytes": "b'1'",
+    "f-string": "f'{pi}'",
+    "True": "True",
+    "None": "None",
+    "Ellipsis": "...",
+    "complex": "1j",
+    "hexadecimal": "0x10",
+    "octal": "0o7",
+    "binary": "0b1",
+    "underscores": "1_000",
+    "power": "pi ** 2",
+    "floor division": "7 // 2",
+    "modulo": "7 % 2",
+    "matrix product": "pi @ pi",
+    "shift": "1 << 2",
+    "bitwise": "1 | 2",
+    "invert": "~1",
+    "not": "not pi",
+    "boolean operator": "pi and 1",
+    "comparison": "pi > 3",
+    "conditional": "pi if pi else 0",
+    "walrus": "(x := pi)",
+    "await": "await pi",
+    "starred": "[*pi]",
+    "comment": "pi # a comment is not in the tree",
+}
+
+
+@pytest.mark.parametrize("text", REFUSED.values(), ids=REFUSED.keys())
+def test_parse_expression_refuses_every_other_python_expression(text: str) -> None:
+    with pytest.raises(ValueError, match=r"^(unexpected|not an expression)"):
+        parse_expression(text)
+
+
+def test_parse_expression_never_evaluates(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Were any of these run, the file would exist; eval and exec are replaced so that a call would fail loudly.
+    def forbidden(*args: object) -> None:
+        raise AssertionError("eval/exec called")
+
+    monkeypatch.setattr("builtins.eval", forbidden)
+    monkeypatch.setattr("builtins.exec", forbidden)
+    target = tmp_path / "written"
+    for text in (f"open({str(target)!r}, 'w')", f"__import__('pathlib').Path({str(target)!r}).touch()"):
+        with pytest.raises(ValueError, match="^unexpected"):
+            parse_expression(text)
+    assert not target.exists()
+    assert parse_expression("2*pi/3") == 2 * math.pi / 3
+
+
+def test_parse_expression_refuses_deep_nesting_with_a_value_error() -> None:
+    # Python's parser runs out of stack (MemoryError, RecursionError) or refuses >200 parentheses (SyntaxError):
+    # either is reported as a bad expression, never as a crash.
+    for text in ("-" * 100_000 + "1", "(" * 1000 + "1" + ")" * 1000, "+".join(["1"] * 5000)):
+        with pytest.raises(ValueError, match="^(expression nested too deeply|not an expression)"):
+            parse_expression(text)
+
+
+def test_survival_rules_agree_with_the_genetic_search() -> None:
+    # task.py mirrors genetic.Survival (the module map forbids the import): the two must name the same rules.
+    assert typing.get_args(task_module.Survival) == typing.get_args(genetic.Survival)
+    assert task_module.DEFAULT_SURVIVAL in typing.get_args(genetic.Survival)
+
+
+def test_the_task_is_the_one_source_of_the_genetic_settings_it_gives() -> None:
+    # Every setting of the GA without a default of its own is a task setting of the same name (the solver
+    # passes them all), and the GA gives no default for any task setting: one default, the task's.
+    task_names = {f.name for f in fields(task_module.OptimizerSettings)}
+    ga_fields = {f.name: f for f in fields(genetic.GeneticSettings)}
+    required = {name for name, f in ga_fields.items() if f.default is MISSING and f.default_factory is MISSING}
+    assert required <= task_names
+    assert not {name for name in ga_fields.keys() & task_names if name not in required}
+
+
 def test_with_overrides_revalidates_and_knots_follow(tmp_path: Path) -> None:
     task = load_task(_write(tmp_path, MINIMAL + "[optimizer]\nmotion_knots = 4\n"))
     new = with_overrides(task, population=10, generations=3, knots=7, crossover=0.5, mutation=0.1, seed=9, samples=None)
@@ -233,7 +349,7 @@ def test_with_overrides_revalidates_and_knots_follow(tmp_path: Path) -> None:
     assert (opt.knots, opt.path_knots, opt.motion_knots) == (7, 7, 4)
     assert (opt.population, opt.generations, opt.crossover, opt.mutation, opt.seed) == (10, 3, 0.5, 0.1, 9)
     assert opt.samples == 101  # None means "not given"
-    assert task.optimizer.population == task_module.DEFAULT_POPULATION  # the original is untouched
+    assert task.optimizer.population == task_module.REFINED_POPULATION  # the original is untouched
     assert new.text == task.text and new.start is task.start
     with pytest.raises(TaskError, match=r"task\.toml: optimizer\.population: expected an integer ≥ 4, got 1$"):
         with_overrides(task, population=1)
@@ -253,7 +369,7 @@ def test_task_hash_is_sha256_of_the_text(tmp_path: Path) -> None:
 
 
 def test_limits_resolve_position_checks_overrides_against_the_robot() -> None:
-    limits = Limits(lower=JointValues(field="limits.lower", names=("j2",), values=(2.0,)))
+    limits = LimitOverrides(lower=JointValues(field="limits.lower", names=("j2",), values=(2.0,)))
     with pytest.raises(TaskError, match=r"^t\.toml: limits\.lower: expected lower < upper for joint 'j2'"):
         limits.resolve_position(JOINTS, Path("t.toml"), np.full(3, -1.0), np.full(3, 1.0))
 
@@ -342,3 +458,31 @@ def test_resolve_wrong_length_and_unknown_joint(tmp_path: Path) -> None:
     with pytest.raises(TaskError) as info:
         task.goal.resolve(JOINTS, task.path)
     assert str(info.value) == f"{task.path}: motion.goal: expected only joints of the robot (j1, j2, j3), got 'j9'"
+
+
+def test_the_search_budget_follows_refine_unless_set(tmp_path: Path) -> None:
+    # refine = false is the thesis's method with the search's own budget (200/400/100); a budget key that the
+    # file or an override sets stays as set.
+    thesis = load_task(_write(tmp_path, MINIMAL + "[optimizer]\nrefine = false\n")).optimizer
+    assert (thesis.refine, thesis.population, thesis.generations, thesis.stall_generations) == (False, 200, 400, 100)
+    task = load_task(_write(tmp_path, MINIMAL + "[optimizer]\ngenerations = 7\n", name="b.toml"))
+    off = with_overrides(task, refine=False).optimizer
+    assert (off.refine, off.population, off.generations, off.stall_generations) == (False, 200, 7, 100)
+    back = with_overrides(with_overrides(task, refine=False), refine=True).optimizer
+    assert (back.population, back.generations, back.stall_generations) == (40, 7, 20)
+
+
+@pytest.mark.parametrize(
+    "line, field",
+    [
+        ("refine = 1", "optimizer.refine"),
+        ("refine_knots = 12", "optimizer.refine_knots"),
+        ("refine_knots = 5", "optimizer.refine_knots"),
+        ("refine_tolerance = -0.1", "optimizer.refine_tolerance"),
+        ("refine_tolerance = 1.0", "optimizer.refine_tolerance"),
+    ],
+)
+def test_bad_refinement_settings(tmp_path: Path, line: str, field: str) -> None:
+    path = _write(tmp_path, MINIMAL + f"[optimizer]\n{line}\n")
+    with pytest.raises(TaskError, match=f"{path}: {field}: expected"):
+        load_task(path)

@@ -1,0 +1,75 @@
+"""The generic constrained optimiser: KKT points of problems whose solution is known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trajplan.local import ModelValues, minimize_constrained
+
+
+def _quadratic_over_halfspaces(centre: np.ndarray, normals: np.ndarray, offsets: np.ndarray):
+    """min |x - centre|² subject to normals @ x ≤ offsets, as a model (g = offsets - normals @ x ≥ 0)."""
+
+    def model(x: np.ndarray) -> ModelValues:
+        return ModelValues(
+            value=float(np.sum((x - centre) ** 2)),
+            gradient=2.0 * (x - centre),
+            inequality=offsets - normals @ x,
+            inequality_jacobian=-normals,
+            equality=np.zeros(0),
+            equality_jacobian=np.zeros((0, x.size)),
+        )
+
+    return model
+
+
+def test_projection_onto_a_halfspace_among_many_far_ones() -> None:
+    # The projection of c = (2, 2) onto x + y ≤ 2 is (1, 1); 500 more halfspaces far from the answer are
+    # screened out and must not change it.
+    rng = np.random.default_rng(7)
+    angles = rng.uniform(0, 2 * np.pi, 500)
+    normals = np.vstack([[1.0, 1.0], np.column_stack([np.cos(angles), np.sin(angles)])])
+    offsets = np.concatenate([[2.0], np.full(500, 10.0)])
+    model = _quadratic_over_halfspaces(np.array([2.0, 2.0]), normals, offsets)
+    result = minimize_constrained(model, np.zeros(2), np.full(2, -np.inf), np.full(2, np.inf), tolerance=1e-14)
+    # SLSQP solves this QP exactly in a few iterations; 1e-9 leaves room for its line search's rounding.
+    np.testing.assert_allclose(result.x, [1.0, 1.0], rtol=0, atol=1e-9)
+    assert result.status == "converged" and result.violation <= 1e-12
+
+
+def test_rows_left_out_at_the_start_join_when_they_break() -> None:
+    # From x0 = 0 both halfspaces are slack beyond the screen (g = 4 and 3), so the first round has no rows and
+    # runs to the centre (5, 0); the second round takes both in. Answer: x = (3, 0) on x ≤ 3 (the other,
+    # y ≤ 3, stays slack).
+    normals = np.array([[1.0, 0.0], [0.0, 1.0]])
+    model = _quadratic_over_halfspaces(np.array([5.0, 0.0]), normals, np.array([3.0, 3.0]))
+    result = minimize_constrained(
+        model, np.array([-1.0, 0.0]), np.full(2, -np.inf), np.full(2, np.inf), tolerance=1e-14, screen=0.5
+    )
+    np.testing.assert_allclose(result.x, [3.0, 0.0], rtol=0, atol=1e-9)
+    assert result.rounds >= 2
+
+
+def test_equality_and_bounds() -> None:
+    # min x² + y² subject to x + y = 1 and y ≤ 0.2 (a bound): x = 0.8, y = 0.2.
+    def model(x: np.ndarray) -> ModelValues:
+        return ModelValues(
+            value=float(x @ x),
+            gradient=2.0 * x,
+            inequality=np.zeros(0),
+            inequality_jacobian=np.zeros((0, 2)),
+            equality=np.array([x[0] + x[1] - 1.0]),
+            equality_jacobian=np.array([[1.0, 1.0]]),
+        )
+
+    result = minimize_constrained(model, np.zeros(2), np.array([-5.0, -5.0]), np.array([5.0, 0.2]), tolerance=1e-14)
+    np.testing.assert_allclose(result.x, [0.8, 0.2], rtol=0, atol=1e-9)
+
+
+def test_an_infeasible_problem_is_reported_as_such() -> None:
+    # x ≤ -1 and x ≥ 1 at once: no point is feasible; the start comes back, with its violation.
+    normals = np.array([[1.0], [-1.0]])
+    model = _quadratic_over_halfspaces(np.array([0.0]), normals, np.array([-1.0, -1.0]))
+    result = minimize_constrained(model, np.zeros(1), np.full(1, -np.inf), np.full(1, np.inf))
+    assert result.status == "infeasible"
+    assert result.violation >= 1.0 - 1e-9

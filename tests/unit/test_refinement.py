@@ -1,0 +1,132 @@
+"""The local refinement (README §Refinement): its derivatives against independent ones, its closed-form optima."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from trajplan.problem import build_problem
+from trajplan.profile import SplineProfile, fit_spline, xi_grid
+from trajplan.refinement import refine_profile, spline_seeds, stage_grid, stage_model, torque_jacobians
+from trajplan.robot import load_robot
+from trajplan.solver import solve_problem
+from trajplan.task import load_task, with_overrides
+
+ROOT = Path(__file__).resolve().parents[2]
+ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
+
+
+def test_torque_jacobians_match_pinocchio_rnea_derivatives() -> None:
+    # τ = RNEA(Q, Q' u, Q'' u²): ∂τ/∂Q = ∂RNEA/∂q, ∂τ/∂Q' = u ∂RNEA/∂v, ∂τ/∂Q'' = u² ∂RNEA/∂a, and
+    # ∂τ/∂u = ∂RNEA/∂v Q' + 2u ∂RNEA/∂a Q'' (Pinocchio's analytic computeRNEADerivatives, an independent source).
+    urdf = ROOT / "robots" / "puma560.urdf"
+    with pytest.warns(UserWarning):  # the thesis's PUMA inertias are not realisable (robot tests check it)
+        robot = load_robot(urdf)
+    rng = np.random.default_rng(2012)
+    Q, Q1, Q2 = rng.uniform(-2.0, 2.0, size=(3, 7, robot.n_dof))
+    u = 0.8
+    gravity = np.array([0.0, 0.0, -9.81])
+    problem = SimpleNamespace(robot=robot, gravity=gravity)
+    tau, dQ, dQ1, dQ2, du = torque_jacobians(problem, Q, Q1, Q2, u)
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    for s in range(Q.shape[0]):
+        v, a = Q1[s] * u, Q2[s] * u * u
+        pin.computeRNEADerivatives(model, data, Q[s], v, a)
+        dq, dv, da = data.dtau_dq.copy(), data.dtau_dv.copy(), np.triu(data.M) + np.triu(data.M, 1).T
+        np.testing.assert_allclose(tau[s], pin.rnea(model, data, Q[s], v, a), rtol=0, atol=1e-10)
+        # ∂/∂Q is a central difference (δ = 1e-5 rad): truncation ~δ² |τ'''| ≈ 1e-9 N·m on these torques;
+        # the others are exact up to rounding (h is linear in Q'', quadratic in Q').
+        np.testing.assert_allclose(dQ[s], dq, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(dQ1[s], u * dv, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(dQ2[s], u * u * da, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(du[s], dv @ Q1[s] + 2 * u * da @ Q2[s], rtol=0, atol=1e-10)
+
+
+def _problem(tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT):
+    (tmp_path / "task.toml").write_text(
+        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\n'
+        f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
+    )
+    task = load_task(tmp_path / "task.toml")
+    return build_problem(task, load_robot(task.robot_path))
+
+
+def _smooth_seed(problem, n_knots: int = 9) -> np.ndarray:
+    xi = xi_grid(65)
+    q = problem.start + (problem.goal - problem.start) * (3 * xi**2 - 2 * xi**3)[:, None]
+    return fit_spline(q, xi, n_knots)
+
+
+@pytest.mark.parametrize("alpha, beta", [(1.0, 1.0), (0.4, 1.0), (0.3, 0.5)])
+def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: float, beta: float) -> None:
+    problem = _problem(tmp_path, "velocity = [2.0]\nacceleration = [5.0]\njerk = [40.0]\neffort = [3.0]", alpha, beta)
+    seed = _smooth_seed(problem)
+    seed[1:-1] += np.random.default_rng(3).normal(0.0, 0.05, (7, 1))
+    model = stage_model(problem, stage_grid(9, 41), seed[0], seed[-1], 1.0)
+    x = np.concatenate([seed[1:-1].ravel(), [1.7]])
+    at = model(x)
+    step = 1e-6
+    fd_value = np.array([(model(x + step * e).value - model(x - step * e).value) / (2 * step) for e in np.eye(x.size)])
+    fd_rows = np.array(
+        [(model(x + step * e).inequality - model(x - step * e).inequality) / (2 * step) for e in np.eye(x.size)]
+    ).T
+    # Central differences of smooth functions: truncation ~step² and rounding ~1e-16/step ≈ 1e-10, relative.
+    np.testing.assert_allclose(at.gradient, fd_value, rtol=1e-7, atol=1e-8)
+    np.testing.assert_allclose(at.inequality_jacobian, fd_rows, rtol=1e-6, atol=1e-6)
+
+
+# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad; each optimum is bang-bang, which the spline approaches as its
+# knots double (the issue's bound: 0.5 %; measured 0.20-0.26 % at 17 knots, 0.07-0.15 % at 33).
+CLOSED_FORMS = [
+    ("acceleration = [3.0]\neffort = [1000.0]", 2 * np.sqrt(1.2 / 3.0)),  # T = 2√(Δq/a)
+    ("velocity = [1.0]\nacceleration = [3.0]\neffort = [1000.0]", 1.2 / 1.0 + 1.0 / 3.0),  # trapezoid Δq/v + v/a
+    ("effort = [4.0]", 2 * np.sqrt(1.2 * 0.5 / 4.0)),  # T = 2√(Δq I/τ)
+]
+
+
+@pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
+def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits: str, expected: float) -> None:
+    problem = _problem(tmp_path, limits)
+    result = refine_profile(problem, [(_smooth_seed(problem), 2.0)], max_knots=17, tolerance=1e-4, min_samples=41)
+    assert expected <= result.T * (1 + 1e-6)  # nothing beats the closed form (up to the SQP's feasibility)
+    assert expected * 1.005 >= result.T
+    assert [s.knots for s in result.stages] == [9, 17]
+    assert result.stages[-1].J <= result.stages[0].J
+
+
+def test_seeds_are_distinct_basins() -> None:
+    # Three copies of one profile and one other: two seeds, the best first.
+    path = np.repeat(np.linspace(0.0, 1.0, 5)[None, :, None], 4, axis=0)
+    path[3, 1:-1, 0] += 0.3
+    motion = np.repeat(np.linspace(0.0, 1.0, 5)[None], 4, axis=0)
+    seeds = spline_seeds(path, motion, np.array([1.0, 1.1, 1.2, 1.3]), n_starts=3)
+    assert [T for _, T in seeds] == [1.0, 1.3]
+    assert all(C.shape == (9, 1) for C, _ in seeds)
+
+
+@pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
+def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_search(
+    tmp_path: Path, limits: str, expected: float
+) -> None:
+    problem = _problem(tmp_path, limits)  # the task's defaults: a small search, then the refinement
+    solution = solve_problem(problem)
+    assert isinstance(solution.profile, SplineProfile)
+    assert expected <= solution.T <= expected * 1.005
+    assert solution.history.search_J >= solution.J  # never worse than the search alone
+    assert solution.verify().ok
+    stages = solution.history.stages
+    assert stages and all(s.status == "converged" for s in stages) and stages[-1].knots <= 33
+
+
+def test_without_refinement_the_search_alone_is_the_result(tmp_path: Path) -> None:
+    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
+    problem = build_problem(with_overrides(problem.task, refine=False, population=20, generations=10), problem.robot)
+    solution = solve_problem(problem)
+    assert not isinstance(solution.profile, SplineProfile) and solution.history.stages == ()
+    assert solution.history.search_J == solution.J
+    assert CLOSED_FORMS[0][1] * 1.005 < solution.T  # the thesis's profile cannot follow a bang-bang motion

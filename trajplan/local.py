@@ -1,0 +1,198 @@
+"""Generic constrained local optimisation: an objective and constraint arrays with their Jacobians → a KKT point.
+
+`minimize_constrained` minimises f(x) subject to g(x) ≥ 0, c(x) = 0 and box bounds, given one callable that
+returns f, ∇f, g, ∂g/∂x, c, ∂c/∂x together (they share their expensive part: the trajectory's torques). It
+knows nothing of robots. The solver is scipy's SLSQP (sequential quadratic programming, Kraft 1988): a
+quasi-Newton SQP method that ends at a KKT point or says why it stopped.
+
+Why SLSQP. Measured on the refinement of the thesis's examples (README §Refinement): trust-constr reached
+the same optima 5-20x slower, and an IPOPT binding does not install from PyPI alone. SLSQP's cost per
+iteration grows with the number of constraint rows times the square of the number of variables, and a
+trajectory has thousands of rows (every limit at every sample) of which a few dozen can bind: so the
+constraints are *screened*: SLSQP gets only the rows that can bind soon, the peaks of each sampled limit whose
+value is below ``screen`` (for constraints normalised as 1 - use, a use above 1 - screen), their neighbours
+and every row near its bound; at its answer every row is checked, the ones that came near or broke are added,
+and it runs again from there until no excluded row is broken.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.optimize import minimize
+
+Status = Literal["converged", "iteration limit", "stalled", "infeasible"]
+RUNAWAY = 0.05  # a round whose left-out rows are broken by more than this is restarted from its start
+
+
+@dataclass(frozen=True, eq=False)
+class ModelValues:
+    """The objective, constraints and their derivatives at one point x of n variables."""
+
+    value: float
+    gradient: np.ndarray  # (n,)
+    inequality: np.ndarray  # (m,): feasible where ≥ 0
+    inequality_jacobian: np.ndarray  # (m, n)
+    equality: np.ndarray  # (p,): feasible where = 0
+    equality_jacobian: np.ndarray  # (p, n)
+    # (m,) int: rows of one group are consecutive samples of one constraint function (e.g. the torque of one
+    # joint along the trajectory), which screening uses; by default every row is its own group.
+    groups: np.ndarray | None = None
+
+
+Model = Callable[[np.ndarray], ModelValues]
+
+
+@dataclass(frozen=True, eq=False)
+class LocalResult:
+    """Where `minimize_constrained` stopped, and why."""
+
+    x: np.ndarray  # (n,) the best feasible point met (the start when none was)
+    value: float  # f(x)
+    violation: float  # largest constraint violation at x: max(-g, |c|), 0 when feasible
+    iterations: int  # SLSQP iterations, all rounds
+    evaluations: int  # calls of the model
+    rounds: int  # screening rounds
+    status: Status
+    message: str  # SLSQP's own last message
+
+
+def minimize_constrained(
+    model: Model,
+    x0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    max_iterations: int = 200,
+    tolerance: float = 1e-10,
+    feasibility: float = 1e-6,
+    screen: float = 0.5,
+    max_rounds: int = 6,
+) -> LocalResult:
+    """Minimise f(x) subject to g(x) ≥ 0, c(x) = 0, lower ≤ x ≤ upper, from x0, by SLSQP with screened rows.
+
+    Parameters
+    ----------
+    model : callable
+        ``model(x) -> ModelValues``; called once per distinct x (its values are cached for the gradient and
+        the constraints SLSQP asks for next).
+    x0 : array, shape (n,)
+        Starting point; it need not be feasible.
+    lower, upper : array, shape (n,)
+        Bounds, ±inf where none.
+    max_iterations : int
+        SLSQP iterations per screening round.
+    tolerance : float
+        SLSQP's ``ftol``: the stop test on the change of f (relative to f's scale here, since the callers
+        normalise it).
+    feasibility : float
+        A point is feasible when every g ≥ -feasibility and every |c| ≤ feasibility. SLSQP meets its
+        constraints to about this; the callers restore them exactly afterwards (the exact best T).
+    screen : float
+        Rows with g ≥ screen at the start of a round are left out of that round.
+    max_rounds : int
+        Screening rounds at most.
+
+    Returns
+    -------
+    LocalResult
+        The best feasible point met during the whole run (the least f among points within
+        ``feasibility``); the start when none was feasible, with status "infeasible".
+    """
+    cache: dict[bytes, ModelValues] = {}
+    best: list = [None, np.inf]  # (x, f) of the best feasible point evaluated
+
+    def values(x: np.ndarray) -> ModelValues:
+        key = x.tobytes()
+        if key not in cache:
+            cache.clear()  # SLSQP asks for f, ∇f, g and ∂g at the same x, then moves on
+            v = model(x)
+            cache[key] = v
+            if _violation(v) <= feasibility and v.value < best[1]:
+                best[0], best[1] = x.copy(), v.value
+            evaluations[0] += 1
+        return cache[key]
+
+    evaluations = [0]
+    bounds = list(zip(np.where(np.isfinite(lower), lower, None), np.where(np.isfinite(upper), upper, None)))
+    x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    rows = _screened(values(x), screen, feasibility)
+    iterations, message, status, rounds = 0, "", "stalled", 0
+    for rounds in range(1, max_rounds + 1):  # noqa: B007 - the count is reported
+        selected = np.flatnonzero(rows)
+        constraints = [
+            {
+                "type": "ineq",
+                "fun": lambda z, s=selected: values(z).inequality[s],
+                "jac": lambda z, s=selected: values(z).inequality_jacobian[s],
+            }
+        ]
+        if values(x).equality.size:
+            constraints.append(
+                {"type": "eq", "fun": lambda z: values(z).equality, "jac": lambda z: values(z).equality_jacobian}
+            )
+        result = minimize(
+            lambda z: values(z).value,
+            x,
+            jac=lambda z: values(z).gradient,
+            method="SLSQP",
+            bounds=bounds,
+            constraints=constraints if selected.size else constraints[1:],
+            options={"maxiter": max_iterations, "ftol": tolerance},
+        )
+        iterations += int(result.nit)
+        message = str(result.message)
+        landed = np.clip(result.x, lower, upper)
+        at = values(landed)
+        missed = (at.inequality < 0.0) & ~rows  # any broken row left out: SLSQP never saw it
+        status = "converged" if result.status == 0 else "iteration limit" if result.status == 9 else "stalled"
+        rows |= _screened(at, screen, feasibility)  # the rows that came near or broke join the next round
+        if not np.any(missed):
+            x = landed
+            break
+        # A round that broke its left-out rows badly has run away through the gaps between the rows it had
+        # (a torque peak moved between samples); the next one starts again where this one did.
+        if -np.min(at.inequality[missed]) < RUNAWAY:
+            x = landed
+    if best[0] is None:
+        v = values(x)
+        return LocalResult(x, v.value, _violation(v), iterations, evaluations[0], rounds, "infeasible", message)
+    if best[1] < values(x).value or _violation(values(x)) > feasibility:
+        x = best[0]
+    v = values(x)
+    return LocalResult(x, v.value, _violation(v), iterations, evaluations[0], rounds, status, message)
+
+
+TIGHT = 0.01  # rows this close to their bound are always kept
+
+
+def _screened(v: ModelValues, screen: float, feasibility: float) -> np.ndarray:
+    """The rows given to SLSQP: peaks of each group below ``screen``, with their neighbours, and every tight row.
+
+    Along a group (a limit sampled along the trajectory) only a local minimum of g can become the binding
+    sample; its neighbours let the peak move by a sample within a round. A KKT point has at most as many active
+    rows as variables, so a few rows per peak suffice where thousands of samples are checked.
+    """
+    g = v.inequality
+    groups = np.arange(g.size) if v.groups is None else v.groups
+    same = groups[1:] == groups[:-1]  # row r + 1 follows row r in its group
+    peak = np.ones(g.size, bool)
+    peak[1:] &= ~same | (g[1:] <= g[:-1])
+    peak[:-1] &= ~same | (g[:-1] <= g[1:])
+    kept = (peak & (g < screen)) | (g < TIGHT) | (g < -feasibility)
+    kept[1:] |= kept[:-1] & same
+    kept[:-1] |= kept[1:] & same
+    return kept
+
+
+def _violation(v: ModelValues) -> float:
+    """The largest violation of any constraint, 0 when all hold."""
+    worst = 0.0
+    if v.inequality.size:
+        worst = max(worst, float(-np.min(v.inequality)))
+    if v.equality.size:
+        worst = max(worst, float(np.max(np.abs(v.equality))))
+    return max(worst, 0.0)

@@ -1,0 +1,454 @@
+"""The local refinement after the genetic search: spline profiles Q(ξ) and T optimised together (README §Refinement).
+
+The genetic search (README §5) finds the basin; this stage goes to the bottom of it. The profile becomes one
+clamped cubic spline per joint through uniform knots in ξ (`trajplan.profile.spline_basis`), and its interior
+ordinates and T are optimised together by a constrained SQP method (`trajplan.local`) with every limit a
+constraint at every sample — never a penalty:
+
+    minimise  J(C, T) = T [α + (1-α)(β Σ_s w_s Σ_i τ̄_si² + (1-β) Σ_s w_s Σ_i τ̄_si² (Q'_si / (T v_i))²)]  (eq. 3.14)
+    subject to  |τ̄_si| ≤ 1, |Q'_si| ≤ v_i T at every sample s; |Q''_ik| ≤ a_i T² at every knot k (Q'' is
+                piecewise linear); |Q'''_ig| ≤ j_i T³ on every piece g (Q''' is piecewise constant: these are
+                both one-sided values at every breakpoint); lower_i ≤ Q_si ≤ upper_i.
+
+with τ = h(Q, Q', Q'')/T² + Fv∘Q'/T + G(Q) + Fs∘sign(Q') (eq. 3.21; h and G from one RNEA pass). Derivatives
+are exact up to rounding: the samples are linear in the ordinates (fixed basis matrices), and the torque's
+partial derivatives at each sample come from RNEA on perturbed states, batched in one call: h is linear in
+Q'' (one unit step gives M(Q) + A exactly) and quadratic in Q' (a central difference is exact), and only the
+dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1e-10 relative).
+
+The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
+spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
+reached.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from trajplan.dynamics import torque_terms
+from trajplan.local import LocalResult, Model, ModelValues, minimize_constrained
+from trajplan.problem import Problem
+from trajplan.profile import (
+    fit_spline,
+    profile_derivatives,
+    quadrature_weights,
+    resample_spline,
+    spline_basis,
+    spline_coefficients,
+    spline_jerk_basis,
+    xi_grid,
+)
+from trajplan.solution import RefinementStage
+
+FIRST_KNOTS = 9  # the first stage's knots per joint spline, ends included (8 pieces)
+SAMPLES_PER_PIECE = 4  # at least this many grid intervals per spline piece (Q' is quadratic on a piece)
+STATE_STEP = 1e-5  # rad or m: the central-difference step in Q (truncation ~δ², rounding ~ε/δ)
+SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on the constraint rows alike
+SCREEN = 0.2  # a stage starts with the rows of limits used above 80 % (`trajplan.local`, screening)
+END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
+POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
+DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
+
+
+@dataclass(frozen=True, eq=False)
+class Refinement:
+    """The refined spline profile and the stages that led to it."""
+
+    ordinates: np.ndarray  # (n_knots, n_dof): Q(ξ) control points, ends included
+    T: float  # s, the optimiser's (the caller recomputes the exact best T on its dense grid)
+    J: float
+    stages: tuple[RefinementStage, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class StageGrid:
+    """The fixed matrices of one stage: the spline basis on its ξ grid, at its knots and per piece."""
+
+    xi: np.ndarray  # (n_xi,)
+    basis: np.ndarray  # (3, n_xi, n_knots): Q, Q', Q'' on the grid
+    knot_acceleration: np.ndarray  # (n_knots, n_knots): Q'' at the knots (its extremes: it is piecewise linear)
+    jerk: np.ndarray  # (n_knots - 1, n_knots): Q''' of each piece (it is piecewise constant)
+    weights: np.ndarray  # (n_xi,) quadrature
+
+
+def stage_grid(n_knots: int, min_samples: int) -> StageGrid:
+    """The grid of a stage: uniform, with the knots on it and at least ``min_samples`` samples."""
+    pieces = n_knots - 1
+    per_piece = max(SAMPLES_PER_PIECE, math.ceil((min_samples - 1) / pieces))
+    per_piece += (pieces * per_piece) % 2  # an even number of intervals, for Simpson's rule
+    xi = xi_grid(pieces * per_piece + 1)
+    return StageGrid(
+        xi=xi,
+        basis=spline_basis(n_knots, xi)[:3],
+        knot_acceleration=spline_basis(n_knots, np.linspace(0.0, 1.0, n_knots))[2],
+        jerk=spline_jerk_basis(n_knots),
+        weights=quadrature_weights(xi.size),
+    )
+
+
+def torque_jacobians(
+    problem: Problem, Q: np.ndarray, Q1: np.ndarray, Q2: np.ndarray, u: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return τ and its partial derivatives with respect to Q, Q', Q'' at every sample, and ∂τ/∂u (eq. 3.21).
+
+    τ = h(Q, Q', Q'') u² + Fv∘Q' u + G(Q) + Fs∘sign(Q'), with h and G from one batched RNEA pass over the
+    profile and 5 n_dof perturbed copies of it (README §Refinement). Coulomb friction's sign is taken as
+    locally constant.
+
+    Parameters
+    ----------
+    problem : Problem
+    Q, Q1, Q2 : array, shape (n_xi, n_dof)
+        The profile and its ξ-derivatives at the samples.
+    u : float
+        1/T in 1/s.
+
+    Returns
+    -------
+    tau : array, shape (n_xi, n_dof), N·m or N
+    dQ, dQ1, dQ2 : array, shape (n_xi, n_dof (torque i), n_dof (state j))
+    du : array, shape (n_xi, n_dof)
+    """
+    model, n = problem.robot, Q.shape[1]
+    eye = np.eye(n)[:, None]  # (j, 1, n_dof): a unit step of state j at every sample
+
+    def same(x: np.ndarray, k: int) -> np.ndarray:  # k unperturbed copies
+        return np.broadcast_to(x, (k, *x.shape))
+
+    # Stacked states (1 + 5n): the profile; Q'' = e_j with Q' = 0 (h is then column j of M + A); Q' ± e_j;
+    # Q ± δ e_j.
+    q = np.concatenate([Q[None], same(Q, 3 * n), Q + STATE_STEP * eye, Q - STATE_STEP * eye])
+    q1 = np.concatenate([Q1[None], np.zeros((n, *Q.shape)), Q1 + eye, Q1 - eye, same(Q1, 2 * n)])
+    q2 = np.concatenate([Q2[None], np.broadcast_to(eye, (n, *Q.shape)), same(Q2, 4 * n)])
+    terms = torque_terms(model, q, q1, q2, gravity=problem.gravity)
+    h, G = terms.h, terms.G
+    mass, plus1, minus1, plusq, minusq = (slice(1 + m * n, 1 + (m + 1) * n) for m in range(5))
+
+    def joint_last(x: np.ndarray) -> np.ndarray:  # (state j, sample, torque i) → (sample, i, j)
+        return np.moveaxis(x, 0, -1)
+
+    u2 = u * u
+    dQ = joint_last(u2 * (h[plusq] - h[minusq]) + (G[plusq] - G[minusq])) / (2 * STATE_STEP)
+    dQ1 = joint_last(u2 * 0.5 * (h[plus1] - h[minus1])) + u * np.diag(model.viscous)
+    dQ2 = joint_last(u2 * h[mass])
+    tau = h[0] * u2 + model.viscous * Q1 * u + G[0] + model.coulomb * np.sign(Q1)
+    du = 2.0 * u * h[0] + model.viscous * Q1
+    return tau, dQ, dQ1, dQ2, du
+
+
+@dataclass(frozen=True, eq=False)
+class StageState:
+    """One point x = (interior ordinates, T) of a stage's NLP: the profile, its torques and their derivatives.
+
+    Derivatives with respect to x are on a last axis of n_var = (n_knots - 2) n_dof + 1.
+    """
+
+    problem: Problem
+    grid: StageGrid
+    C: np.ndarray  # (n_knots, n_dof) all ordinates, ends included
+    T: float  # s
+    tau_bar: np.ndarray  # (n_xi, n_dof) τ/τmax
+    dtau_bar: np.ndarray  # (n_xi, n_dof, n_var)
+
+    def linear(self, K: np.ndarray, power: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return X = (K @ C) u^power / scale, shape (m, n_dof), and dX/dx, for a matrix K (m, n_knots).
+
+        With K a basis of Q⁽ᵈ⁾ and power d, X is the time derivative q⁽ᵈ⁾ over ``scale``, e.g. q̇/v.
+        """
+        u = 1.0 / self.T
+        factor = u**power / scale
+        X = (K @ self.C) * factor
+        n_dof = self.C.shape[1]
+        dC = np.einsum("sk,ij->sikj", K[:, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
+        return X, np.concatenate([dC, (-power * u * X)[..., None]], axis=-1)
+
+    def extremes(self, derivative: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return Q⁽ᵈ⁾ u^d / scale at every interior knot and stationary point inside a piece, and its derivative.
+
+        For d = 0 (position) and d = 1 (Q', a quadratic per piece) these are all the candidates for the spline's
+        extremes, so bounds on them hold on the whole of [0, 1]. A stationary point moves with x, but Q⁽ᵈ⁾ is
+        stationary there: its derivative is the basis at that point (the envelope theorem). Rows run along ξ,
+        joint by joint: shape (m, n_dof).
+        """
+        n_knots, n_dof = self.C.shape
+        coefficients = spline_coefficients(n_knots)  # (4, g, k)
+        c = np.einsum("fgk,kd->fgd", coefficients, self.C)
+        width = 1.0 / (n_knots - 1)
+        if derivative == 0:  # roots of Q' = 3c₀s² + 2c₁s + c₂ (stable form), as in profile._cubic_extrema
+            c0, c1, c2 = c[0], c[1], c[2]
+            disc = c1 * c1 - 3 * c0 * c2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = -(c1 + np.copysign(np.sqrt(np.maximum(disc, 0.0)), c1))
+                roots = np.stack([q / (3 * c0), c2 / q], axis=1)  # (g, 2, n_dof)
+            roots = np.where(disc[:, None] >= 0, roots, np.nan)  # a monotone piece: its ends are its extremes
+        else:  # the root of Q'' = 6c₀s + 2c₁
+            with np.errstate(divide="ignore", invalid="ignore"):
+                roots = (-c[1] / (3 * c[0]))[:, None]
+        # Clamped to the piece, so that a row follows its point continuously as it enters or leaves the piece; a
+        # piece without a stationary point gives its start.
+        s = np.clip(np.nan_to_num(roots, nan=0.0, posinf=width, neginf=0.0), 0.0, width)
+        s = np.concatenate([np.zeros((c.shape[1], 1, n_dof)), s], axis=1)  # (g, r, d): the piece's start first
+        f = np.arange(4)[:, None, None, None]
+        powers = s[None] ** (3 - f) if derivative == 0 else (3 - f) * s[None] ** np.maximum(2 - f, 0)
+        # K[g, r, i, k]: the basis of Q⁽ᵈ⁾ at candidate r of piece g for joint i. The ends ξ = 0 and 1 are data
+        # (q_start, q_goal, at rest, where Q' = 0 always has a root): a row there has no derivative, so it is zeroed
+        # (X = 0), never a constraint.
+        K = np.einsum("fgk,fgri->grik", coefficients, powers)
+        xi = np.arange(c.shape[1])[:, None, None] * width + s
+        K[(xi <= END_ZONE) | (xi >= 1.0 - END_ZONE)] = 0.0
+        K = K.reshape(-1, n_dof, n_knots)
+        u = 1.0 / self.T
+        factor = u**derivative / scale
+        X = np.einsum("mik,ki->mi", K, self.C) * factor
+        dC = np.einsum("mik,ij->mikj", K[:, :, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
+        return X, np.concatenate([dC, (-derivative * u * X)[..., None]], axis=-1)
+
+
+# A constraint family: ``family(state) -> (g, dg/dx, block)``: rows (m,) feasible where ≥ 0, their Jacobian
+# (m, n_var), and the length of the row blocks that sample one function in order (a limit of one joint along the
+# grid, its knots or its pieces), which the optimiser's screening reads.
+# A stage's NLP takes every family of CONSTRAINTS: a new kind of constraint (end conditions, via points,
+# obstacles) is one more function there, and the optimiser is not touched.
+Rows = tuple[np.ndarray, np.ndarray, int]
+Constraint = Callable[[StageState], Rows]
+
+
+def _both_sides(X: np.ndarray, dX: np.ndarray, joints: np.ndarray) -> Rows:
+    """Rows 1 - X ≥ 0 and 1 + X ≥ 0 (that is |X| ≤ 1) of the selected joints, joint by joint along the samples."""
+    X, dX = X[:, joints].T, np.moveaxis(dX[:, joints], 0, 1).reshape(-1, dX.shape[-1])  # (joint, sample) order
+    return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), np.concatenate([-dX, dX]), X.shape[1]
+
+
+def torque_rows(state: StageState) -> Rows:
+    """|τ̄| ≤ 1 at every sample (eq. 3.10)."""
+    return _both_sides(state.tau_bar, state.dtau_bar, np.ones(state.C.shape[1], bool))
+
+
+def velocity_rows(state: StageState) -> Rows:
+    """|q̇| ≤ v at every knot and at every extremum of Q' inside a piece: exact (eq. 3.5)."""
+    limit = state.problem.limits.velocity
+    return _both_sides(*state.extremes(1, limit), np.isfinite(limit))
+
+
+def acceleration_rows(state: StageState) -> Rows:
+    """|q̈| ≤ a at every knot: exact, since Q'' is linear on every piece (eq. 3.5)."""
+    limit = state.problem.limits.acceleration
+    return _both_sides(*state.linear(state.grid.knot_acceleration, 2, limit), np.isfinite(limit))
+
+
+def jerk_rows(state: StageState) -> Rows:
+    """|q⃛| ≤ j on every piece: exact, both one-sided values at every knot (eq. 3.6)."""
+    limit = state.problem.limits.jerk
+    return _both_sides(*state.linear(state.grid.jerk, 3, limit), np.isfinite(limit))
+
+
+def position_rows(state: StageState) -> Rows:
+    """lower ≤ q ≤ upper at every knot and at every extremum of Q inside a piece, over the joint's range: exact."""
+    limits = state.problem.limits
+    span = np.where(np.isfinite(limits.upper - limits.lower), limits.upper - limits.lower, 1.0)
+    q, dq = state.extremes(0, span)
+    at_end = ~np.any(dq[..., :-1], axis=-1)  # the ends' rows (zeroed): data, not constraints
+    rows, jacobians = [], []
+    for side, bound in ((1.0, limits.lower), (-1.0, limits.upper)):
+        finite = np.isfinite(bound)
+        g = np.where(at_end[:, finite], 1.0, side * (q[:, finite] - bound[finite] / span[finite]) - POSITION_MARGIN)
+        rows.append(g.T.ravel())  # (joint, sample) order
+        jacobians.append(side * np.moveaxis(dq[:, finite], 0, 1).reshape(-1, dq.shape[-1]))
+    return np.concatenate(rows), np.concatenate(jacobians), q.shape[0]
+
+
+CONSTRAINTS: tuple[Constraint, ...] = (position_rows, velocity_rows, acceleration_rows, jerk_rows, torque_rows)
+
+
+def stage_state(problem: Problem, grid: StageGrid, C: np.ndarray, T: float) -> StageState:
+    """Evaluate the profile of ordinates C (n_knots, n_dof) run in T on a stage's grid, with its derivatives."""
+    B0, B1, B2 = grid.basis
+    u = 1.0 / T
+    tau, dQ, dQ1, dQ2, du = torque_jacobians(problem, B0 @ C, B1 @ C, B2 @ C, u)
+    effort = problem.limits.effort
+    # ∂τ_si/∂C_kj = Σ_d ∂τ_si/∂Q⁽ᵈ⁾_sj B_d[s, k] over the interior knots; ∂τ/∂T = -u² ∂τ/∂u.
+    dC = sum(np.einsum("sij,sk->sikj", D, B[:, 1:-1]) for D, B in ((dQ, B0), (dQ1, B1), (dQ2, B2)))
+    dC = dC.reshape(*tau.shape, -1) / effort[:, None]
+    dT = -(u * u) * du / effort
+    return StageState(
+        problem=problem,
+        grid=grid,
+        C=C,
+        T=T,
+        tau_bar=tau / effort,
+        dtau_bar=np.concatenate([dC, dT[..., None]], axis=-1),
+    )
+
+
+def stage_criterion(state: StageState) -> tuple[float, np.ndarray]:
+    """Return J and dJ/dx at a stage's point (Bendali 2012, eq. 3.14, with the grid's quadrature)."""
+    problem = state.problem
+    alpha, beta = problem.alpha, problem.beta
+    tau, dtau = state.tau_bar, state.dtau_bar
+    integrand = np.zeros(tau.shape[0])
+    d_integrand = np.zeros((tau.shape[0], dtau.shape[-1]))
+    if alpha < 1 and beta > 0:
+        integrand += beta * np.sum(tau * tau, axis=1)
+        d_integrand += 2.0 * beta * np.einsum("si,siv->sv", tau, dtau)
+    if alpha < 1 and beta < 1:  # power (τ̄ q̇/v)²; build_problem made sure that every joint has its v
+        r, dr = state.linear(state.grid.basis[1], 1, problem.limits.velocity)
+        integrand += (1 - beta) * np.sum((tau * r) ** 2, axis=1)
+        d_integrand += (
+            2.0 * (1 - beta) * (np.einsum("si,siv->sv", tau * r * r, dtau) + np.einsum("si,siv->sv", tau * tau * r, dr))
+        )
+    mean = alpha + (1 - alpha) * (state.grid.weights @ integrand)
+    gradient = state.T * (1 - alpha) * (state.grid.weights @ d_integrand)
+    gradient[-1] += mean
+    return state.T * mean, gradient
+
+
+def _group_ids(sizes: list[tuple[int, int]]) -> np.ndarray:
+    """Number the row blocks of the families in order: (rows, block length) per family → a group id per row."""
+    ids, first = [], 0
+    for size, block in sizes:
+        ids.append(first + np.arange(size) // block)
+        first += size // block
+    return np.concatenate(ids)
+
+
+def stage_model(problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.ndarray, scale: float) -> Model:
+    """The NLP of one stage as a `trajplan.local.Model`: x = (interior ordinates, knot by knot; T), J / scale."""
+    n_knots, n_dof = grid.basis.shape[2], start.size
+
+    def model(x: np.ndarray) -> ModelValues:
+        C = np.concatenate([start[None], x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
+        state = stage_state(problem, grid, C, float(x[-1]))
+        J, gradient = stage_criterion(state)
+        rows = [family(state) for family in CONSTRAINTS]
+        return ModelValues(
+            groups=_group_ids([(g.size, block) for g, _, block in rows]),
+            value=J / scale,
+            gradient=gradient / scale,
+            inequality=np.concatenate([g for g, _, _ in rows]),
+            inequality_jacobian=np.concatenate([dg for _, dg, _ in rows]),
+            equality=np.zeros(0),
+            equality_jacobian=np.zeros((0, x.size)),
+        )
+
+    return model
+
+
+def optimise_stage(
+    problem: Problem, ordinates: np.ndarray, T: float, min_samples: int, max_iterations: int = 150
+) -> tuple[np.ndarray, float, float, LocalResult, int]:
+    """Optimise the interior ordinates (n_knots, n_dof) and T of one spline profile together (README §Refinement).
+
+    Returns the ordinates, T, J, the optimiser's result and the grid's number of samples.
+    """
+    n_knots, n_dof = ordinates.shape
+    grid = stage_grid(n_knots, min_samples)
+    start, goal = ordinates[0], ordinates[-1]
+    limits = problem.limits
+    x0 = np.concatenate([ordinates[1:-1].ravel(), [T]])
+    # J relative to its start value: SLSQP's ftol is then relative.
+    scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
+    model = stage_model(problem, grid, start, goal, scale)
+    lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T]])
+    upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf]])
+    result = minimize_constrained(
+        model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
+    )
+    C = np.concatenate([start[None], result.x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
+    return C, float(result.x[-1]), result.value * scale, result, grid.xi.size
+
+
+def refine_profile(
+    problem: Problem,
+    seeds: list[tuple[np.ndarray, float]],
+    *,
+    max_knots: int,
+    tolerance: float,
+    min_samples: int,
+) -> Refinement | None:
+    """Refine spline profiles from the genetic search's best ones over finer and finer knots (README §Refinement).
+
+    Parameters
+    ----------
+    problem : Problem
+    seeds : list of (ordinates (FIRST_KNOTS, n_dof), T)
+        Starting profiles, e.g. the search's best distinct individuals fitted to splines
+        (`trajplan.profile.fit_spline`), with their best T.
+    max_knots : int
+        The finest spline, in knots per joint, ends included.
+    tolerance : float
+        Stop doubling the knots when J improves by less than this, relative.
+    min_samples : int
+        Each stage's grid has at least this many ξ samples.
+
+    Returns
+    -------
+    Refinement or None
+        The best feasible profile met, with its stages (the first stage from each seed, then the finer ones);
+        None when no seed reached a feasible profile.
+    """
+    stages: list[RefinementStage] = []
+    best: tuple[np.ndarray, float, float] | None = None
+    for ordinates, T in seeds:  # the first stage from every seed: the search's basins
+        started = time.perf_counter()
+        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples)
+        stages.append(
+            RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
+        )
+        if result.status != "infeasible" and (best is None or best[2] > J):
+            best = (C, T_opt, J)
+    if best is None:
+        return None
+    C, T, J = best
+    while 2 * C.shape[0] - 1 <= max_knots:
+        started = time.perf_counter()
+        C_fine, T_fine, J_fine, result, n_xi = optimise_stage(
+            problem, resample_spline(C, 2 * C.shape[0] - 1), T, min_samples
+        )
+        stages.append(
+            RefinementStage(
+                C_fine.shape[0], n_xi, T_fine, J_fine, result.iterations, result.status, time.perf_counter() - started
+            )
+        )
+        if result.status == "infeasible" or J_fine >= J:
+            break
+        gain = (J - J_fine) / J
+        C, T, J = C_fine, T_fine, J_fine
+        if gain < tolerance:
+            break
+    return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
+
+
+def spline_seeds(
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, T: np.ndarray, n_starts: int
+) -> list[tuple[np.ndarray, float]]:
+    """Turn the search's best profiles P(λ(ξ)) into spline profiles, one per basin (README §Refinement).
+
+    Parameters
+    ----------
+    path_ordinates : array, shape (n_pop, path_knots, n_dof)
+    motion_ordinates : array, shape (n_pop, motion_knots)
+    T : array, shape (n_pop,)
+        Their best T, s; the profiles come best first and are all feasible.
+    n_starts : int
+        At most this many seeds: the best profile, then each next one whose Q(ξ) differs from every seed
+        kept by more than DISTINCT somewhere (a population converges to copies of its best; the others
+        are the other basins).
+
+    Returns
+    -------
+    list of (ordinates (FIRST_KNOTS, n_dof), T)
+    """
+    xi = xi_grid(8 * (FIRST_KNOTS - 1) + 1)
+    Q, _ = profile_derivatives(path_ordinates, motion_ordinates, xi)
+    kept: list[int] = []
+    for p in range(Q.value.shape[0]):
+        if all(np.max(np.abs(Q.value[p] - Q.value[k])) > DISTINCT for k in kept):
+            kept.append(p)
+            if len(kept) == n_starts:
+                break
+    return [(fit_spline(Q.value[p], xi, FIRST_KNOTS), float(T[p])) for p in kept]

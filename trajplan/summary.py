@@ -1,0 +1,160 @@
+"""Many results → summary rows, and the summary tables of a batch as CSV and Markdown text (pure functions).
+
+One row per task: its best run's figures, the best, median and worst J over its runs, and the published result it
+is compared with. Nothing here runs a solve or writes a file: `trajplan.batch` collects the `RunResult` rows and
+writes the tables with `trajplan.output.write_text`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import statistics
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+Status = Literal["ok", "infeasible", "error", "not run"]  # "not run": the batch was interrupted first
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """The outcome of one job: a summary row, or the error that stopped it."""
+
+    key: str
+    run: int
+    seed: int
+    status: Status
+    message: str = ""
+    fingerprint: str = ""
+    robot: str = ""
+    n_dof: int = 0
+    alpha: float = float("nan")
+    beta: float = float("nan")
+    knots: str = ""
+    population: int = 0
+    generations: int = 0
+    T: float = float("nan")
+    J: float = float("nan")
+    binding: str = ""
+    evaluations: int = 0
+    wall_time: float = 0.0  # s, in the worker, from receiving the job to its folder in place
+    reference_source: str = ""
+    reference_T: float = float("nan")
+    reference_J: float = float("nan")
+    warnings: tuple[str, ...] = ()  # warnings raised while solving (e.g. unrealisable inertia), for the client
+    attempt: int = 1
+    worker: str = ""  # host:pid of the process that solved it
+
+
+SUMMARY_COLUMNS = (
+    "task",
+    "robot",
+    "joints",
+    "alpha",
+    "beta",
+    "knots",
+    "population",
+    "generations",
+    "T",
+    "J",
+    "binding",
+    "runs",
+    "J_best",
+    "J_median",
+    "J_worst",
+    "J_spread_pct",
+    "evaluations",
+    "wall_time",
+    "status",
+    "reference",
+    "T_ref",
+    "J_ref",
+    "J_ratio",
+)
+
+
+def summary_rows(results: Iterable[RunResult]) -> list[dict[str, object]]:
+    """One row per task: its best run's figures, the best/median/worst J over its runs, and the reference.
+
+    ``J_spread_pct`` is (median − best) / best in per cent, the reproducibility figure of the README.
+    Without a published J, a minimum-time task (α = 1) compares its T, since then J = T (Bendali 2012, eq. 3.14).
+    """
+    by_task: dict[str, list[RunResult]] = {}
+    for r in results:
+        by_task.setdefault(r.key, []).append(r)
+    rows = []
+    for key, runs in by_task.items():
+        ok = [r for r in runs if r.status == "ok"]
+        failed = [r for r in runs if r.status != "ok"]
+        status = "ok" if not failed else f"{failed[0].status}: {failed[0].message}"
+        if len(failed) > 1:
+            status += f" (+{len(failed) - 1} more failed runs)"
+        if not ok:
+            rows.append({"task": key, "runs": len(runs), "status": status})
+            continue
+        best = min(ok, key=lambda r: (r.J, r.run))
+        values = sorted(r.J for r in ok)
+        median = statistics.median(values)
+        reference_J = best.reference_J if best.reference_J == best.reference_J else None
+        if reference_J is None and best.alpha == 1.0 and best.reference_T == best.reference_T:
+            reference_J = best.reference_T
+        rows.append(
+            {
+                "task": key,
+                "robot": best.robot,
+                "joints": best.n_dof,
+                "alpha": best.alpha,
+                "beta": best.beta,
+                "knots": best.knots,
+                "population": best.population,
+                "generations": best.generations,
+                "T": best.T,
+                "J": best.J,
+                "binding": best.binding,
+                "runs": len(runs),
+                "J_best": values[0],
+                "J_median": median,
+                "J_worst": values[-1],
+                "J_spread_pct": 100.0 * (median - values[0]) / values[0],
+                "evaluations": best.evaluations,
+                "wall_time": statistics.median(r.wall_time for r in ok),
+                "status": status,
+                "reference": best.reference_source,
+                "T_ref": best.reference_T,
+                "J_ref": reference_J,
+                "J_ratio": best.J / reference_J if reference_J else None,
+            }
+        )
+    return rows
+
+
+def _cell(value: object) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return ""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def summary_csv(rows: Sequence[dict[str, object]]) -> str:
+    """The rows as CSV text with a header of SUMMARY_COLUMNS, full precision; an absent value is an empty cell."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row.get(k) is None else row.get(k, "")) for k in SUMMARY_COLUMNS})
+    return buffer.getvalue()
+
+
+def summary_markdown(rows: Sequence[dict[str, object]]) -> str:
+    """The rows as a Markdown table, numbers to 4 significant digits; ``|`` and newlines in a cell are escaped."""
+    lines = [
+        "| " + " | ".join(SUMMARY_COLUMNS) + " |",
+        "|" + "---|" * len(SUMMARY_COLUMNS),
+        *(
+            "| " + " | ".join(_cell(row.get(k)).replace("|", "\\|").replace("\n", " ") for k in SUMMARY_COLUMNS) + " |"
+            for row in rows
+        ),
+    ]
+    return "\n".join(lines) + "\n"
