@@ -1,11 +1,15 @@
-"""Time one default solve of each thesis task, as `trajplan solve` runs it (dense re-check included, no plots).
+"""Solve every thesis task twice in one run: the search alone (the thesis's method) and the default (search, then
+the local refinement); report J, wall time, their ratios and the refinement's share of the time.
 
-Run: ``python benchmarks/bench_solve.py [--population N] [--generations N] [TASK_NAME_OR_SUBSTRING ...]``
-(default: every task in tasks/thesis, at its own settings).
-For each task: wall time of ``solve_task`` (the robot loaded once beforehand), evaluations, evaluations per
-second, the J found and the published J (J = T for α = 1 when only T is published). One run per task with its
-own seed: the machine is shared, so compare runs taken minutes apart with care. No assertions: tests check the
-numbers, this measures speed.
+Run: ``python benchmarks/bench_solve.py [--seed N] [TASK_NAME_OR_SUBSTRING ...]`` (default: every task in
+tasks/thesis, at its own settings; the search alone with ``refine = false``, i.e. its own budget of 200 individuals
+and up to 400 generations).
+
+J* is an independent optimum of the same models, measured outside this project (direct transcription with
+piecewise-constant jerk on 200 intervals, an interior-point NLP solver, multi-start; every limit of the task; J by
+eq. 3.14): trajplan issue 10's table. Wall times are of ``solve_task`` on one core, the robot loaded beforehand,
+no plots; both solves of a task run back to back, so their ratio holds on a shared machine even when the absolute
+times do not. No assertions: tests check the numbers, this measures.
 """
 
 from __future__ import annotations
@@ -16,35 +20,62 @@ import warnings
 from pathlib import Path
 
 from trajplan.robot import InertiaWarning, load_robot
-from trajplan.solver import solve_task
+from trajplan.solver import reuse_freed_memory, solve_task
 from trajplan.task import load_task, with_overrides
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks" / "thesis"
+J_STAR = {  # trajplan issue 10: independent direct-transcription optimum J* of the same task
+    "ex1-ibm7535-alpha0.25": 0.2206,
+    "ex1-ibm7535-alpha0.5": 0.3352,
+    "ex1-ibm7535-alpha0.75": 0.3827,
+    "ex1-ibm7535-alpha1-knots4": 0.3439,
+    "ex1-ibm7535-alpha1-knots5": 0.3439,
+    "ex1-ibm7535-alpha1-knots6": 0.3439,
+    "ex2-ibm7535": 0.5256,
+    "ex3-planar3r-alpha1": 2.3796,
+    "ex3-planar3r-alpha0.75": 2.3283,
+    "ex3-planar3r-alpha0.5": 1.8531,
+    "ex3-planar3r-alpha0.3-beta0.5": 1.1729,
+    "ex4-puma560-4dof": 0.1605,
+    "ex5-puma560": 0.5928,
+}
 
 
-def main(selection: list[str], population: int | None, generations: int | None) -> None:
+def _timed(task, robot):
+    started = time.perf_counter()
+    solution = solve_task(task, robot)
+    return solution, time.perf_counter() - started
+
+
+def main(selection: list[str], seed: int | None) -> None:
+    reuse_freed_memory()  # as `trajplan solve` does: this process is the benchmark's own
     paths = sorted(TASKS.glob("*.toml"))
     if selection:
         paths = [p for p in paths if any(s in p.stem for s in selection)]
-    print(f"{'task':32s} {'wall [s]':>9s} {'evals':>7s} {'evals/s':>9s} {'J':>9s} {'J ref':>7s} {'ratio':>6s}")
+    header = (
+        f"{'task':32s} {'J search':>9s} {'wall':>6s} {'J refined':>9s} {'wall':>6s} {'J ratio':>7s} "
+        f"{'t ratio':>7s} {'local':>6s} {'knots':>5s} {'J*':>7s} {'J/J*':>6s} {'thesis J':>8s} {'J/thesis':>8s}"
+    )
+    print(header)
     for path in paths:
-        task = with_overrides(load_task(path), population=population, generations=generations)
+        task = with_overrides(load_task(path), seed=seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", InertiaWarning)  # the thesis's PUMA data; reported by `trajplan check`
             robot = load_robot(task.robot_path, task.tip_link)
-        started = time.perf_counter()
-        solution = solve_task(task, robot)
-        wall = time.perf_counter() - started
+        search, search_wall = _timed(with_overrides(task, refine=False), robot)
+        refined, refined_wall = _timed(with_overrides(task, refine=True), robot)
+        local = sum(stage.seconds for stage in refined.history.stages)
         ref = task.reference
-        ref_J = None
-        if ref is not None:
-            ref_J = ref.J if ref.J is not None else (ref.T if task.objective.alpha == 1.0 else None)
-        evaluations = solution.history.evaluations
-        shown_ref = f"{ref_J:7.4g}" if ref_J else f"{'':7s}"
-        ratio = f"{solution.value / ref_J:6.3f}" if ref_J else ""
+        thesis = (
+            None if ref is None else (ref.J if ref.J is not None else (ref.T if task.objective.alpha == 1 else None))
+        )
+        star = J_STAR.get(path.stem)
+        knots = refined.history.stages[-1].knots if refined.history.stages else 0
         print(
-            f"{path.stem:32s} {wall:9.2f} {evaluations:7d} {evaluations / wall:9.0f} {solution.value:9.4g} "
-            f"{shown_ref} {ratio}",
+            f"{path.stem:32s} {search.J:9.4f} {search_wall:6.2f} {refined.J:9.4f} {refined_wall:6.2f} "
+            f"{refined.J / search.J:7.3f} {refined_wall / search_wall:7.3f} {local / refined_wall:6.0%} {knots:5d} "
+            + (f"{star:7.4f} {refined.J / star:6.3f} " if star else f"{'':7s} {'':6s} ")
+            + (f"{thesis:8.4g} {refined.J / thesis:8.3f}" if thesis else ""),
             flush=True,
         )
 
@@ -52,7 +83,6 @@ def main(selection: list[str], population: int | None, generations: int | None) 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tasks", nargs="*", help="task names or parts of names")
-    parser.add_argument("--population", type=int)
-    parser.add_argument("--generations", type=int)
+    parser.add_argument("--seed", type=int, help="seed of both solves (default: each task's own)")
     args = parser.parse_args()
-    main(args.tasks, args.population, args.generations)
+    main(args.tasks, args.seed)

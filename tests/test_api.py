@@ -47,7 +47,7 @@ def test_import_is_light_and_has_no_side_effects() -> None:
     code = (
         "import sys, tempfile, matplotlib, trajplan\n"
         "before = dict.__getitem__(matplotlib.rcParams, 'backend')\n"
-        f"solution = trajplan.solve({str(task)!r}, population=8, generations=2, samples=21)\n"
+        f"solution = trajplan.solve({str(task)!r}, population=8, generations=2, samples=21, refine_knots=9)\n"
         "solution.plot(tempfile.mkdtemp())\n"
         "assert dict.__getitem__(matplotlib.rcParams, 'backend') == before\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
@@ -89,6 +89,7 @@ def test_the_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                   solution.trajectory.q)  # fmt: skip
 
 
+@pytest.mark.slow  # 8-15 s: three solves of the example
 def test_the_sweep_example_runs(tmp_path: Path) -> None:
     script = ROOT / "examples" / "sweep_alpha.py"
     done = subprocess.run(

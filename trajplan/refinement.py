@@ -6,9 +6,10 @@ ordinates and T are optimised together by a constrained SQP method (`trajplan.lo
 constraint at every sample — never a penalty:
 
     minimise  J(C, T) = T [α + (1-α)(β Σ_s w_s Σ_i τ̄_si² + (1-β) Σ_s w_s Σ_i τ̄_si² (Q'_si / (T v_i))²)]  (eq. 3.14)
-    subject to  |τ̄_si| ≤ 1, |Q'_si| ≤ v_i T at every sample s; |Q''_ik| ≤ a_i T² at every knot k (Q'' is
-                piecewise linear); |Q'''_ig| ≤ j_i T³ on every piece g (Q''' is piecewise constant: these are
-                both one-sided values at every breakpoint); lower_i ≤ Q_si ≤ upper_i.
+    subject to  |τ̄_si| ≤ 1 at every sample s; |Q'_i| ≤ v_i T and lower_i ≤ Q_i ≤ upper_i at every knot and every
+                stationary point inside a piece (exact: Q is cubic, Q' quadratic per piece); |Q''_ik| ≤ a_i T²
+                at every knot k (exact: Q'' is piecewise linear); |Q'''_ig| ≤ j_i T³ on every piece g (exact:
+                Q''' is piecewise constant, so these are both one-sided values at every knot).
 
 with τ = h(Q, Q', Q'')/T² + Fv∘Q'/T + G(Q) + Fs∘sign(Q') (eq. 3.21; h and G from one RNEA pass). Derivatives
 are exact up to rounding: the samples are linear in the ordinates (fixed basis matrices), and the torque's
@@ -49,7 +50,7 @@ FIRST_KNOTS = 9  # the first stage's knots per joint spline, ends included (8 pi
 SAMPLES_PER_PIECE = 4  # at least this many grid intervals per spline piece (Q' is quadratic on a piece)
 STATE_STEP = 1e-5  # rad or m: the central-difference step in Q (truncation ~δ², rounding ~ε/δ)
 SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on the constraint rows alike
-SCREEN = 0.2  # a stage starts with the rows of limits used above 80 % (`trajplan.local`, screening)
+SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
@@ -359,7 +360,7 @@ def optimise_stage(
         model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
     )
     C = np.concatenate([start[None], result.x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-    return C, float(result.x[-1]), result.value * scale, result, grid.xi.size
+    return C, float(result.x[-1]), float(result.value * scale), result, grid.xi.size
 
 
 def refine_profile(

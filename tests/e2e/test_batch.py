@@ -403,23 +403,27 @@ def test_sigint_to_the_command(tmp_path: Path) -> None:
     assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished
 
 
-# Upper bounds on J, as a multiple of the task's published J (J = T for α = 1), for the tasks on the thesis's own
-# robot models: the worst ratio over seeds 0-9 of the README's results table, plus 2 %, rounded up. A bound can
-# fail: the defaults' seed-0 result of example 1 (α = 1, 5 knots) is its worst of ten, at 0.825.
-THESIS_BOUNDS = {
-    "ex1-ibm7535-alpha0.25": 0.84,
-    "ex1-ibm7535-alpha0.5": 0.94,
-    "ex1-ibm7535-alpha0.75": 0.90,
-    "ex1-ibm7535-alpha1-knots4": 0.84,
-    "ex1-ibm7535-alpha1-knots5": 0.85,
-    "ex1-ibm7535-alpha1-knots6": 0.84,
-    "ex2-ibm7535": 0.50,
-    "ex3-planar3r-alpha0.3-beta0.5": 0.69,
-    "ex3-planar3r-alpha0.5": 0.61,
-    "ex3-planar3r-alpha0.75": 0.55,
-    "ex3-planar3r-alpha1": 0.61,
-    "ex5-puma560": 0.45,
+# J* of each thesis task: an independent optimum of the same models (direct transcription with piecewise-constant
+# jerk on 200 intervals, an interior-point NLP solver, multi-start; every limit of the task; J by eq. 3.14),
+# computed outside this project and published in trajplan's issue 10. The default solve (search, then refinement)
+# must come within 1 % of it: measured 0.0-0.8 % on seed 0 (README, Results). Example 4 is the known exception
+# (15.3 % on seed 0: a basin the search does not reach), bounded at its measured value plus 1 %.
+J_STAR = {
+    "ex1-ibm7535-alpha0.25": 0.2206,
+    "ex1-ibm7535-alpha0.5": 0.3352,
+    "ex1-ibm7535-alpha0.75": 0.3827,
+    "ex1-ibm7535-alpha1-knots4": 0.3439,
+    "ex1-ibm7535-alpha1-knots5": 0.3439,
+    "ex1-ibm7535-alpha1-knots6": 0.3439,
+    "ex2-ibm7535": 0.5256,
+    "ex3-planar3r-alpha0.3-beta0.5": 1.1729,
+    "ex3-planar3r-alpha0.5": 1.8531,
+    "ex3-planar3r-alpha0.75": 2.3283,
+    "ex3-planar3r-alpha1": 2.3796,
+    "ex4-puma560-4dof": 0.1605,
+    "ex5-puma560": 0.5928,
 }
+J_STAR_BOUND = {"ex4-puma560-4dof": 1.164}  # others: 1.01
 
 
 @pytest.mark.slow
@@ -432,5 +436,7 @@ def test_thesis_batch(tasks_dir: Path, tmp_path: Path) -> None:
     for key, row in rows.items():
         assert row["status"] == "ok", (key, row["status"])
         _verify(output / key / "trajectory.h5")
-    for key, bound in THESIS_BOUNDS.items():
-        assert float(rows[key]["J"]) <= bound * float(rows[key]["J_ref"]), (key, rows[key]["J"], rows[key]["J_ref"])
+    for key, star in J_STAR.items():
+        J = float(rows[key]["J"])
+        # J* rounds to 4 digits: a result may sit a hair below it, never 0.1 % below an optimum
+        assert 0.999 * star <= J <= J_STAR_BOUND.get(key, 1.01) * star, (key, J, star)

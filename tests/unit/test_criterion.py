@@ -78,7 +78,7 @@ def brute_force_best(case: Case, p: int, alpha: float, beta: float, T_cap: float
         if np.isnan(lo):
             continue
         hi_c = min(hi, T_cap)
-        grid = np.linspace(lo, hi_c, 2001)
+        grid = np.linspace(lo, hi_c, 401)  # a bracket for Brent; J(T) is smooth with few stationary points
         J = np.array([case.direct_criterion(p, T, alpha, beta) for T in grid])
         j = int(np.argmin(J))
         a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
