@@ -15,6 +15,7 @@ times do not. No assertions: tests check the numbers, this measures.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 import warnings
 from pathlib import Path
@@ -24,21 +25,8 @@ from trajplan.solver import reuse_freed_memory, solve_task
 from trajplan.task import load_task, with_overrides
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks" / "thesis"
-J_STAR = {  # trajplan issue 10: independent direct-transcription optimum J* of the same task
-    "ex1-ibm7535-alpha0.25": 0.2206,
-    "ex1-ibm7535-alpha0.5": 0.3352,
-    "ex1-ibm7535-alpha0.75": 0.3827,
-    "ex1-ibm7535-alpha1-knots4": 0.3439,
-    "ex1-ibm7535-alpha1-knots5": 0.3439,
-    "ex1-ibm7535-alpha1-knots6": 0.3439,
-    "ex2-ibm7535": 0.5256,
-    "ex3-planar3r-alpha1": 2.3796,
-    "ex3-planar3r-alpha0.75": 2.3283,
-    "ex3-planar3r-alpha0.5": 1.8531,
-    "ex3-planar3r-alpha0.3-beta0.5": 1.1729,
-    "ex4-puma560-4dof": 0.1605,
-    "ex5-puma560": 0.5928,
-}
+# J* of each task (tests/data/j_star.json: its source is trajplan issue 10)
+J_STAR = json.loads((Path(__file__).resolve().parents[1] / "tests" / "data" / "j_star.json").read_text())["J_star"]
 
 
 def _timed(task, robot):

@@ -256,8 +256,11 @@ def plot(
     fmt: Annotated[str, typer.Option("--format", help="png, svg or pdf.")] = "png",
 ) -> None:
     """Redraw the plots of a result."""
-    if fmt not in ("png", "svg", "pdf"):
-        raise typer.BadParameter(f"expected png, svg or pdf, got {fmt!r}", param_hint="--format")
+    from trajplan.task import PLOT_FORMATS
+
+    if fmt not in PLOT_FORMATS:
+        choices = f"{', '.join(PLOT_FORMATS[:-1])} or {PLOT_FORMATS[-1]}"
+        raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
     from trajplan.output import read_solution
 
     with _reported():

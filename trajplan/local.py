@@ -92,7 +92,8 @@ def minimize_constrained(
         A point is feasible when every g ≥ -feasibility and every |c| ≤ feasibility. SLSQP meets its
         constraints to about this; the callers restore them exactly afterwards (the exact best T).
     screen : float
-        Rows with g ≥ screen at the start of a round are left out of that round.
+        A round gets the local minima of g along each group (`ModelValues.groups`) that are below ``screen``,
+        with their neighbours, and every row below TIGHT; the rows that break join the next round.
     max_rounds : int
         Screening rounds at most.
 
@@ -104,6 +105,7 @@ def minimize_constrained(
     """
     cache: dict[bytes, ModelValues] = {}
     best: list = [None, np.inf]  # (x, f) of the best feasible point evaluated
+    evaluations = [0]
 
     def values(x: np.ndarray) -> ModelValues:
         key = x.tobytes()
@@ -116,7 +118,6 @@ def minimize_constrained(
             evaluations[0] += 1
         return cache[key]
 
-    evaluations = [0]
     bounds = list(zip(np.where(np.isfinite(lower), lower, None), np.where(np.isfinite(upper), upper, None)))
     x = np.clip(np.asarray(x0, dtype=float), lower, upper)
     rows = _screened(values(x), screen, feasibility)

@@ -8,6 +8,7 @@ re-checked on a grid ten times denser (§4), where its T is computed exactly onc
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import hashlib
 import sys
 import time
@@ -308,14 +309,13 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         evaluate,
         layout.gene_lower,
         layout.gene_upper,
+        # The task's settings are the GA's fields without a default (its operators' own parameters keep theirs).
         GeneticSettings(
-            population=settings.population,
-            generations=settings.generations,
-            stall_generations=settings.stall_generations,
-            crossover=settings.crossover,
-            mutation=settings.mutation,
-            elitism=settings.elitism,
-            survival=settings.survival,
+            **{
+                f.name: getattr(settings, f.name)
+                for f in dataclasses.fields(GeneticSettings)
+                if f.default is dataclasses.MISSING
+            }
         ),
         np.random.default_rng(settings.seed),
         initial=seed_individuals(layout),
@@ -399,6 +399,9 @@ def refine_search(
     return SplineProfile(ordinates=ordinates), stages
 
 
+_TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")
+
+
 def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, history: History) -> Solution:
     """The Solution of the profile evaluated (row 0 of ``evaluation``) on the dense grid."""
     task, robot, settings = problem.task, problem.robot, problem.task.optimizer
@@ -433,21 +436,12 @@ def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, histor
         usage=usage,
         history=history,
         settings=SolveSettings(
-            path_knots=settings.path_knots,
-            motion_knots=settings.motion_knots,
-            population=settings.population,
-            generations=settings.generations,
-            stall_generations=settings.stall_generations,
-            crossover=settings.crossover,
-            mutation=settings.mutation,
-            elitism=settings.elitism,
-            survival=settings.survival,
-            samples=settings.samples,
             dense_samples=n_dense,
-            seed=settings.seed,
-            refine=settings.refine,
-            refine_tolerance=settings.refine_tolerance,
-            refine_knots=settings.refine_knots,
+            **{
+                f.name: getattr(settings, f.name)
+                for f in dataclasses.fields(SolveSettings)
+                if f.name != "dense_samples"
+            },
         ),
         reference=task.reference,
         problem=problem,

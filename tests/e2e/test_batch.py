@@ -403,26 +403,11 @@ def test_sigint_to_the_command(tmp_path: Path) -> None:
     assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished
 
 
-# J* of each thesis task: an independent optimum of the same models (direct transcription with piecewise-constant
-# jerk on 200 intervals, an interior-point NLP solver, multi-start; every limit of the task; J by eq. 3.14),
-# computed outside this project and published in trajplan's issue 10. The default solve (search, then refinement)
-# must come within 1 % of it: measured 0.0-0.8 % on seed 0 (README, Results). Example 4 is the known exception
-# (15.3 % on seed 0: a basin the search does not reach), bounded at its measured value plus 1 %.
-J_STAR = {
-    "ex1-ibm7535-alpha0.25": 0.2206,
-    "ex1-ibm7535-alpha0.5": 0.3352,
-    "ex1-ibm7535-alpha0.75": 0.3827,
-    "ex1-ibm7535-alpha1-knots4": 0.3439,
-    "ex1-ibm7535-alpha1-knots5": 0.3439,
-    "ex1-ibm7535-alpha1-knots6": 0.3439,
-    "ex2-ibm7535": 0.5256,
-    "ex3-planar3r-alpha0.3-beta0.5": 1.1729,
-    "ex3-planar3r-alpha0.5": 1.8531,
-    "ex3-planar3r-alpha0.75": 2.3283,
-    "ex3-planar3r-alpha1": 2.3796,
-    "ex4-puma560-4dof": 0.1605,
-    "ex5-puma560": 0.5928,
-}
+# J* of each thesis task: an independent optimum of the same models (tests/data/j_star.json names its source). The
+# default solve (search, then refinement) must come within 1 % of it: measured 0.0-0.8 % on seed 0 (README,
+# Results). Example 4 is the known exception (15.3 % on seed 0: a basin the search does not reach), bounded at its
+# measured value plus 1 %.
+J_STAR = json.loads((Path(__file__).resolve().parents[1] / "data" / "j_star.json").read_text())["J_star"]
 J_STAR_BOUND = {"ex4-puma560-4dof": 1.164}  # others: 1.01
 
 
