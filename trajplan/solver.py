@@ -332,10 +332,8 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
     stages: tuple[RefinementStage, ...] = ()
     if settings.refine:
         refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness)
-        if refined is not None:
-            refined_evaluation = evaluate_splines(problem, refined.ordinates[None], n_dense)
-            if refined_evaluation.value[0] < evaluation.value[0]:
-                profile, evaluation = refined, refined_evaluation
+        if refined is not None and refined[1].value[0] < evaluation.value[0]:  # never worse than the search
+            profile, evaluation = refined
     history = History(
         best=result.history_best,
         mean=result.history_mean,
@@ -358,12 +356,13 @@ REFINE_STARTS = (
 
 def refine_search(
     problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
-) -> tuple[SplineProfile | None, tuple[RefinementStage, ...]]:
-    """Refine the final population's best distinct profiles and the straight line; return the refined one, the stages.
+) -> tuple[tuple[SplineProfile, Evaluation] | None, tuple[RefinementStage, ...]]:
+    """Refine the final population's best distinct profiles and the straight line (README §Refinement).
 
-    The result is feasible on the dense grid (README §4): a refined profile that breaks a limit between the
-    stage's samples where T cannot help (a position overshoot) is re-optimised once on the dense grid itself;
-    None when that fails too, and the search's profile stands.
+    Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the
+    stages. A refined profile that breaks a limit between the stage's samples where T cannot help (a position
+    overshoot) is re-optimised once on the dense grid itself; the profile is None when that fails too, and the
+    search's stands.
     """
     settings = problem.task.optimizer
     order = rank_order(fitness)
@@ -385,18 +384,19 @@ def refine_search(
     if refinement is None:
         return None, ()
     n_dense = dense_samples(settings.samples)
-    stages = refinement.stages
-    ordinates = refinement.ordinates
-    if evaluate_splines(problem, ordinates[None], n_dense).admissible.violation[0] > 0:
+    stages, ordinates = refinement.stages, refinement.ordinates
+    dense = evaluate_splines(problem, ordinates[None], n_dense)
+    if dense.admissible.violation[0] > 0:
         tightened = refine_profile(
             problem, [(ordinates, refinement.T)], max_knots=ordinates.shape[0], tolerance=0.0, min_samples=n_dense
         )
         if tightened is None:
             return None, stages
         stages, ordinates = stages + tightened.stages, tightened.ordinates
-        if evaluate_splines(problem, ordinates[None], n_dense).admissible.violation[0] > 0:
+        dense = evaluate_splines(problem, ordinates[None], n_dense)
+        if dense.admissible.violation[0] > 0:
             return None, stages
-    return SplineProfile(ordinates=ordinates), stages
+    return (SplineProfile(ordinates=ordinates), dense), stages
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")
