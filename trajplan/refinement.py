@@ -53,6 +53,7 @@ SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on t
 SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
+CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 
 
@@ -389,38 +390,39 @@ def refine_profile(
     Returns
     -------
     Refinement or None
-        The best feasible profile met, with its stages (the first stage from each seed, then the finer ones);
-        None when no seed reached a feasible profile.
+        The best feasible profile met, with its stages in the order run (the first stage from each seed, then the
+        finer ones of each distinct first-stage optimum within CARRY of the best); None when no seed reached a
+        feasible profile.
     """
     stages: list[RefinementStage] = []
-    best: tuple[np.ndarray, float, float] | None = None
-    for ordinates, T in seeds:  # the first stage from every seed: the search's basins
+
+    def run(ordinates: np.ndarray, T: float) -> tuple[np.ndarray, float, float] | None:
         started = time.perf_counter()
         C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples)
         stages.append(
             RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
-        if result.status != "infeasible" and (best is None or best[2] > J):
-            best = (C, T_opt, J)
-    if best is None:
+        return None if result.status == "infeasible" else (C, T_opt, J)
+
+    first = sorted((r for r in (run(C, T) for C, T in seeds) if r is not None), key=lambda r: r[2])
+    if not first:
         return None
-    C, T, J = best
-    while 2 * C.shape[0] - 1 <= max_knots:
-        started = time.perf_counter()
-        C_fine, T_fine, J_fine, result, n_xi = optimise_stage(
-            problem, resample_spline(C, 2 * C.shape[0] - 1), T, min_samples
-        )
-        stages.append(
-            RefinementStage(
-                C_fine.shape[0], n_xi, T_fine, J_fine, result.iterations, result.status, time.perf_counter() - started
-            )
-        )
-        if result.status == "infeasible" or J_fine >= J:
-            break
-        gain = (J - J_fine) / J
-        C, T, J = C_fine, T_fine, J_fine
-        if gain < tolerance:
-            break
+    # A basin's ranking can change with the knots (example 4: the straight line's is 1 % worse at 9 knots and 4 %
+    # better at 17), so every distinct first-stage optimum within CARRY of the best goes on to the finer stages.
+    carried = [r for r in first if r[2] <= (1 + CARRY) * first[0][2]]
+    carried = [r for k, r in enumerate(carried) if all(np.max(np.abs(r[0] - q[0])) > DISTINCT for q in carried[:k])]
+    finals = []
+    for C, T, J in carried:
+        while 2 * C.shape[0] - 1 <= max_knots:
+            finer = run(resample_spline(C, 2 * C.shape[0] - 1), T)
+            if finer is None or finer[2] >= J:
+                break
+            gain = (J - finer[2]) / J
+            C, T, J = finer
+            if gain < tolerance:
+                break
+        finals.append((C, T, J))
+    C, T, J = min(finals, key=lambda r: r[2])
     return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
 
 

@@ -405,10 +405,10 @@ def test_sigint_to_the_command(tmp_path: Path) -> None:
 
 # J* of each thesis task: an independent optimum of the same models (tests/data/j_star.json names its source). The
 # default solve (search, then refinement) must come within 1 % of it: measured 0.0-0.8 % on seed 0 (README,
-# Results). Example 4 is the known exception (15.3 % on seed 0: a basin the search does not reach), bounded at its
-# measured value plus 1 %.
+# Results). Example 4 is the known exception (10.6 % on every seed: a basin the search does not reach), bounded at
+# its measured value plus 1 %.
 J_STAR = json.loads((Path(__file__).resolve().parents[1] / "data" / "j_star.json").read_text())["J_star"]
-J_STAR_BOUND = {"ex4-puma560-4dof": 1.164}  # others: 1.01
+J_STAR_BOUND = {"ex4-puma560-4dof": 1.117}  # others: 1.01
 
 
 @pytest.mark.slow

@@ -130,3 +130,15 @@ def test_without_refinement_the_search_alone_is_the_result(tmp_path: Path) -> No
     assert not isinstance(solution.profile, SplineProfile) and solution.history.stages == ()
     assert solution.history.search_J == solution.J
     assert CLOSED_FORMS[0][1] * 1.005 < solution.T  # the thesis's profile cannot follow a bang-bang motion
+
+
+def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
+    # Two seeds of one convex-like problem (one joint, an acceleration limit) end the first stage at the same
+    # optimum: the finer stage runs once, not once per seed.
+    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
+    smooth = _smooth_seed(problem)
+    bent = smooth.copy()
+    bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]
+    result = refine_profile(problem, [(smooth, 2.0), (bent, 1.5)], max_knots=17, tolerance=1e-4, min_samples=41)
+    assert [s.knots for s in result.stages] == [9, 9, 17]
+    assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
