@@ -120,7 +120,7 @@ def minimize_constrained(
 
     bounds = list(zip(np.where(np.isfinite(lower), lower, None), np.where(np.isfinite(upper), upper, None)))
     x = np.clip(np.asarray(x0, dtype=float), lower, upper)
-    rows = _screened(values(x), screen, feasibility)
+    rows = _screened(values(x), screen)
     iterations, message, status, rounds = 0, "", "stalled", 0
     for rounds in range(1, max_rounds + 1):  # noqa: B007 - the count is reported
         selected = np.flatnonzero(rows)
@@ -150,7 +150,7 @@ def minimize_constrained(
         at = values(landed)
         missed = (at.inequality < 0.0) & ~rows  # any broken row left out: SLSQP never saw it
         status = "converged" if result.status == 0 else "iteration limit" if result.status == 9 else "stalled"
-        rows |= _screened(at, screen, feasibility)  # the rows that came near or broke join the next round
+        rows |= _screened(at, screen)  # the rows that came near or broke join the next round
         if not np.any(missed):
             x = landed
             break
@@ -170,7 +170,7 @@ def minimize_constrained(
 TIGHT = 0.01  # rows this close to their bound are always kept
 
 
-def _screened(v: ModelValues, screen: float, feasibility: float) -> np.ndarray:
+def _screened(v: ModelValues, screen: float) -> np.ndarray:
     """The rows given to SLSQP: peaks of each group below ``screen``, with their neighbours, and every tight row.
 
     Along a group (a limit sampled along the trajectory) only a local minimum of g can become the binding
@@ -183,7 +183,7 @@ def _screened(v: ModelValues, screen: float, feasibility: float) -> np.ndarray:
     peak = np.ones(g.size, bool)
     peak[1:] &= ~same | (g[1:] <= g[:-1])
     peak[:-1] &= ~same | (g[:-1] <= g[1:])
-    kept = (peak & (g < screen)) | (g < TIGHT) | (g < -feasibility)
+    kept = (peak & (g < screen)) | (g < TIGHT)  # broken rows are below TIGHT too
     kept[1:] |= kept[:-1] & same
     kept[:-1] |= kept[1:] & same
     return kept

@@ -48,7 +48,15 @@ if TYPE_CHECKING:
 RESULT_H5 = "trajectory.h5"  # the trajectory file of a result folder
 _TIME_SERIES = ("q", "qd", "qdd", "qddd", "tau")
 _LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(JointLimits))
-_HISTORY_ATTRS = ("evaluations", "generations", "wall_time")  # stored beside the settings in /optimizer
+# History figures stored as attributes of /optimizer, beside the settings, with how each is read back
+_HISTORY_ATTRS = {
+    "evaluations": int,
+    "generations": int,
+    "wall_time": float,
+    "search_T": float,
+    "search_J": float,
+    "search_time": float,
+}
 
 
 def _units(joint_unit: str, kind: str) -> str:
@@ -263,15 +271,10 @@ def _write(f: h5py.File, s: Solution) -> None:
         usage.create_dataset(kind, data=getattr(s.usage, kind))
     optimizer = f.create_group("optimizer")
     optimizer.attrs.update(dataclasses.asdict(s.settings))
-    optimizer.attrs.update(
-        {"evaluations": s.history.evaluations, "generations": s.history.generations, "wall_time": s.history.wall_time}
-    )
+    optimizer.attrs.update({name: getattr(s.history, name) for name in _HISTORY_ATTRS})
     optimizer.create_dataset("best", data=s.history.best)
     optimizer.create_dataset("mean", data=s.history.mean)
     optimizer.create_dataset("feasible", data=s.history.feasible)
-    optimizer.attrs.update(
-        {"search_T": s.history.search_T, "search_J": s.history.search_J, "search_time": s.history.search_time}
-    )
     stages = optimizer.create_group("stages")  # one row per refinement stage, in order
     for name in _STAGE_FIELDS:
         column = [getattr(stage, name) for stage in s.history.stages]
@@ -353,13 +356,8 @@ def _read(f: h5py.File) -> Solution:
         best=dataset("optimizer/best"),
         mean=dataset("optimizer/mean"),
         feasible=dataset("optimizer/feasible"),
-        evaluations=int(attr(optimizer, "evaluations")),
-        generations=int(attr(optimizer, "generations")),
-        wall_time=float(attr(optimizer, "wall_time")),
-        search_T=float(attr(optimizer, "search_T")),
-        search_J=float(attr(optimizer, "search_J")),
-        search_time=float(attr(optimizer, "search_time")),
         stages=stages,
+        **{name: read(attr(optimizer, name)) for name, read in _HISTORY_ATTRS.items()},
     )
     settings = SolveSettings(
         **{field.name: _READ_AS[field.type](attr(optimizer, field.name)) for field in dataclasses.fields(SolveSettings)}
