@@ -19,11 +19,25 @@ a gripper, which are then locked). Any other branching is ambiguous and is an er
 leaf links to choose from. The tip link is then the single leaf of the URDF tree inside the last body
 (e.g. a tool or TCP frame behind fixed joints); when the last body holds several leaves, or none, it is
 the child link of the last actuated joint.
+
+What is checked, in order
+-------------------------
+The size (at most `MAX_URDF_BYTES`), a strict XML parse (no recovery), then on the raw XML what yourdfpy
+would silently misread: every ``<link>`` and ``<joint>`` named, and no name used twice (yourdfpy keeps the
+last); no repeated single element (a second ``<origin>``, ``<limit>`` or ``<inertial>`` is dropped by
+yourdfpy); every ``xyz``/``rpy`` of an ``<origin>`` or ``<axis>`` exactly 3 finite numbers (yourdfpy
+repeats a single one), every ``<limit>``, ``<dynamics>``, ``<mass>`` and ``<inertia>`` attribute one
+finite number. Then yourdfpy reads and validates the same bytes, and the model's own checks follow
+(a complete ``<inertial>``, the joint types, a tree, a non-zero axis, the limits).
+
+Limits beyond URDF: Drake's ``<limit drake:acceleration="…">`` (namespace ``http://drake.mit.edu``) and,
+read the same way, ``drake:jerk`` give `RobotModel.acceleration` and `RobotModel.jerk`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import logging
 import math
 import warnings
@@ -50,6 +64,38 @@ _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _INERTIA_RTOL = 1e-9
 # An axis shorter than this is zero: URDF axes are unit vectors written with a few decimals.
 _AXIS_MIN_NORM = 1e-9
+# bytes (10 MB): the largest published robot URDFs are ~0.2 MB (example-robot-data's tiago_dual, pr2), while reading
+# costs ~2 s and ~55 MB of memory per MB of URDF (measured: 9.9 MB of 35 730 links, 19 s and 0.55 GB), so a bigger
+# file is a mistake (inlined data, a generator gone wrong) and is refused before it is parsed.
+MAX_URDF_BYTES = 10_000_000
+# Drake's URDF extensions (https://drake.mit.edu/doxygen_cxx/group__multibody__parsing.html):
+# <limit drake:acceleration="…"> with xmlns:drake="http://drake.mit.edu"; drake:jerk is read the same way.
+DRAKE_NAMESPACE = "http://drake.mit.edu"
+# Attributes read as numbers: how many numbers each holds. Checked on the raw XML, since yourdfpy repeats a
+# single number of a vector (xyz="0.4" becomes (0.4, 0.4, 0.4)) and passes on any count or nan.
+_VECTOR_ATTRIBUTES = {"origin": ("xyz", "rpy"), "axis": ("xyz",)}
+_SCALAR_ATTRIBUTES = {
+    "limit": (
+        "lower",
+        "upper",
+        "velocity",
+        "effort",
+        *(f"{{{DRAKE_NAMESPACE}}}{key}" for key in ("acceleration", "jerk")),
+    ),
+    "dynamics": ("friction", "damping"),
+    "mass": ("value",),
+    "inertia": _INERTIA_KEYS,
+}
+# Children that URDF allows once; yourdfpy reads the first and silently drops the others.
+_SINGLE_CHILDREN = {
+    "joint": ("parent", "child", "origin", "axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"),
+    "link": ("inertial",),
+    "inertial": ("origin", "mass", "inertia"),
+    "visual": ("origin",),
+    "collision": ("origin",),
+}
+# Characters of a bad value shown in an error message: enough to recognise it, never a whole file.
+_SHOWN_CHARS = 80
 
 
 class InertiaWarning(UserWarning):
@@ -81,6 +127,8 @@ class RobotModel:
     lower: np.ndarray  # (n_dof,) rad or m; -inf when the joint has no lower limit
     upper: np.ndarray  # (n_dof,) rad or m; +inf when none
     velocity: np.ndarray  # (n_dof,) rad/s or m/s; +inf when none (or a placeholder 0)
+    acceleration: np.ndarray  # (n_dof,) rad/s² or m/s², <limit drake:acceleration>; +inf when absent
+    jerk: np.ndarray  # (n_dof,) rad/s³ or m/s³, <limit drake:jerk>; +inf when absent
     effort: np.ndarray  # (n_dof,) N·m or N; +inf when none (or a placeholder 0)
     coulomb: np.ndarray  # (n_dof,) N·m or N, <dynamics friction>
     viscous: np.ndarray  # (n_dof,) N·m·s/rad or N·s/m, <dynamics damping>
@@ -102,7 +150,7 @@ class RobotModel:
         return len(self.joint_names)
 
 
-_JOINT_FIELDS = ("lower", "upper", "velocity", "effort", "coulomb", "viscous", "armature")
+_JOINT_FIELDS = ("lower", "upper", "velocity", "acceleration", "jerk", "effort", "coulomb", "viscous", "armature")
 
 
 def replace_joint_data(model: RobotModel, **fields: np.ndarray) -> RobotModel:
@@ -112,7 +160,7 @@ def replace_joint_data(model: RobotModel, **fields: np.ndarray) -> RobotModel:
     ----------
     model : RobotModel
     **fields : array_like, shape (n_dof,)
-        Any of ``lower, upper, velocity, effort, coulomb, viscous, armature`` in SI units.
+        Any of ``lower, upper, velocity, acceleration, jerk, effort, coulomb, viscous, armature`` in SI units.
 
     Raises
     ------
@@ -164,7 +212,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
     """Read a URDF into the `RobotModel` of its actuated chain from the root link to ``tip_link``.
 
     Meshes are never loaded: a URDF whose meshes are missing loads. See the module docstring for how
-    bodies are merged and how the default tip link is chosen.
+    bodies are merged, how the default tip link is chosen and what is checked.
 
     Parameters
     ----------
@@ -179,9 +227,12 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
     Raises
     ------
     RobotError
-        A missing or malformed file, a URDF that yourdfpy rejects, an incomplete ``<inertial>``, an
-        unsupported joint type, a bad tree, an unknown or ambiguous tip link, a zero axis, or bad
-        limits or friction. The message names the file and the element.
+        A missing file or one above `MAX_URDF_BYTES`, malformed XML, two links or two joints of one name, a
+        repeated single element (two ``<origin>`` in a joint), a vector that is not 3 finite numbers or a
+        number that is not one finite number (origins, axes, limits, dynamics, masses, inertias), a URDF
+        that yourdfpy rejects, an incomplete ``<inertial>``, an unsupported joint type, a bad tree, an
+        unknown or ambiguous tip link, a zero axis, or bad limits or friction. The message names the file,
+        the element and the attribute.
 
     Warns
     -----
@@ -190,7 +241,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         them, and so do published parameter tables).
     """
     path = Path(urdf_path)
-    urdf, raw_links = _read(path)
+    urdf, raw_links, raw_joints = _read(path)
     joints = {joint.name: joint for joint in urdf.robot.joints}
     links = {link.name: link for link in urdf.robot.links}
     _check_inertials(path, raw_links)
@@ -228,6 +279,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         origins[i] = pose[joint.parent] @ _origin(joint.origin)
     masses, coms, inertias, massless = _body_inertias(path, n_dof, links, owner, pose)
     lower, upper, velocity, effort, coulomb, viscous, unset = _joint_data(path, chain)
+    acceleration, jerk = _drake_limits(path, [raw_joints[joint.name] for joint in chain])
     return RobotModel(
         name=urdf.robot.name,
         path=path,
@@ -244,6 +296,8 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         lower=lower,
         upper=upper,
         velocity=velocity,
+        acceleration=acceleration,
+        jerk=jerk,
         effort=effort,
         coulomb=coulomb,
         viscous=viscous,
@@ -254,8 +308,10 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
     )
 
 
-def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element]]:
-    """Parse strictly (no recovery), then let yourdfpy read and validate; return it and the raw <link>s."""
+def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, etree._Element]]:
+    """Read a bounded file, parse it strictly (no recovery), check what yourdfpy would misread, then let it read
+    and validate the same bytes; return it, the raw <link>s and the raw <joint>s by name.
+    """
     # Imported here, not at the top: yourdfpy brings trimesh and scipy.spatial (~1 s), which modules that only
     # use a RobotModel (dynamics, the solver, the plots of a stored result) never need.
     import yourdfpy
@@ -263,16 +319,29 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element]]:
 
     if not path.is_file():
         raise RobotError(path, "file", "an existing URDF file", str(path))
+    too_big = f"a URDF of at most {MAX_URDF_BYTES} bytes (10 MB)"
+    size = path.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise RobotError(path, "file", too_big, f"{size} bytes")
+    with path.open("rb") as file:
+        data = file.read(MAX_URDF_BYTES + 1)  # bounded even if the file has grown since stat()
+    if len(data) > MAX_URDF_BYTES:
+        raise RobotError(path, "file", too_big, f"more than {MAX_URDF_BYTES} bytes")
     try:
-        tree = etree.parse(str(path), etree.XMLParser(recover=False, remove_comments=True))
+        root = etree.fromstring(data, etree.XMLParser(recover=False, remove_comments=True), base_url=str(path))
     except etree.XMLSyntaxError as err:
         raise RobotError(path, f"line {err.lineno}", "well-formed XML", err.msg) from err
-    root = tree.getroot()
     if root.tag != "robot":
         raise RobotError(path, f"line {root.sourceline}", "a <robot> root element", f"<{root.tag}>")
+    raw_links, raw_joints = root.findall("link"), root.findall("joint")
+    for tag, elements in (("link", raw_links), ("joint", raw_joints)):
+        _check_names(path, tag, elements)
+    for element in (*raw_links, *raw_joints):
+        _check_numbers(path, _place(element), element)
     try:
+        # The bytes already checked, not the file again: what yourdfpy reads is what was validated.
         urdf = yourdfpy.URDF.load(
-            str(path),
+            io.BytesIO(data),
             build_scene_graph=False,
             build_collision_scene_graph=False,
             load_meshes=False,
@@ -285,7 +354,80 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element]]:
     if not urdf.validate():
         messages = "; ".join(error.msg for error in urdf.errors)
         raise RobotError(path, _invalid_place(urdf), "a valid URDF", messages)
-    return urdf, root.findall("link")
+    return urdf, raw_links, {element.get("name"): element for element in raw_joints}
+
+
+def _shown(text: str) -> str:
+    """``text`` cut to `_SHOWN_CHARS` characters for an error message."""
+    return text if len(text) <= _SHOWN_CHARS else f"{text[:_SHOWN_CHARS]}… ({len(text)} characters)"
+
+
+def _place(element: etree._Element) -> str:
+    """``joint 'j1'`` or ``link 'l1'``: how messages name a <joint> or <link>."""
+    return f"{element.tag} '{element.get('name')}'"
+
+
+def _check_names(path: Path, tag: str, elements: Iterable[etree._Element]) -> None:
+    """Require every <link> (or <joint>) to have a name used by no other.
+
+    yourdfpy keys its links and joints by name, so a second ``link2`` silently replaces the first.
+    """
+    first_line: dict[str, int] = {}
+    for element in elements:
+        name = element.get("name")
+        if name is None:
+            raise RobotError(path, f"line {element.sourceline} <{tag}>", "a name attribute", "none")
+        if name in first_line:
+            raise RobotError(
+                path,
+                f"line {element.sourceline} <{tag} name>",
+                f"a {tag} name used once (also on line {first_line[name]})",
+                _shown(name),
+            )
+        first_line[name] = element.sourceline
+
+
+def _check_numbers(path: Path, place: str, element: etree._Element) -> None:
+    """Require single children to be single and numeric attributes to be finite numbers of the right count.
+
+    Walks ``element`` (a <link> or <joint>) and its descendants: every ``xyz``/``rpy`` of an <origin> or <axis>
+    is 3 numbers, every attribute of `_SCALAR_ATTRIBUTES` 1; none is nan or ±inf (Python's float also reads
+    "inf", "nan" and "1e999", which would become a limit removed or a model made of nan).
+    """
+    for child_tag in _SINGLE_CHILDREN.get(element.tag, ()):
+        found = element.findall(child_tag)
+        if len(found) > 1:
+            raise RobotError(
+                path, f"{place} <{child_tag}>", f"at most one <{child_tag}> (line {found[1].sourceline})", len(found)
+            )
+    for child in element:
+        if not isinstance(child.tag, str):  # processing instructions
+            continue
+        tag = child.tag
+        for key in _VECTOR_ATTRIBUTES.get(tag, ()):
+            _check_count(path, f"{place} <{tag} {key}>", child.get(key), 3)
+        for key in _SCALAR_ATTRIBUTES.get(tag, ()):
+            _check_count(path, f"{place} <{tag} {_attribute_name(key)}>", child.get(key), 1)
+        if tag in ("inertial", "visual", "collision"):
+            _check_numbers(path, f"{place} <{tag}>", child)
+
+
+def _attribute_name(key: str) -> str:
+    """``{http://drake.mit.edu}acceleration`` → ``drake:acceleration``: as the URDF writes it."""
+    return key.replace(f"{{{DRAKE_NAMESPACE}}}", "drake:")
+
+
+def _check_count(path: Path, place: str, text: str | None, count: int) -> None:
+    """Require ``text`` (when present) to be ``count`` finite numbers separated by white space."""
+    if text is None:
+        return
+    try:
+        numbers = [float(token) for token in text.split()]
+    except ValueError:
+        numbers = []
+    if len(numbers) != count or not all(math.isfinite(x) for x in numbers):
+        expected = "a finite number" if count == 1 else f"{count} finite numbers"
+        raise RobotError(path, place, expected, _shown(text))
 
 
 def _invalid_place(urdf: yourdfpy.URDF) -> str:
@@ -324,14 +466,8 @@ def _check_inertials(path: Path, raw_links: Iterable[etree._Element]) -> None:
         missing = [key for key in _INERTIA_KEYS if inertia.get(key) is None]
         if missing:
             raise RobotError(path, place, expected, f"<inertia> without {', '.join(missing)}")
-        values = {"mass": mass.get("value")} | {key: inertia.get(key) for key in _INERTIA_KEYS}
-        for key, text in values.items():
-            try:
-                number = float(text)
-            except ValueError as err:
-                raise RobotError(path, f"{place} {key}", "a number", text) from err
-            if not math.isfinite(number) or (key == "mass" and number < 0):
-                raise RobotError(path, f"{place} {key}", expected, text)
+        if float(mass.get("value")) < 0:  # a finite number: _check_numbers has read it
+            raise RobotError(path, f"{place} mass", expected, mass.get("value"))
 
 
 def _tree(path: Path, links: dict, joints: dict) -> tuple[str, dict, dict]:
@@ -535,13 +671,32 @@ def _joint_data(path: Path, chain: list) -> tuple[np.ndarray, ...]:
             text = None if dynamics is None else getattr(dynamics, key)
             if text is None:
                 continue
-            try:
-                out[i] = float(text)
-            except ValueError as err:
-                raise RobotError(path, f"joint '{joint.name}' <dynamics {key}>", "a number ≥ 0", text) from err
-            if not (math.isfinite(out[i]) and out[i] >= 0):
+            out[i] = float(text)  # a finite number: _check_numbers has read it
+            if not out[i] >= 0:
                 raise RobotError(path, f"joint '{joint.name}' <dynamics {key}>", "a number ≥ 0", text)
     # Reported, not warned: `trajplan check` lists them, and the thesis arms write velocity="0" on purpose.
     for entry in unset:
         _LOGGER.info("%s: %s: not a limit, stored as +inf", path, entry)
     return lower, upper, velocity, effort, coulomb, viscous, tuple(unset)
+
+
+def _drake_limits(path: Path, raw_chain: list[etree._Element]) -> tuple[np.ndarray, np.ndarray]:
+    """Acceleration and jerk limits of the chain joints from ``<limit drake:acceleration drake:jerk>``, +inf if absent.
+
+    Drake reads ``drake:acceleration`` as a bound ±value in rad/s² (m/s² for prismatic joints); ``drake:jerk``
+    is read alike, in rad/s³ or m/s³. URDF itself has neither. Unlike URDF's ``velocity="0"``, no convention makes
+    0 a placeholder, and a zero bound forbids all motion: it is an error.
+    """
+    acceleration, jerk = np.full(len(raw_chain), np.inf), np.full(len(raw_chain), np.inf)
+    for i, element in enumerate(raw_chain):
+        limit = element.find("limit")
+        if limit is None:
+            continue
+        for key, out in (("acceleration", acceleration), ("jerk", jerk)):
+            text = limit.get(f"{{{DRAKE_NAMESPACE}}}{key}")
+            if text is None:
+                continue
+            out[i] = float(text)  # a finite number: _check_numbers has read it
+            if not out[i] > 0:
+                raise RobotError(path, f"{_place(element)} <limit drake:{key}>", "a number > 0", text)
+    return acceleration, jerk
