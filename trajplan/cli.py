@@ -112,7 +112,7 @@ def solve(
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
     from trajplan.output import check_result_folder, write_result
-    from trajplan.problem import build_problem
+    from trajplan.problem import build_problem, ends_notes
     from trajplan.robot import load_robot
     from trajplan.solver import reuse_freed_memory
     from trajplan.task import load_task, with_overrides
@@ -136,7 +136,11 @@ def solve(
         directory = output if output is not None else task.output.directory
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         robot = load_robot(task.robot_path, task.tip_link)
-        solution = _solve_with_progress(build_problem(task, robot), quiet)
+        problem = build_problem(task, robot)
+        if not quiet:
+            for note in ends_notes(problem):
+                typer.echo(f"warning: {note}", err=True)
+        solution = _solve_with_progress(problem, quiet)
         folder = write_result(directory, solution, task.output.format)  # only now is there something to write
         if not quiet:
             _print_summary(solution, folder)
@@ -190,7 +194,7 @@ def check(task_path: TaskArgument) -> None:
     """Validate a task and its robot and print them; solve nothing."""
     from rich.table import Table
 
-    from trajplan.problem import build_problem
+    from trajplan.problem import build_problem, ends_notes
     from trajplan.robot import load_robot
     from trajplan.task import load_task
 
@@ -239,6 +243,9 @@ def check(task_path: TaskArgument) -> None:
             typer.echo(f"massless links (no <inertial>): {', '.join(model.massless_links)}")
         if model.unset_limits:
             typer.echo(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
+        _print_limit_sources(problem)
+        for note in ends_notes(problem):
+            typer.echo(f"warning: {note}", err=True)
         opt = task.optimizer
         typer.echo(
             f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, "
@@ -247,6 +254,25 @@ def check(task_path: TaskArgument) -> None:
             f"samples {opt.samples}, seed {opt.seed}"
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
         )
+
+
+def _print_limit_sources(problem: Problem) -> None:
+    """Where each limit came from: one line per source, naming the limits it gave (and the joints, if not all)."""
+    names = problem.robot.joint_names
+    by_source: dict[str, list[str]] = {}
+    for kind, sources in problem.limit_sources.items():
+        for source in dict.fromkeys(sources):
+            joints = [n for n, s in zip(names, sources, strict=True) if s == source]
+            by_source.setdefault(source, []).append(
+                kind if len(joints) == len(names) else f"{kind} ({', '.join(joints)})"
+            )
+    for source, kinds in by_source.items():
+        label = "no limit" if source == "none" else f"limits from {source}"
+        typer.echo(f"{label}: {', '.join(kinds)}")
+    if problem.ignored_limit_joints:
+        typer.echo(f"limits file: joints not in the chain, ignored: {', '.join(problem.ignored_limit_joints)}")
+    rest = "q̇ = q̈ = 0" if problem.ends == "acceleration" else "q̇ = 0"
+    typer.echo(f"ends: {problem.ends} ({rest} at t = 0 and t = T)")
 
 
 @app.command()

@@ -38,7 +38,7 @@ from trajplan import __version__
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
 from trajplan.errors import InputError
 from trajplan.plotting import figures, save_figure
-from trajplan.profile import CompositeProfile, Profile, SplineProfile
+from trajplan.profile import ENDS, CompositeProfile, Profile, SplineProfile
 from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
 from trajplan.task import Reference
 
@@ -251,6 +251,8 @@ def _write(f: h5py.File, s: Solution) -> None:
         profile.create_dataset("motion_ordinates", data=s.profile.motion_ordinates)
         profile.attrs["path_spline"] = "natural cubic, knots at lambda_k = k/(path_knots-1)"
         profile.attrs["motion_spline"] = "clamped cubic, knots at xi_k = k/(motion_knots-1)"
+    # q̇ = 0 at both ends, and q̈ = 0 too for "acceleration" (`trajplan.profile.rest_spline`)
+    profile.attrs["ends"] = s.profile.ends
     profile.create_dataset("xi", data=s.xi)
     limits = f.create_group("limits")
     for name in _LIMIT_NAMES:
@@ -320,12 +322,15 @@ _STAGE_READ = {field.name: _READ_AS[field.type] for field in dataclasses.fields(
 def _read_profile(profile: h5py.Group) -> Profile:
     """The profile of either kind (README, Output): the thesis's P(λ(ξ)) or the refinement's Q(ξ)."""
     kind = _text(profile.attrs.get("kind", "composite"))
+    ends = _text(profile.attrs.get("ends", "velocity"))  # files of trajplan 0.1 have the thesis's profile
+    if ends not in ENDS:
+        raise KeyError("profile/@ends")
     if kind == "spline":
-        return SplineProfile(ordinates=profile["ordinates"][()])
+        return SplineProfile(ordinates=profile["ordinates"][()], ends=ends)
     if kind != "composite":
         raise KeyError("profile/@kind")
     return CompositeProfile(
-        path_ordinates=profile["path_ordinates"][()], motion_ordinates=profile["motion_ordinates"][()]
+        path_ordinates=profile["path_ordinates"][()], motion_ordinates=profile["motion_ordinates"][()], ends=ends
     )
 
 

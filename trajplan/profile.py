@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+
+Ends = Literal["velocity", "acceleration"]
+ENDS: tuple[Ends, ...] = ("velocity", "acceleration")
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,6 +39,7 @@ class CompositeProfile:
 
     path_ordinates: np.ndarray  # (path_knots, n_dof): natural spline P(λ) control points, ends included
     motion_ordinates: np.ndarray  # (motion_knots,): clamped spline λ(ξ) control points, ends (0, 1) included
+    ends: Ends = "velocity"  # the motion's end conditions (`rest_spline`): λ' = 0, and λ'' = 0 for "acceleration"
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +47,7 @@ class SplineProfile:
     """The refinement's profile (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint."""
 
     ordinates: np.ndarray  # (n_knots, n_dof): control points at ξ_k = k/(n_knots - 1), ends included
+    ends: Ends = "velocity"  # end conditions (`rest_spline`): Q' = 0, and Q'' = 0 for "acceleration"
 
 
 Profile = CompositeProfile | SplineProfile
@@ -51,9 +56,9 @@ Profile = CompositeProfile | SplineProfile
 def sample_profile(profile: Profile, xi: np.ndarray) -> Derivatives:
     """Evaluate Q and its three ξ-derivatives of one profile of either kind at ``xi`` (n_xi,); each (n_xi, n_dof)."""
     if isinstance(profile, SplineProfile):
-        Q = spline_profile_derivatives(profile.ordinates[None], xi)
+        Q = spline_profile_derivatives(profile.ordinates[None], xi, profile.ends)
     else:
-        Q, _ = profile_derivatives(profile.path_ordinates[None], profile.motion_ordinates[None], xi)
+        Q, _ = profile_derivatives(profile.path_ordinates[None], profile.motion_ordinates[None], xi, profile.ends)
     return Derivatives(*(np.ascontiguousarray(d[0]) for d in (Q.value, Q.first, Q.second, Q.third)))
 
 
@@ -160,7 +165,7 @@ def path_derivatives(ordinates: np.ndarray, lam: np.ndarray) -> Derivatives:
     )
 
 
-def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivatives:
+def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity") -> Derivatives:
     """Evaluate λ, λ', λ'', λ''' on the ξ grid for a population (clamped spline; Bendali 2012, eq. 3.3).
 
     Parameters
@@ -169,14 +174,17 @@ def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivatives:
         Motion ordinates at ξ_k = k/(n_knots - 1), ends included (λ(0) = 0, λ(1) = 1).
     xi : array, shape (n_xi,)
         Normalised times in [0, 1].
+    ends : "velocity" or "acceleration"
+        The end conditions of the spline family (`rest_spline`).
 
     Returns
     -------
     Derivatives
         λ and its ξ-derivatives, each of shape (n_pop, n_xi). λ'(0) = λ'(1) = 0 hold exactly
-        (eq. 3.3d), not to rounding, where ξ = 0 or 1 is a sample.
+        (eq. 3.3d), not to rounding, where ξ = 0 or 1 is a sample; so do λ''(0) = λ''(1) = 0 with
+        ``ends="acceleration"``.
     """
-    basis = _clamped_basis(ordinates.shape[1], xi.tobytes())
+    basis = _clamped_basis(ordinates.shape[1], ends, np.ascontiguousarray(xi, dtype=float).tobytes())
     return Derivatives(*(ordinates @ basis[nu].T for nu in range(4)))
 
 
@@ -211,7 +219,7 @@ def compose(path: Derivatives, motion: Derivatives) -> Derivatives:
 
 
 def profile_derivatives(
-    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, xi: np.ndarray
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity"
 ) -> tuple[Derivatives, Derivatives]:
     """Sample a population of profiles: motion λ(ξ), path P at λ, and their composition (method §2).
 
@@ -223,6 +231,8 @@ def profile_derivatives(
         Motion control ordinates, ends (0 and 1) included.
     xi : array, shape (n_xi,)
         Normalised times.
+    ends : "velocity" or "acceleration"
+        The motion's end conditions (`rest_spline`).
 
     Returns
     -------
@@ -232,7 +242,7 @@ def profile_derivatives(
     lam : Derivatives
         λ, λ', λ'', λ''', shape (n_pop, n_xi).
     """
-    lam = motion_derivatives(motion_ordinates, xi)
+    lam = motion_derivatives(motion_ordinates, xi, ends)
     return compose(path_derivatives(path_ordinates, lam.value), lam), lam
 
 
@@ -260,33 +270,36 @@ def time_scale(Q: Derivatives, duration: float | np.ndarray, xi: np.ndarray | No
     return TimeSamples(t=xi * T, q=Q.value, qd=Q.first * u, qdd=Q.second * (u * u), qddd=Q.third * (u * u * u))
 
 
-def _lam_at(m: np.ndarray, n_motion: int, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """λ and its three derivatives (the right-hand λ⁽³⁾ at a knot) at xi, shape (n_pop, k).
+def _lam_at(m: np.ndarray, breaks: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """λ and its three derivatives (the right-hand λ⁽³⁾ at a breakpoint) at xi, shape (n_pop, k).
 
-    m: the motion splines' coefficients, shape (4 powers, n_motion − 1 pieces, n_pop).
+    m: the motion splines' coefficients, shape (4 powers, n_pieces, n_pop); breaks: their pieces' ends.
     """
-    piece = np.clip((xi * (n_motion - 1)).astype(int), 0, n_motion - 2)
-    s = xi - piece / (n_motion - 1)
+    piece = np.clip(np.searchsorted(breaks, xi, side="right") - 1, 0, breaks.size - 2)
+    s = xi - breaks[piece]
     m3, m2, m1, m0 = (np.take_along_axis(m[f].T, piece, axis=1) for f in range(4))
     return ((m3 * s + m2) * s + m1) * s + m0, (3 * m3 * s + 2 * m2) * s + m1, 6 * m3 * s + 2 * m2, 6 * m3
 
 
-def _knot_crossings(motion_ordinates: np.ndarray, m: np.ndarray, levels: np.ndarray) -> np.ndarray:
+def _knot_crossings(m: np.ndarray, breaks: np.ndarray, levels: np.ndarray) -> np.ndarray:
     """The ξ where λ(ξ) reaches each of ``levels`` (the interior path knots), shape (n_pop, n_levels).
 
-    The motion's knot values are its ordinates; for a monotone motion (the only feasible one) the piece whose
-    end values bracket a level holds its single crossing, found by Newton steps kept inside that piece.
+    m: the motion splines' coefficients, shape (4 powers, n_pieces, n_pop); breaks: their pieces' ends. For a
+    monotone motion (the only feasible one) the piece whose end values bracket a level holds its single
+    crossing, found by Newton steps kept inside that piece.
     """
-    n_pop, n_motion = motion_ordinates.shape
+    n_pop = m.shape[2]
     level = np.broadcast_to(levels, (n_pop, levels.size))
-    h = 1.0 / (n_motion - 1)
-    first = np.clip(np.sum(motion_ordinates[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_motion - 2)
+    values = np.concatenate([m[3].T, np.ones((n_pop, 1))], axis=1)  # λ at the breakpoints (λ(1) = 1)
+    n_pieces = breaks.size - 1
+    first = np.clip(np.sum(values[:, None, 1:-1] <= level[..., None], axis=-1), 0, n_pieces - 1)
+    h = np.diff(breaks)[first]
     m3, m2, m1, m0 = (np.take_along_axis(m[f].T, first, axis=1) for f in range(4))  # that piece's cubic
     target = level - m0
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.clip(h * target / (np.take_along_axis(motion_ordinates, first + 1, axis=1) - m0), 0.0, h)  # chord
+        s = np.clip(h * target / (np.take_along_axis(values, first + 1, axis=1) - m0), 0.0, h)  # chord
     s = np.where(np.isfinite(s), s, 0.5 * h)
-    lo, hi = np.zeros_like(s), np.full_like(s, h)
+    lo, hi = np.zeros_like(s), h.copy()
     for _ in range(12):  # Newton inside the bracket, bisection when a step would leave it
         excess = ((m3 * s + m2) * s + m1) * s - target
         slope = (3 * m3 * s + 2 * m2) * s + m1
@@ -295,10 +308,12 @@ def _knot_crossings(motion_ordinates: np.ndarray, m: np.ndarray, levels: np.ndar
         with np.errstate(divide="ignore", invalid="ignore"):
             newton = s - excess / slope
         s = np.where((newton >= lo) & (newton <= hi), newton, 0.5 * (lo + hi))  # a converged step stays
-    return first * h + s
+    return breaks[first] + s
 
 
-def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> Derivatives:
+def knot_crossing_samples(
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends = "velocity"
+) -> Derivatives:
     """Return Q, Q', Q'' where λ(ξ) crosses each interior path knot (and Q⁽³⁾ there, the left-hand value).
 
     Q'' has a kink there (P⁽³⁾ jumps), so a torque or acceleration peak can sit between two samples of the
@@ -310,11 +325,11 @@ def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarr
         Each of shape (n_pop, n_knots − 2, n_dof).
     """
     n_knots = path_ordinates.shape[1]
-    n_motion = motion_ordinates.shape[1]
-    m = np.einsum("fgk,pk->fgp", _clamped_spline(n_motion).c, motion_ordinates)
+    motion = rest_spline(motion_ordinates.shape[1], ends)
+    m = np.einsum("fgk,pk->fgp", motion.coefficients, motion_ordinates)
     breaks, coefficients = _natural_basis(n_knots)
     c = np.einsum("gfk,pkd->fgpd", coefficients, path_ordinates)  # (4 powers, pieces, n_pop, n_dof)
-    _, l1, l2, l3 = _lam_at(m, n_motion, _knot_crossings(motion_ordinates, m, breaks[1:-1]))
+    _, l1, l2, l3 = _lam_at(m, motion.breaks, _knot_crossings(m, motion.breaks, breaks[1:-1]))
     k = np.arange(1, n_knots - 1)
     P0, P1, P2 = (np.moveaxis(c[f, k], 0, 1) for f in (3, 2, 1))  # (n_pop, n_knots − 2, n_dof) at s = 0
     P2, P3 = 2 * P2, 6 * np.moveaxis(c[0, k - 1], 0, 1)
@@ -327,7 +342,7 @@ def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarr
     )
 
 
-def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) -> np.ndarray:
+def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
     """Return Q⁽³⁾ on both sides of every breakpoint of the profile: the one-sided values a grid misses.
 
     Q⁽³⁾ = P⁽³⁾λ'³ + 3P''λ'λ'' + P'λ⁽³⁾ (README §2) jumps where λ⁽³⁾ does (at the motion's knots, which lie
@@ -340,15 +355,18 @@ def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) ->
     ----------
     path_ordinates : array, shape (n_pop, n_knots, n_dof)
     motion_ordinates : array, shape (n_pop, n_knots_motion)
+    ends : "velocity" or "acceleration"
+        The motion's end conditions (`rest_spline`).
 
     Returns
     -------
-    array, shape (n_pop, 2 (n_knots − 2) + 2 (n_knots_motion − 2), n_dof)
-        ξ-jerk Q⁽³⁾ (rad or m), left then right value at each interior knot of either spline.
+    array, shape (n_pop, 2 (n_knots − 2) + 2 (n_motion_breaks − 2), n_dof)
+        ξ-jerk Q⁽³⁾ (rad or m), left then right value at each interior knot of the path and each interior
+        breakpoint of the motion.
     """
     n_pop, n_knots, n_dof = path_ordinates.shape
-    n_motion = motion_ordinates.shape[1]
-    m = np.einsum("fgk,pk->fgp", _clamped_spline(n_motion).c, motion_ordinates)  # (4 powers, pieces, n_pop)
+    motion = rest_spline(motion_ordinates.shape[1], ends)
+    m = np.einsum("fgk,pk->fgp", motion.coefficients, motion_ordinates)  # (4 powers, pieces, n_pop)
     breaks, coefficients = _natural_basis(n_knots)
     c = np.einsum("gfk,pkd->fgpd", coefficients, path_ordinates)  # (4 powers, pieces, n_pop, n_dof)
 
@@ -357,14 +375,14 @@ def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) ->
         return P3 * l1**3 + 3 * P2 * l1 * l2 + P1 * l3
 
     sides = []
-    if n_motion > 2:  # motion knots: λ⁽³⁾ of the piece on the left and of the one on the right
-        xi_k = np.broadcast_to(np.arange(1, n_motion - 1) / (n_motion - 1), (n_pop, n_motion - 2))
-        lam, l1, l2, l3_right = _lam_at(m, n_motion, xi_k)
+    if motion.breaks.size > 2:  # motion breakpoints: λ⁽³⁾ of the piece on the left and of the one on the right
+        xi_k = np.broadcast_to(motion.breaks[1:-1], (n_pop, motion.breaks.size - 2))
+        lam, l1, l2, l3_right = _lam_at(m, motion.breaks, xi_k)
         P = path_derivatives(path_ordinates, lam)
         for l3 in (6 * m[0, :-1].T, l3_right):
             sides.append(jerk(P.first, P.second, P.third, l1, l2, l3))
     if n_knots > 2:  # path knots: where λ(ξ) = λ_k
-        _, l1, l2, l3 = _lam_at(m, n_motion, _knot_crossings(motion_ordinates, m, breaks[1:-1]))
+        _, l1, l2, l3 = _lam_at(m, motion.breaks, _knot_crossings(m, motion.breaks, breaks[1:-1]))
         k = np.arange(1, n_knots - 1)
         P1 = np.moveaxis(c[2, k], 0, 1)  # (n_pop, n_knots − 2, n_dof); P' and P'' are continuous at a knot
         P2 = 2 * np.moveaxis(c[1, k], 0, 1)
@@ -373,13 +391,15 @@ def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray) ->
     return np.concatenate(sides, axis=1) if sides else np.zeros((n_pop, 0, n_dof))
 
 
-def _cubic_extrema(c: np.ndarray, width: float, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
+def _cubic_extrema(c: np.ndarray, width: float | np.ndarray, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
     """Exact min and max over s ∈ [0, width] of c0 s³ + c1 s² + c2 s + c3, or of its derivative.
 
-    c: shape (4, ...) (powers s³, s², s, 1). Returns two arrays of shape (...). The candidates are the piece's
-    two ends and the real roots inside it of the next derivative.
+    c: shape (4, ...) (powers s³, s², s, 1); width: a float or an array broadcasting against (...). Returns two
+    arrays of shape (...). The candidates are the piece's two ends and the real roots inside it of the next
+    derivative.
     """
     c0, c1, c2, c3 = c
+    width = np.broadcast_to(width, c0.shape)
     if derivative:  # p' = 3c0 s² + 2c1 s + c2, stationary where 6c0 s + 2c1 = 0
         value = lambda s: (3 * c0 * s + 2 * c1) * s + c2  # noqa: E731 - a one-line polynomial
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -394,7 +414,7 @@ def _cubic_extrema(c: np.ndarray, width: float, derivative: bool) -> tuple[np.nd
             roots = np.stack([q / (3 * c0), c2 / q])
             roots = np.where(disc >= 0, roots, np.nan)
     inside = (roots > 0) & (roots < width)
-    candidates = np.concatenate([np.zeros((1, *c0.shape)), np.full((1, *c0.shape), width), roots])
+    candidates = np.concatenate([np.zeros((1, *c0.shape)), width[None], roots])
     with np.errstate(invalid="ignore", over="ignore"):  # roots at ±inf (c0 = 0) are masked out just below
         values = value(candidates)
     low = np.where(np.concatenate([np.ones((2, *c0.shape), bool), inside]), values, np.inf)
@@ -423,29 +443,88 @@ def path_range(ordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return low.min(axis=0), high.max(axis=0)
 
 
-def motion_slope_minimum(ordinates: np.ndarray) -> np.ndarray:
+def motion_slope_minimum(ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
     """Return the exact smallest λ'(ξ) over ξ ∈ [0, 1] of each motion spline (eq. 3.3c asks λ' ≥ 0).
 
     Parameters
     ----------
     ordinates : array, shape (n_pop, n_knots_motion)
         Motion control ordinates, ends (0 and 1) included.
+    ends : "velocity" or "acceleration"
+        The motion's end conditions (`rest_spline`).
 
     Returns
     -------
     array, shape (n_pop,)
     """
-    n_knots = ordinates.shape[1]
-    spline = _clamped_spline(n_knots)
-    c = np.einsum("fgk,pk->fgp", spline.c, ordinates)  # (4 powers, n_pieces, n_pop)
-    low, _ = _cubic_extrema(c, 1.0 / (n_knots - 1), derivative=True)
+    spline = rest_spline(ordinates.shape[1], ends)
+    c = np.einsum("fgk,pk->fgp", spline.coefficients, ordinates)  # (4 powers, n_pieces, n_pop)
+    low, _ = _cubic_extrema(c, spline.widths[:, None], derivative=True)
     return low.min(axis=0)
 
 
-@lru_cache(maxsize=16)
-def _clamped_spline(n_knots: int) -> CubicSpline:
-    """The cardinal clamped-spline basis on n_knots uniform knots (its piecewise coefficients)."""
-    return CubicSpline(np.linspace(0.0, 1.0, n_knots), np.eye(n_knots), bc_type="clamped")
+@dataclass(frozen=True, eq=False)
+class SplineFamily:
+    """A cardinal basis of C² cubic splines on [0, 1] through uniform knots, at rest at both ends (README §2).
+
+    A spline of the family is ``coefficients @ ordinates`` piece by piece: on piece g, with s = ξ - breaks[g],
+    S(ξ) = Σ_f (coefficients[f, g] @ ordinates) s^(3-f). Arrays are read-only.
+    """
+
+    breaks: np.ndarray  # (n_pieces + 1,) ξ of the pieces' ends; the knots, and for "acceleration" two more
+    coefficients: np.ndarray  # (4 powers s³ s² s 1, n_pieces, n_knots)
+
+    @property
+    def widths(self) -> np.ndarray:
+        """The pieces' lengths in ξ, shape (n_pieces,)."""
+        return np.diff(self.breaks)
+
+
+@lru_cache(maxsize=32)
+def rest_spline(n_knots: int, ends: Ends = "velocity") -> SplineFamily:
+    """The splines through ``n_knots`` uniform knots ξ_k = k/(n_knots - 1), at rest at ξ = 0 and ξ = 1 (README §2).
+
+    ``"velocity"``: the clamped spline, S'(0) = S'(1) = 0 (Bendali 2012, eq. 3.3d); its breakpoints are the
+    knots. ``"acceleration"``: S'' = 0 at both ends as well, so that a motion starts and stops with zero
+    acceleration and a finite jerk. A cubic spline through n knots has only two end conditions to spare, so
+    this family has two more breakpoints, in the middle of the first and last intervals (at 1/3 and 2/3 when
+    there is a single interval), whose values follow linearly from the ordinates to make S''(0) = S''(1) = 0:
+    still C² and cubic per piece, still linear in its ordinates (the "virtual points" of Biagiotti and
+    Melchiorri, Trajectory Planning for Automatic Machines and Robots, 2008, §4.4).
+    """
+    knots = np.linspace(0.0, 1.0, n_knots)
+    if ends == "velocity":
+        spline = CubicSpline(knots, np.eye(n_knots), bc_type="clamped")
+        breaks, coefficients = np.array(spline.x), np.array(spline.c)
+    else:
+        h = knots[1]
+        extra = (h / 3, 1 - h / 3) if n_knots == 2 else (h / 2, 1 - h / 2)
+        breaks = np.sort(np.concatenate([knots, extra]))
+        real = np.flatnonzero(np.isin(breaks, knots))
+        virtual = np.flatnonzero(~np.isin(breaks, knots))
+        spline = CubicSpline(breaks, np.eye(breaks.size), bc_type="clamped")
+        second = spline(np.array([0.0, 1.0]), 2)  # (2 ends, n_breaks): S'' at the ends of each cardinal spline
+        # the virtual values v = -B⁻¹ A y make S''(0) = S''(1) = 0 for the knot values y
+        mapping = np.zeros((breaks.size, n_knots))
+        mapping[real, np.arange(n_knots)] = 1.0
+        mapping[virtual] = -np.linalg.solve(second[:, virtual], second[:, real])
+        coefficients = np.einsum("fgb,bk->fgk", spline.c, mapping)
+    breaks.setflags(write=False)
+    coefficients.setflags(write=False)
+    return SplineFamily(breaks=breaks, coefficients=coefficients)
+
+
+def family_basis(family: SplineFamily, xi: np.ndarray) -> np.ndarray:
+    """The family's cardinal basis and its three ξ-derivatives at ``xi`` (n_xi,), shape (4, n_xi, n_knots).
+
+    As scipy's PPoly: each ξ in the piece whose start is the last breakpoint ≤ ξ (the end pieces extrapolate).
+    """
+    piece = np.clip(np.searchsorted(family.breaks, xi, side="right") - 1, 0, family.breaks.size - 2)
+    s = (xi - family.breaks[piece])[:, None]
+    c3, c2, c1, c0 = family.coefficients[:, piece]  # each (n_xi, n_knots)
+    return np.stack(
+        [((c3 * s + c2) * s + c1) * s + c0, (3.0 * c3 * s + 2.0 * c2) * s + c1, 6.0 * c3 * s + 2.0 * c2, 6.0 * c3]
+    )
 
 
 def _joint_last(x: np.ndarray) -> np.ndarray:
@@ -474,29 +553,32 @@ def _natural_basis(n_knots: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=16)
-def _clamped_basis(n_knots: int, xi_bytes: bytes) -> np.ndarray:
-    """The cardinal clamped-spline basis and its derivatives on a ξ grid, shape (4, n_xi, n_knots), read-only.
+def _clamped_basis(n_knots: int, ends: Ends, xi_bytes: bytes) -> np.ndarray:
+    """The cardinal basis of `rest_spline` and its derivatives on a ξ grid, shape (4, n_xi, n_knots), read-only.
 
     Keyed on the grid's bytes so that the same grid, every generation, reuses one evaluation.
     """
     xi = np.frombuffer(xi_bytes, dtype=float)
-    spline = CubicSpline(np.linspace(0.0, 1.0, n_knots), np.eye(n_knots), bc_type="clamped")
-    basis = np.stack([spline(xi, nu) for nu in range(4)])
-    # The end slopes are zero by construction; evaluating the last cubic at ξ = 1 leaves ~1e-16 of
-    # rounding, which would give sign(Q') (Coulomb friction at rest) a random sign there.
-    basis[1, (xi == 0.0) | (xi == 1.0)] = 0.0
+    basis = family_basis(rest_spline(n_knots, ends), xi)
+    # The end slopes (and accelerations) are zero by construction; evaluating the last cubic at ξ = 1 leaves
+    # ~1e-16 of rounding, which would give sign(Q') (Coulomb friction at rest) a random sign there.
+    at_end = (xi == 0.0) | (xi == 1.0)
+    basis[1, at_end] = 0.0
+    if ends == "acceleration":
+        basis[2, at_end] = 0.0
     basis.setflags(write=False)
     return basis
 
 
-# The refinement's representation (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint
-# through uniform knots, ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0). It is linear in
-# its ordinates, so every sampled quantity is a fixed matrix times them; Q'' is piecewise linear (its
-# extremes are at the knots) and Q''' piecewise constant (its values are the pieces' constants).
+# The refinement's representation (README §Refinement): Q(ξ) itself, one spline of `rest_spline` per joint
+# through uniform knots, ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0, and Q''(0) = Q''(1) = 0
+# for "acceleration" ends). It is linear in its ordinates, so every sampled quantity is a fixed matrix times them;
+# Q'' is piecewise linear (its extremes are at the breakpoints) and Q''' piecewise constant (its values are the
+# pieces' constants).
 
 
-def spline_basis(n_knots: int, xi: np.ndarray) -> np.ndarray:
-    """Return the clamped cardinal basis of Q(ξ) and its three ξ-derivatives on a grid (README §Refinement).
+def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+    """Return the cardinal basis of Q(ξ) and its three ξ-derivatives on a grid (README §Refinement).
 
     Parameters
     ----------
@@ -504,33 +586,27 @@ def spline_basis(n_knots: int, xi: np.ndarray) -> np.ndarray:
         Control points of each joint's spline, ends included, at ξ_k = k/(n_knots - 1).
     xi : array, shape (n_xi,)
         Normalised times in [0, 1].
+    ends : "velocity" or "acceleration"
+        The end conditions (`rest_spline`).
 
     Returns
     -------
     array, shape (4, n_xi, n_knots), read-only
         ``basis[d] @ ordinates`` is the d-th ξ-derivative at ``xi`` of the spline through ``ordinates``.
     """
-    return _clamped_basis(n_knots, np.ascontiguousarray(xi, dtype=float).tobytes())
+    return _clamped_basis(n_knots, ends, np.ascontiguousarray(xi, dtype=float).tobytes())
 
 
-def spline_jerk_basis(n_knots: int) -> np.ndarray:
-    """Return the matrix, shape (n_knots - 1, n_knots), of each piece's constant Q''' from the ordinates.
+def spline_jerk_basis(n_knots: int, ends: Ends = "velocity") -> np.ndarray:
+    """Return the matrix, shape (n_pieces, n_knots), of each piece's constant Q''' from the ordinates.
 
-    Q''' of a cubic piece is 6 c₃: its left and right values at a knot are the two neighbouring
+    Q''' of a cubic piece is 6 c₃: its left and right values at a breakpoint are the two neighbouring
     pieces' constants, so these are all the one-sided jerks of the profile.
     """
-    return 6.0 * _clamped_spline(n_knots).c[0]
+    return 6.0 * rest_spline(n_knots, ends).coefficients[0]
 
 
-def spline_coefficients(n_knots: int) -> np.ndarray:
-    """Return the clamped cardinal basis's piecewise coefficients, shape (4 powers, n_knots - 1 pieces, n_knots).
-
-    On piece g (ξ from g/(n_knots - 1)), with s the offset into it, Q = Σ_f (c[f, g] @ ordinates) s^(3-f).
-    """
-    return _clamped_spline(n_knots).c
-
-
-def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivatives:
+def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity") -> Derivatives:
     """Sample Q, Q', Q'', Q''' of a population of spline profiles (README §Refinement).
 
     Parameters
@@ -538,34 +614,35 @@ def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray) -> Derivat
     ordinates : array, shape (n_pop, n_knots, n_dof)
         Control ordinates at ξ_k = k/(n_knots - 1), ends (q_start, q_goal) included; rad or m.
     xi : array, shape (n_xi,)
+    ends : "velocity" or "acceleration"
 
     Returns
     -------
     Derivatives
         Each of shape (n_pop, n_xi, n_dof).
     """
-    basis = spline_basis(ordinates.shape[1], xi)
+    basis = spline_basis(ordinates.shape[1], xi, ends)
     return Derivatives(*(np.matmul(basis[d], ordinates) for d in range(4)))
 
 
-def spline_breakpoint_jerk(ordinates: np.ndarray) -> np.ndarray:
-    """Return Q''' of every piece of a population of spline profiles, shape (n_pop, n_knots - 1, n_dof)."""
-    return np.matmul(spline_jerk_basis(ordinates.shape[1]), ordinates)
+def spline_breakpoint_jerk(ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+    """Return Q''' of every piece of a population of spline profiles, shape (n_pop, n_pieces, n_dof)."""
+    return np.matmul(spline_jerk_basis(ordinates.shape[1], ends), ordinates)
 
 
-def spline_range(ordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def spline_range(ordinates: np.ndarray, ends: Ends = "velocity") -> tuple[np.ndarray, np.ndarray]:
     """Return the exact smallest and largest value of each joint's spline Q(ξ) over [0, 1], each (n_pop, n_dof).
 
-    As :func:`path_range`, for the clamped spline of the refinement: per piece, a cubic's extremes are at its
-    ends or at the roots of its derivative.
+    As :func:`path_range`, for the spline of the refinement: per piece, a cubic's extremes are at its ends or
+    at the roots of its derivative.
     """
-    n_knots = ordinates.shape[1]
-    c = np.einsum("fgk,pkd->fgpd", _clamped_spline(n_knots).c, ordinates)  # (4 powers, n_pieces, n_pop, n_dof)
-    low, high = _cubic_extrema(c, 1.0 / (n_knots - 1), derivative=False)
+    family = rest_spline(ordinates.shape[1], ends)
+    c = np.einsum("fgk,pkd->fgpd", family.coefficients, ordinates)  # (4 powers, n_pieces, n_pop, n_dof)
+    low, high = _cubic_extrema(c, family.widths[:, None, None], derivative=False)
     return low.min(axis=0), high.max(axis=0)
 
 
-def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int) -> np.ndarray:
+def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int, ends: Ends = "velocity") -> np.ndarray:
     """Return the spline ordinates (n_knots, n_dof) closest in least squares to ``values`` at ``xi``, ends kept.
 
     This is how a profile of another form (the genetic search's P(λ(ξ))) becomes a spline profile: the end
@@ -578,19 +655,22 @@ def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int) -> np.ndarray:
         Q at ``xi``, with ξ = 0 and ξ = 1 as the first and last samples.
     xi : array, shape (n_xi,)
     n_knots : int
+    ends : "velocity" or "acceleration"
     """
-    B = spline_basis(n_knots, xi)[0]
-    ends = values[[0, -1]]
-    rhs = values - B[:, [0, -1]] @ ends
+    B = spline_basis(n_knots, xi, ends)[0]
+    end_values = values[[0, -1]]
+    rhs = values - B[:, [0, -1]] @ end_values
     interior, *_ = np.linalg.lstsq(B[:, 1:-1], rhs, rcond=None)
-    return np.concatenate([ends[:1], interior, ends[1:]])
+    return np.concatenate([end_values[:1], interior, end_values[1:]])
 
 
-def resample_spline(ordinates: np.ndarray, n_knots: int) -> np.ndarray:
+def resample_spline(ordinates: np.ndarray, n_knots: int, ends: Ends = "velocity") -> np.ndarray:
     """Return the ordinates (n_knots, n_dof) of the same profile on more knots (exact when nested).
 
-    With (n_knots - 1) a multiple of the coarse spline's pieces, the coarse spline is a clamped C² cubic
-    spline on the finer knots too, so interpolating its values there gives it back exactly.
+    With (n_knots - 1) a multiple of the coarse spline's pieces between knots, every breakpoint of the coarse
+    spline is a knot of the finer one, so the coarse spline belongs to the finer family: interpolating its
+    values at the finer knots gives it back exactly (for "acceleration" ends too: the coarse spline's extra
+    breakpoints, mid-way into its end intervals, are knots of the doubled spline).
     """
     knots = np.linspace(0.0, 1.0, n_knots)
-    return spline_basis(ordinates.shape[0], knots)[0] @ ordinates
+    return spline_basis(ordinates.shape[0], knots, ends)[0] @ ordinates

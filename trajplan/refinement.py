@@ -35,12 +35,13 @@ from trajplan.dynamics import torque_terms
 from trajplan.local import LocalResult, Model, ModelValues, minimize_constrained
 from trajplan.problem import Problem
 from trajplan.profile import (
+    Ends,
     fit_spline,
     profile_derivatives,
     quadrature_weights,
     resample_spline,
+    rest_spline,
     spline_basis,
-    spline_coefficients,
     spline_jerk_basis,
     xi_grid,
 )
@@ -54,6 +55,8 @@ SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`tr
 END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
+TIE = 1e-4  # relative J: profiles this close to the optimum are equal, and the one that moves least is kept
+STILL_SPAN = 0.1  # rad or m: the motion scale of a joint whose start and goal (nearly) coincide
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 
 
@@ -69,26 +72,28 @@ class Refinement:
 
 @dataclass(frozen=True, eq=False)
 class StageGrid:
-    """The fixed matrices of one stage: the spline basis on its ξ grid, at its knots and per piece."""
+    """The fixed matrices of one stage: the spline basis on its ξ grid, at its breakpoints and per piece."""
 
+    ends: Ends
     xi: np.ndarray  # (n_xi,)
     basis: np.ndarray  # (3, n_xi, n_knots): Q, Q', Q'' on the grid
-    knot_acceleration: np.ndarray  # (n_knots, n_knots): Q'' at the knots (its extremes: it is piecewise linear)
-    jerk: np.ndarray  # (n_knots - 1, n_knots): Q''' of each piece (it is piecewise constant)
+    knot_acceleration: np.ndarray  # (n_breaks, n_knots): Q'' at the breakpoints (its extremes: it is piecewise linear)
+    jerk: np.ndarray  # (n_pieces, n_knots): Q''' of each piece (it is piecewise constant)
     weights: np.ndarray  # (n_xi,) quadrature
 
 
-def stage_grid(n_knots: int, min_samples: int) -> StageGrid:
+def stage_grid(n_knots: int, min_samples: int, ends: Ends = "velocity") -> StageGrid:
     """The grid of a stage: uniform, with the knots on it and at least ``min_samples`` samples."""
     pieces = n_knots - 1
     per_piece = max(SAMPLES_PER_PIECE, math.ceil((min_samples - 1) / pieces))
     per_piece += (pieces * per_piece) % 2  # an even number of intervals, for Simpson's rule
     xi = xi_grid(pieces * per_piece + 1)
     return StageGrid(
+        ends=ends,
         xi=xi,
-        basis=spline_basis(n_knots, xi)[:3],
-        knot_acceleration=spline_basis(n_knots, np.linspace(0.0, 1.0, n_knots))[2],
-        jerk=spline_jerk_basis(n_knots),
+        basis=spline_basis(n_knots, xi, ends)[:3],
+        knot_acceleration=spline_basis(n_knots, rest_spline(n_knots, ends).breaks, ends)[2],
+        jerk=spline_jerk_basis(n_knots, ends),
         weights=quadrature_weights(xi.size),
     )
 
@@ -178,9 +183,10 @@ class StageState:
         joint by joint: shape (m, n_dof).
         """
         n_knots, n_dof = self.C.shape
-        coefficients = spline_coefficients(n_knots)  # (4, g, k)
+        family = rest_spline(n_knots, self.grid.ends)
+        coefficients = family.coefficients  # (4, g, k)
         c = np.einsum("fgk,kd->fgd", coefficients, self.C)
-        width = 1.0 / (n_knots - 1)
+        width = family.widths[:, None, None]  # (g, 1, 1)
         if derivative == 0:  # roots of Q' = 3c₀s² + 2c₁s + c₂ (stable form), as in profile._cubic_extrema
             c0, c1, c2 = c[0], c[1], c[2]
             disc = c1 * c1 - 3 * c0 * c2
@@ -193,7 +199,7 @@ class StageState:
                 roots = (-c[1] / (3 * c[0]))[:, None]
         # Clamped to the piece, so that a row follows its point continuously as it enters or leaves the piece; a
         # piece without a stationary point gives its start.
-        s = np.clip(np.nan_to_num(roots, nan=0.0, posinf=width, neginf=0.0), 0.0, width)
+        s = np.clip(np.nan_to_num(roots, nan=0.0, posinf=np.inf, neginf=0.0), 0.0, width)
         s = np.concatenate([np.zeros((c.shape[1], 1, n_dof)), s], axis=1)  # (g, r, d): the piece's start first
         f = np.arange(4)[:, None, None, None]
         powers = s[None] ** (3 - f) if derivative == 0 else (3 - f) * s[None] ** np.maximum(2 - f, 0)
@@ -201,7 +207,7 @@ class StageState:
         # (q_start, q_goal, at rest, where Q' = 0 always has a root): a row there has no derivative, so it is zeroed
         # (X = 0), never a constraint.
         K = np.einsum("fgk,fgri->grik", coefficients, powers)
-        xi = np.arange(c.shape[1])[:, None, None] * width + s
+        xi = family.breaks[:-1, None, None] + s
         K[(xi <= END_ZONE) | (xi >= 1.0 - END_ZONE)] = 0.0
         K = K.reshape(-1, n_dof, n_knots)
         u = 1.0 / self.T
@@ -340,28 +346,79 @@ def stage_model(problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.n
     return model
 
 
+def settle_model(
+    problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.ndarray, J_cap: float, scale: float
+) -> Model:
+    """The tie-breaking NLP (README §Refinement): the least motion among the profiles with J ≤ ``J_cap``.
+
+    Minimises E = Σ_i ∫ (Q'_i / s_i)² dξ, s_i = max(|goal_i - start_i|, STILL_SPAN) (E is least for the straight
+    line), subject to every limit and J(C, T) ≤ J_cap. With α = 1 nothing in J holds a joint that need not move
+    (only the slowest joint sets T), so without this stage such joints wander along the motion.
+    """
+    n_knots, n_dof = grid.basis.shape[2], start.size
+    weight = 1.0 / np.maximum(np.abs(goal - start), STILL_SPAN) ** 2
+    B1 = grid.basis[1]
+    line = np.linspace(0.0, 1.0, n_knots)[:, None] * (goal - start) + start
+    E_scale = max(float(grid.weights @ ((B1 @ line) ** 2 @ weight)), 1e-12)
+
+    def model(x: np.ndarray) -> ModelValues:
+        C = np.concatenate([start[None], x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
+        state = stage_state(problem, grid, C, float(x[-1]))
+        J, dJ = stage_criterion(state)
+        Q1 = B1 @ C
+        E = float(grid.weights @ (Q1**2 @ weight)) / E_scale
+        dE = 2.0 * np.einsum("s,si,sk->ki", grid.weights, Q1 * weight, B1[:, 1:-1]).ravel() / E_scale
+        rows = [family(state) for family in CONSTRAINTS]
+        rows.append((np.array([(J_cap - J) / scale]), -dJ[None] / scale, 1))
+        return ModelValues(
+            groups=_group_ids([(g.size, block) for g, _, block in rows]),
+            value=E,
+            gradient=np.concatenate([dE, [0.0]]),
+            inequality=np.concatenate([g for g, _, _ in rows]),
+            inequality_jacobian=np.concatenate([dg for _, dg, _ in rows]),
+            equality=np.zeros(0),
+            equality_jacobian=np.zeros((0, x.size)),
+        )
+
+    return model
+
+
 def optimise_stage(
-    problem: Problem, ordinates: np.ndarray, T: float, min_samples: int, max_iterations: int = 150
+    problem: Problem,
+    ordinates: np.ndarray,
+    T: float,
+    min_samples: int,
+    max_iterations: int = 150,
+    J_cap: float | None = None,
 ) -> tuple[np.ndarray, float, float, LocalResult, int]:
     """Optimise the interior ordinates (n_knots, n_dof) and T of one spline profile together (README §Refinement).
 
+    With ``J_cap``, the tie-breaking stage instead: the least motion with J ≤ J_cap (`settle_model`).
     Returns the ordinates, T, J, the optimiser's result and the grid's number of samples.
     """
     n_knots, n_dof = ordinates.shape
-    grid = stage_grid(n_knots, min_samples)
+    grid = stage_grid(n_knots, min_samples, problem.ends)
     start, goal = ordinates[0], ordinates[-1]
     limits = problem.limits
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T]])
     # J relative to its start value: SLSQP's ftol is then relative.
     scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
-    model = stage_model(problem, grid, start, goal, scale)
+    if J_cap is None:
+        model = stage_model(problem, grid, start, goal, scale)
+    else:
+        model = settle_model(problem, grid, start, goal, J_cap, scale)
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T]])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf]])
     result = minimize_constrained(
         model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
     )
     C = np.concatenate([start[None], result.x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-    return C, float(result.x[-1]), float(result.value * scale), result, grid.xi.size
+    J = (
+        float(result.value * scale)
+        if J_cap is None
+        else stage_criterion(stage_state(problem, grid, C, result.x[-1]))[0]
+    )
+    return C, float(result.x[-1]), J, result, grid.xi.size
 
 
 def refine_profile(
@@ -396,9 +453,9 @@ def refine_profile(
     """
     stages: list[RefinementStage] = []
 
-    def run(ordinates: np.ndarray, T: float) -> tuple[np.ndarray, float, float] | None:
+    def run(ordinates: np.ndarray, T: float, J_cap: float | None = None) -> tuple[np.ndarray, float, float] | None:
         started = time.perf_counter()
-        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples)
+        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples, J_cap=J_cap)
         stages.append(
             RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
@@ -414,7 +471,7 @@ def refine_profile(
     finals = []
     for C, T, J in carried:
         while 2 * C.shape[0] - 1 <= max_knots:
-            finer = run(resample_spline(C, 2 * C.shape[0] - 1), T)
+            finer = run(resample_spline(C, 2 * C.shape[0] - 1, problem.ends), T)
             if finer is None or finer[2] >= J:
                 break
             gain = (J - finer[2]) / J
@@ -423,11 +480,17 @@ def refine_profile(
                 break
         finals.append((C, T, J))
     C, T, J = min(finals, key=lambda r: r[2])
+    # Among the profiles of (nearly) the least J, the one that moves least: the optimum's own freedom (a joint
+    # that is not on the binding limit) is spent on staying still rather than left to the seed's wandering.
+    # (Accepted up to twice TIE: SLSQP meets the cap to its own accuracy; the exact best T follows on the dense grid.)
+    settled = run(C, T, J_cap=J * (1 + TIE))
+    if settled is not None and settled[2] <= J * (1 + 2 * TIE):
+        C, T, J = settled
     return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
 
 
 def spline_seeds(
-    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, T: np.ndarray, n_starts: int
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, T: np.ndarray, n_starts: int, ends: Ends = "velocity"
 ) -> list[tuple[np.ndarray, float]]:
     """Turn the search's best profiles P(λ(ξ)) into spline profiles, one per basin (README §Refinement).
 
@@ -441,17 +504,19 @@ def spline_seeds(
         At most this many seeds: the best profile, then each next one whose Q(ξ) differs from every seed
         kept by more than DISTINCT somewhere (a population converges to copies of its best; the others
         are the other basins).
+    ends : "velocity" or "acceleration"
+        The end conditions of both the search's profiles and the splines (`trajplan.profile.rest_spline`).
 
     Returns
     -------
     list of (ordinates (FIRST_KNOTS, n_dof), T)
     """
     xi = xi_grid(8 * (FIRST_KNOTS - 1) + 1)
-    Q, _ = profile_derivatives(path_ordinates, motion_ordinates, xi)
+    Q, _ = profile_derivatives(path_ordinates, motion_ordinates, xi, ends)
     kept: list[int] = []
     for p in range(Q.value.shape[0]):
         if all(np.max(np.abs(Q.value[p] - Q.value[k])) > DISTINCT for k in kept):
             kept.append(p)
             if len(kept) == n_starts:
                 break
-    return [(fit_spline(Q.value[p], xi, FIRST_KNOTS), float(T[p])) for p in kept]
+    return [(fit_spline(Q.value[p], xi, FIRST_KNOTS, ends), float(T[p])) for p in kept]

@@ -29,7 +29,7 @@ from trajplan.admissible import (
 )
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
 from trajplan.criterion import best_duration, criterion_coefficients
-from trajplan.dynamics import gravity_torques, inverse_dynamics, torque_terms
+from trajplan.dynamics import inverse_dynamics, torque_terms
 from trajplan.errors import InfeasibleTaskError
 from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
 from trajplan.problem import Problem, build_problem
@@ -44,6 +44,7 @@ from trajplan.profile import (
     path_range,
     profile_derivatives,
     quadrature_weights,
+    rest_spline,
     sample_profile,
     spline_breakpoint_jerk,
     spline_profile_derivatives,
@@ -82,16 +83,17 @@ def evaluate_profiles(
 
     path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots).
     """
-    Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi_grid(n_xi))
+    ends = problem.ends
+    Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi_grid(n_xi), ends)
     # The limits are checked at the grid and where λ crosses a path knot: Q'' has a kink there, and a
     # torque peak between two samples would otherwise go unseen by the search (README §3).
-    X = _with_samples(Q, knot_crossing_samples(path_ordinates, motion_ordinates))
+    X = _with_samples(Q, knot_crossing_samples(path_ordinates, motion_ordinates, ends))
     jerk_samples = X.third
     if np.any(np.isfinite(problem.limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
-        jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates)], axis=1)
+        jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates, ends)], axis=1)
     # Position and λ' ≥ 0 do not depend on T: checked exactly on the splines, not only at the samples.
     return _evaluate_samples(
-        problem, Q, X, jerk_samples, lam.first, path_range(path_ordinates), motion_slope_minimum(motion_ordinates)
+        problem, Q, X, jerk_samples, lam.first, path_range(path_ordinates), motion_slope_minimum(motion_ordinates, ends)
     )
 
 
@@ -99,18 +101,19 @@ def evaluate_splines(problem: Problem, ordinates: np.ndarray, n_xi: int) -> Eval
     """Evaluate spline profiles Q(ξ) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §Refinement).
 
     The same exact machinery as for the thesis's profiles (README §3, §4), with the spline's own extra samples:
-    Q'' is piecewise linear, so its extremes are at the knots, which are added to the grid; Q''' is constant on
+    Q'' is piecewise linear, so its extremes are at the breakpoints, which are added to the grid; Q''' is constant on
     each piece, and those constants are every one-sided jerk; the position range is exact per cubic piece. λ(ξ) = ξ:
     the motion is monotone by construction.
 
     ordinates: shape (n_pop, n_knots, n_dof), ends included.
     """
     n_pop, n_knots, _ = ordinates.shape
-    Q = spline_profile_derivatives(ordinates, xi_grid(n_xi))
-    X = _with_samples(Q, spline_profile_derivatives(ordinates, np.linspace(0.0, 1.0, n_knots)))
+    ends = problem.ends
+    Q = spline_profile_derivatives(ordinates, xi_grid(n_xi), ends)
+    X = _with_samples(Q, spline_profile_derivatives(ordinates, rest_spline(n_knots, ends).breaks, ends))
     ones = np.ones((n_pop, n_xi))
-    jerk_samples = spline_breakpoint_jerk(ordinates)
-    return _evaluate_samples(problem, Q, X, jerk_samples, ones, spline_range(ordinates), ones[:, 0])
+    jerk_samples = spline_breakpoint_jerk(ordinates, ends)
+    return _evaluate_samples(problem, Q, X, jerk_samples, ones, spline_range(ordinates, ends), ones[:, 0])
 
 
 def _evaluate_samples(
@@ -214,15 +217,8 @@ def file_sha256(path: Path) -> str:
 
 def diagnose_infeasibility(problem: Problem, violation: float) -> str:
     """Explain why no profile was found: the limit that binds wherever it can be named for certain."""
+    # Gravity beyond an effort limit at either end is refused before the search (`problem.check_rest_torques`).
     model, effort, names = problem.robot, problem.limits.effort, problem.robot.joint_names
-    for where, q in (("start", problem.start), ("goal", problem.goal)):
-        load = np.abs(gravity_torques(model, q, gravity=problem.gravity)) / effort
-        if np.any(load > 1.0):
-            i = int(np.argmax(load))
-            return (
-                f"gravity torque of joint '{names[i]}' exceeds its effort limit at the {where} configuration "
-                f"({load[i] * effort[i]:.4g} > {effort[i]:.4g} N·m)"
-            )
     friction = model.coulomb / effort
     if np.any(friction >= 1.0):
         i = int(np.argmax(friction))
@@ -325,7 +321,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         raise InfeasibleTaskError(diagnose_infeasibility(problem, result.best_violation))
     n_dense = dense_samples(settings.samples)
     path, motion = decode(layout, dense_recheck(problem, layout, result.population_genes, result.population_fitness))
-    profile: Profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0])
+    profile: Profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
     evaluation = evaluate_profiles(problem, path, motion, n_dense)
     search_T, search_J = float(evaluation.duration[0]), float(evaluation.value[0])
     search_time = time.perf_counter() - started
@@ -373,7 +369,7 @@ def refine_search(
     path, motion = decode(layout, candidates)
     T = evaluate_profiles(problem, path, motion, settings.samples).duration
     feasible = np.isfinite(T)
-    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS)
+    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS, problem.ends)
     refinement = refine_profile(
         problem,
         seeds,
@@ -396,7 +392,7 @@ def refine_search(
         dense = evaluate_splines(problem, ordinates[None], n_dense)
         if dense.admissible.violation[0] > 0:
             return None, stages
-    return (SplineProfile(ordinates=ordinates), dense), stages
+    return (SplineProfile(ordinates=ordinates, ends=problem.ends), dense), stages
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")

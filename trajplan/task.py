@@ -38,6 +38,9 @@ PlotFormat = Literal["png", "svg", "pdf"]
 # the module map lets this module import only `trajplan.errors`, and the GA, generic, imports no trajplan module.
 # tests/unit/test_task.py checks that the two Literals agree, so a new rule cannot be added to one of them only.
 Survival = Literal["plus", "generational"]
+# The end conditions of a profile, as `trajplan.profile.Ends` defines them (mirrored for the same reason; the same
+# test checks that they agree): at rest with zero acceleration, or at rest only (the thesis's profile).
+Ends = Literal["velocity", "acceleration"]
 
 # Defaults of the optional keys. The GA values are the thesis's (Bendali 2012, §3.3.3 and §4.1: five knots,
 # three of them free; crossover 65 %, mutation 4 %).
@@ -68,6 +71,7 @@ DEFAULT_OUTPUT_ROOT = Path("outputs")  # relative to the working directory; the 
 DEFAULT_FORMAT: PlotFormat = "png"
 
 PLOT_FORMATS: tuple[PlotFormat, ...] = ("png", "svg", "pdf")
+DEFAULT_ENDS: Ends = "acceleration"  # q̇ = q̈ = 0 at t = 0 and T: what a controller can follow (README, ends)
 
 _SAFE_NAME = re.compile(r"[A-Za-z0-9._-]+")
 _EXPRESSION = "a number or an expression in pi (numbers, pi, unary + -, * / + - and parentheses)"
@@ -78,6 +82,7 @@ _TOP_KEYS = (
     "tip_link",
     "gravity",
     "motion",
+    "limits_file",
     "limits",
     "dynamics",
     "payload",
@@ -120,6 +125,7 @@ class JointValues:
     field: str  # dotted TOML path, e.g. "limits.velocity"
     names: tuple[str, ...] | None  # joint names of a table, None for a list
     values: tuple[float, ...]
+    every_joint: bool = False  # a single value written for all joints (``acceleration = 10``)
 
     def resolve(
         self,
@@ -153,6 +159,8 @@ class JointValues:
         """
         n_dof = len(joint_names)
         listing = ", ".join(joint_names)
+        if self.every_joint:
+            return np.full(n_dof, self.values[0])
         if self.names is None:
             if len(self.values) != n_dof:
                 raise TaskError(path, self.field, f"{n_dof} values (one per joint: {listing})", list(self.values))
@@ -213,6 +221,18 @@ class LimitOverrides:
                 float(low[i]),
             )
         return np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class LimitsFile:
+    """Limits read from a MoveIt ``joint_limits.yaml`` (``limits_file``): tables keyed by joint name.
+
+    The file may name joints the robot's chain does not hold (fingers, other arms): `trajplan.problem` uses the
+    ones it has and reports the others.
+    """
+
+    path: Path  # absolute
+    limits: LimitOverrides  # every entry a table by joint name (None where no joint has that limit)
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,6 +323,8 @@ class Task:
     gravity: np.ndarray  # (3,) m/s², in the base frame
     start: JointValues  # rad or m
     goal: JointValues  # rad or m
+    ends: Ends  # end conditions of the motion (``motion.ends``)
+    limits_file: LimitsFile | None  # MoveIt limits, between the robot's and the task's own [limits]
     limits: LimitOverrides
     dynamics: DynamicsOverrides
     payload: Payload | None
@@ -383,10 +405,13 @@ def parse_task(text: str, path: Path) -> Task:
     gravity = _vector(doc, "gravity", 3, DEFAULT_GRAVITY, path, "gravity")
 
     motion = _table(doc, "motion", path, required=True)
-    _check_keys(motion, ("start", "goal"), "motion", path)
+    _check_keys(motion, ("start", "goal", "ends"), "motion", path)
     start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
     if start.names is None and goal.names is None and len(start.values) != len(goal.values):
         raise TaskError(path, "motion.goal", f"{len(start.values)} values (as many as motion.start)", list(goal.values))
+    ends = motion.get("ends", DEFAULT_ENDS)
+    if ends not in get_args(Ends):
+        raise TaskError(path, "motion.ends", '"acceleration" (q̇ = q̈ = 0 at both ends) or "velocity" (q̇ = 0)', ends)
 
     return Task(
         path=path,
@@ -398,6 +423,8 @@ def parse_task(text: str, path: Path) -> Task:
         gravity=gravity,
         start=start,
         goal=goal,
+        ends=ends,
+        limits_file=_limits_file(doc, folder, path),
         limits=_limits(_table(doc, "limits", path), path),
         dynamics=_dynamics(_table(doc, "dynamics", path), path),
         payload=_payload(doc, path),
@@ -642,16 +669,33 @@ def _joint_value(raw: object, field_: str, path: Path, check: _Check, expected: 
 
 
 def _joint_values(
-    raw: object, field_: str, path: Path, check: _Check, expected: str, allow_inf: bool = False
+    raw: object,
+    field_: str,
+    path: Path,
+    check: _Check,
+    expected: str,
+    allow_inf: bool = False,
+    every_joint: bool = False,
 ) -> JointValues:
-    """Read a per-joint vector: a non-empty list (chain order) or a table keyed by joint name."""
+    """Read a per-joint vector: a non-empty list (chain order) or a table keyed by joint name.
+
+    With ``every_joint``, a single value (a number or an expression) stands for all the joints.
+    """
+    if every_joint and (isinstance(raw, str) or _is_number(raw)):
+        return JointValues(
+            field=field_,
+            names=None,
+            values=(_joint_value(raw, field_, path, check, expected, allow_inf),),
+            every_joint=True,
+        )
     if isinstance(raw, list) and raw:
         values = tuple(_joint_value(x, f"{field_}[{k}]", path, check, expected, allow_inf) for k, x in enumerate(raw))
         return JointValues(field=field_, names=None, values=values)
     if isinstance(raw, dict) and raw:
         values = tuple(_joint_value(x, f"{field_}.{name}", path, check, expected, allow_inf) for name, x in raw.items())
         return JointValues(field=field_, names=tuple(raw), values=values)
-    raise TaskError(path, field_, "a non-empty list (one value per joint) or a table keyed by joint name", raw)
+    shapes = "one value for every joint, " if every_joint else ""
+    raise TaskError(path, field_, f"{shapes}a non-empty list (one value per joint) or a table keyed by joint name", raw)
 
 
 def _motion_end(motion: Mapping[str, Any], key: str, path: Path) -> JointValues:
@@ -668,23 +712,140 @@ def _limits(table: Mapping[str, Any], path: Path) -> LimitOverrides:
         if key in table:
             # inf is allowed: it removes the robot's limit (T* then ignores that rate).
             read[key] = _joint_values(
-                table[key], f"limits.{key}", path, lambda v: v > 0, 'a positive number or "inf"', allow_inf=True
+                table[key],
+                f"limits.{key}",
+                path,
+                lambda v: v > 0,
+                'a positive number or "inf"',
+                allow_inf=True,
+                every_joint=True,
             )
     if "effort" in table:
         # Effort stays finite: the criterion divides torques by it (eq. 3.14) and every joint needs one (§1).
         read["effort"] = _joint_values(
-            table["effort"], "limits.effort", path, lambda v: 0 < v < math.inf, "a positive finite number", True
+            table["effort"],
+            "limits.effort",
+            path,
+            lambda v: 0 < v < math.inf,
+            "a positive finite number",
+            allow_inf=True,
+            every_joint=True,
         )
     if "lower" in table:
         read["lower"] = _joint_values(
-            table["lower"], "limits.lower", path, lambda v: v < math.inf, f'{_EXPRESSION}, or "-inf"', allow_inf=True
+            table["lower"],
+            "limits.lower",
+            path,
+            lambda v: v < math.inf,
+            f'{_EXPRESSION}, or "-inf"',
+            allow_inf=True,
+            every_joint=True,
         )
     if "upper" in table:
         read["upper"] = _joint_values(
-            table["upper"], "limits.upper", path, lambda v: v > -math.inf, f'{_EXPRESSION}, or "inf"', allow_inf=True
+            table["upper"],
+            "limits.upper",
+            path,
+            lambda v: v > -math.inf,
+            f'{_EXPRESSION}, or "inf"',
+            allow_inf=True,
+            every_joint=True,
         )
     _check_order(read["lower"], read["upper"], path)
     return LimitOverrides(**read)
+
+
+# MoveIt's joint_limits.yaml (moveit_core's joint_limits_interface, as its setup assistant writes it): the keys of a
+# joint's entry that trajplan reads, and those it knows and leaves (MoveIt's own planning-time settings).
+_MOVEIT_LIMITS = {  # trajplan limit: (flag, value)
+    "velocity": ("has_velocity_limits", "max_velocity"),
+    "acceleration": ("has_acceleration_limits", "max_acceleration"),
+    "jerk": ("has_jerk_limits", "max_jerk"),
+    "effort": ("has_effort_limits", "max_effort"),
+}
+_MOVEIT_POSITION = ("has_position_limits", "min_position", "max_position")
+_MOVEIT_LEFT = (
+    "angle_wraps",
+    "has_deceleration_limits",
+    "max_deceleration",
+    "has_soft_limits",
+    "k_position",
+    "k_velocity",
+    "soft_lower_limit",
+    "soft_upper_limit",
+)
+_MOVEIT_TOP = ("joint_limits", "default_velocity_scaling_factor", "default_acceleration_scaling_factor")
+LIMITS_FILE_MAX_BYTES = 1_000_000  # bytes: a joint_limits.yaml is a few kB; refuse anything that is not one
+
+
+def _limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> LimitsFile | None:
+    """Read ``limits_file``: a MoveIt ``joint_limits.yaml`` relative to the task file (README, limits)."""
+    name = _string(doc, "limits_file", None, path)
+    if name is None:
+        return None
+    file = (folder / name).resolve()
+    if not file.is_file():
+        raise TaskError(path, "limits_file", "an existing MoveIt joint_limits.yaml file", name)
+    if file.stat().st_size > LIMITS_FILE_MAX_BYTES:
+        raise TaskError(path, "limits_file", f"a file of at most {LIMITS_FILE_MAX_BYTES} bytes", name)
+    import yaml  # deferred: only tasks with a limits file pay for PyYAML's import
+
+    try:
+        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        place = getattr(err, "problem_mark", None)
+        where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
+        raise TaskError(file, where, "valid YAML", str(err).splitlines()[0][:80]) from err
+    if not isinstance(data, dict) or not isinstance(data.get("joint_limits"), dict):
+        raise TaskError(file, "joint_limits", "a mapping from joint names to their limits (MoveIt's format)")
+    unknown = sorted(set(data) - set(_MOVEIT_TOP))
+    if unknown:
+        raise TaskError(file, unknown[0], f"only MoveIt's top-level keys ({', '.join(_MOVEIT_TOP)})")
+    tables: dict[str, dict[str, float]] = {key: {} for key in (*_MOVEIT_LIMITS, "lower", "upper")}
+    for joint, entry in data["joint_limits"].items():
+        where = f"joint_limits.{joint}"
+        if not isinstance(entry, dict):
+            raise TaskError(file, where, "a mapping of MoveIt limit keys", entry)
+        known = (*(k for pair in _MOVEIT_LIMITS.values() for k in pair), *_MOVEIT_POSITION, *_MOVEIT_LEFT)
+        extra = sorted(set(entry) - set(known))
+        if extra:
+            raise TaskError(file, f"{where}.{extra[0]}", f"one of MoveIt's keys ({', '.join(known)})")
+        for kind, (flag, key) in _MOVEIT_LIMITS.items():
+            if _flag(entry, flag, f"{where}.{flag}", file):
+                if key not in entry:
+                    raise TaskError(file, f"{where}.{key}", f"a value, since {flag} is true")
+                tables[kind][str(joint)] = _number(
+                    entry[key], f"{where}.{key}", file, lambda v: 0 < v < math.inf, "a positive finite number"
+                )
+        if (
+            _flag(entry, "has_deceleration_limits", f"{where}.has_deceleration_limits", file)
+            and "max_deceleration" in entry
+        ):
+            # trajplan's acceleration limit is symmetric: a stricter deceleration limit bounds both.
+            deceleration = abs(
+                _number(
+                    entry["max_deceleration"], f"{where}.max_deceleration", file, lambda v: v != 0, "a non-zero number"
+                )
+            )
+            tables["acceleration"][str(joint)] = min(tables["acceleration"].get(str(joint), math.inf), deceleration)
+        if _flag(entry, "has_position_limits", f"{where}.has_position_limits", file):
+            for bound, key in (("lower", "min_position"), ("upper", "max_position")):
+                if key not in entry:
+                    raise TaskError(file, f"{where}.{key}", "a value, since has_position_limits is true")
+                tables[bound][str(joint)] = _number(entry[key], f"{where}.{key}", file)
+    overrides = {
+        kind: JointValues(field=f"limits_file ({file.name})", names=tuple(table), values=tuple(table.values()))
+        for kind, table in tables.items()
+        if table
+    }
+    return LimitsFile(path=file, limits=LimitOverrides(**overrides))
+
+
+def _flag(entry: Mapping[str, Any], key: str, field_: str, path: Path) -> bool:
+    value = entry.get(key, False)
+    if not isinstance(value, bool):
+        raise TaskError(path, field_, "true or false", value)
+    return value
 
 
 def _check_order(lower: JointValues | None, upper: JointValues | None, path: Path) -> None:

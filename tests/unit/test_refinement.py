@@ -47,9 +47,11 @@ def test_torque_jacobians_match_pinocchio_rnea_derivatives() -> None:
         np.testing.assert_allclose(du[s], dv @ Q1[s] + 2 * u * da @ Q2[s], rtol=0, atol=1e-10)
 
 
-def _problem(tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT):
+def _problem(
+    tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT, ends: str = "velocity"
+):
     (tmp_path / "task.toml").write_text(
-        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\n'
+        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\nends = "{ends}"\n'
         f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
     )
     task = load_task(tmp_path / "task.toml")
@@ -59,7 +61,7 @@ def _problem(tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0,
 def _smooth_seed(problem, n_knots: int = 9) -> np.ndarray:
     xi = xi_grid(65)
     q = problem.start + (problem.goal - problem.start) * (3 * xi**2 - 2 * xi**3)[:, None]
-    return fit_spline(q, xi, n_knots)
+    return fit_spline(q, xi, n_knots, problem.ends)
 
 
 @pytest.mark.parametrize("alpha, beta", [(1.0, 1.0), (0.4, 1.0), (0.3, 0.5)])
@@ -80,7 +82,7 @@ def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: floa
     np.testing.assert_allclose(at.inequality_jacobian, fd_rows, rtol=1e-6, atol=1e-6)
 
 
-# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad; each optimum is bang-bang, which the spline approaches as its
+# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is bang-bang, which the spline approaches as its
 # knots double (the issue's bound: 0.5 %; measured 0.20-0.26 % at 17 knots, 0.07-0.15 % at 33).
 CLOSED_FORMS = [
     ("acceleration = [3.0]\neffort = [1000.0]", 2 * np.sqrt(1.2 / 3.0)),  # T = 2√(Δq/a)
@@ -142,3 +144,19 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     result = refine_profile(problem, [(smooth, 2.0), (bent, 1.5)], max_knots=17, tolerance=1e-4, min_samples=41)
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
+
+
+def test_a_joint_that_need_not_move_stays_still(tmp_path: Path) -> None:
+    # Minimum time on the planar 3R with kinematic limits only (the efforts are far: folding the arm to lower its
+    # inertia would gain nothing): joint 3 starts and ends at 0, and nothing in J holds it there, since only the
+    # slowest joint sets T. The result moves it less than 1e-3 rad (README §Refinement, ties).
+    robot = ROOT / "robots" / "planar3r.urdf"
+    (tmp_path / "task.toml").write_text(
+        f'name = "t"\nrobot = "{robot.as_posix()}"\ngravity = [0.0, 0.0, 0.0]\n[motion]\nstart = [0.0, -1.0, 0.0]\n'
+        "goal = [2.0, 0.0, 0.0]\n[limits]\nacceleration = 8.0\njerk = [10.0, 15.0, 20.0]\neffort = 1e4\n"
+    )
+    task = load_task(tmp_path / "task.toml")
+    solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
+    q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
+    assert np.max(np.abs(q[:, 2])) <= 1e-3
+    assert solution.verify().ok
