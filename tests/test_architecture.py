@@ -43,7 +43,7 @@ ALLOWED = {
     },
     "plotting": {"solution", "dynamics"},
     "output": {"__init__", "errors", "admissible", "profile", "task", "solution", "plotting"},
-    "export": {"solution"},
+    "export": {"errors", "solution"},
     "summary": set(),
     "batch": {"__init__", "errors", "task", "robot", "problem", "solver", "solution", "output", "plotting", "summary"},
     "cli": {
@@ -57,6 +57,7 @@ ALLOWED = {
         "solution",
         "solver",
         "output",
+        "export",
         "plotting",
         "summary",
         "batch",
@@ -67,7 +68,7 @@ ALLOWED = {
 # facades of the public API may have them, never at import time. `trajplan/__init__.py` loads the API lazily;
 # `Solution`'s convenience methods (save, plot, verify) call the writers and the verifier downstream of it.
 DEFERRED = {
-    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output"},
+    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output", "export"},
     "solution": {"output", "solver"},
 }
 # third-party library → the only modules that may import it (numpy and scipy: anywhere)

@@ -6,6 +6,7 @@
     print(solution.T, solution.J, solution.binding)
     run = solution.sample(numpy.linspace(0.0, solution.T, 50))  # q, qd, qdd, qddd, tau at those times
     solution.save("outputs/ex1")  # trajectory.h5 and the plots (see the README, "From Python")
+    trajplan.export_solution(solution, "outputs/ex1/trajectory.json", "json", rate=500)  # ROS 2 JointTrajectory
 
 Importing the package is light and changes nothing in the caller's process: the names below are loaded on first
 use (module ``__getattr__``), so ``import trajplan`` does not pull in the URDF reader, scipy, HDF5 or matplotlib.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 from os import PathLike
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import InfeasibleTaskError, InputError, RobotError, TaskError, TrajplanError
@@ -24,6 +26,7 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from trajplan.admissible import JointLimits, LimitUsage
     from trajplan.dynamics import inverse_dynamics
+    from trajplan.export import ExportError, ExportFormat
     from trajplan.output import read_solution
     from trajplan.robot import RobotModel, load_robot
     from trajplan.solution import Solution, Trajectory
@@ -31,6 +34,7 @@ if TYPE_CHECKING:
     from trajplan.task import Task, load_task
 
 __all__ = [
+    "ExportError",
     "InfeasibleTaskError",
     "InputError",
     "JointLimits",
@@ -44,6 +48,7 @@ __all__ = [
     "TrajplanError",
     "Verification",
     "__version__",
+    "export_solution",
     "inverse_dynamics",
     "load_robot",
     "load_task",
@@ -66,6 +71,7 @@ _LAZY = {
     "Verification": "trajplan.solver",
     "verify_solution": "trajplan.solver",
     "read_solution": "trajplan.output",
+    "ExportError": "trajplan.export",
 }
 
 
@@ -128,3 +134,52 @@ def solve(
     if robot is None:
         robot = load_robot(task.robot_path, task.tip_link)
     return solve_task(task, robot, progress)
+
+
+def export_solution(
+    solution: Solution,
+    path: str | PathLike[str],
+    format: ExportFormat,  # noqa: A002 (the command line's name)
+    *,
+    rate: float | None = None,
+    dt: float | None = None,
+    effort: bool = True,
+) -> Path:
+    """Write ``solution`` resampled at a rate as CSV, ROS 2 JointTrajectory JSON or npz: ``trajplan export``.
+
+    Parameters
+    ----------
+    solution : Solution
+        A solve's result or one read by `read_solution`.
+    path : str or path
+        The file, written atomically (its folder is created); an existing file is replaced.
+    format : "csv", "json" or "npz"
+        See `trajplan.export` for each layout.
+    rate, dt : float
+        Exactly one: the sampling rate (Hz) or step (s). The times are 0, dt, 2·dt, … and T itself
+        (`trajplan.export.export_times`); every sample is exact (`Solution.sample`).
+    effort : bool
+        JSON only: fill each point's ``effort`` with the torques (False leaves it empty).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ExportError
+        A bad format, rate or step.
+    InputError
+        ``path`` is a folder.
+    """
+    from trajplan.export import check_export_path, export_trajectory
+    from trajplan.output import atomic_file
+
+    path = Path(path)
+    check_export_path(path)
+    done = export_trajectory(solution, format, rate, dt, effort=effort)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path) as temporary:
+        temporary.write_bytes(done.content)
+    return path

@@ -301,6 +301,42 @@ def verify(
 
 
 @app.command()
+def export(
+    result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
+    fmt: Annotated[str, typer.Option("--format", help="csv, json (ROS 2 JointTrajectory) or npz.", show_default=False)],
+    rate: Annotated[float | None, typer.Option(help="Sampling rate, Hz (or --dt).", show_default=False)] = None,
+    dt: Annotated[float | None, typer.Option(help="Sampling step, s (or --rate).", show_default=False)] = None,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="File (default: beside the .h5, named for the format).")
+    ] = None,
+    effort: Annotated[
+        bool, typer.Option("--effort/--no-effort", help="json: fill each point's effort with the torques.")
+    ] = True,
+) -> None:
+    """Resample a result at a controller's rate from its profile; write CSV, ROS 2 JointTrajectory JSON or npz."""
+    from trajplan.export import EXPORT_FORMATS, check_export_path, export_step, export_trajectory
+
+    if fmt not in EXPORT_FORMATS:
+        choices = f"{', '.join(EXPORT_FORMATS[:-1])} or {EXPORT_FORMATS[-1]}"
+        raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
+    with _reported():
+        export_step(rate, dt)  # a bad rate is reported before the file is read
+        path = output if output is not None else result.with_suffix(f".{fmt}")
+        check_export_path(path)
+        from trajplan.output import atomic_file, read_solution
+
+        done = export_trajectory(read_solution(result), fmt, rate, dt, effort=effort)
+        path.parent.mkdir(parents=True, exist_ok=True)  # only now is there something to write
+        with atomic_file(path) as temporary:
+            temporary.write_bytes(done.content)
+        t = done.trajectory.t
+        typer.echo(
+            f"wrote {len(t)} points, t = 0 to {t[-1]:.6g} s every {done.step:.6g} s ({1 / done.step:.6g} Hz; "
+            f"last interval {t[-1] - t[-2]:.6g} s), to {path}"
+        )
+
+
+@app.command()
 def batch(
     directory: Annotated[Path, typer.Argument(help="Folder of task files (searched recursively).", show_default=False)],
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder for the results and the summary.")] = Path(

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from trajplan.solver import Verification
     from trajplan.task import PlotFormat, Reference
 
-__all__ = ["LIMIT_KINDS", "History", "RefinementStage", "SolveSettings", "Solution", "Trajectory"]
+__all__ = ["LIMIT_KINDS", "History", "RefinementStage", "SolveSettings", "Solution", "Trajectory", "series_unit"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +35,22 @@ class Trajectory:
     qdd: np.ndarray
     qddd: np.ndarray
     tau: np.ndarray
+
+
+def series_unit(joint_unit: str, kind: str) -> str:
+    """The SI unit of the time series ``kind`` (q, qd, qdd, qddd or tau) of a joint measured in ``joint_unit``.
+
+    ``joint_unit`` is a `Solution.joint_units` entry: "rad" (revolute, continuous) or "m" (prismatic), whose
+    torque is then a force in N.
+    """
+    force = "N·m" if joint_unit == "rad" else "N"
+    return {
+        "q": joint_unit,
+        "qd": f"{joint_unit}/s",
+        "qdd": f"{joint_unit}/s²",
+        "qddd": f"{joint_unit}/s³",
+        "tau": force,
+    }[kind]
 
 
 @dataclass(frozen=True, eq=False)
