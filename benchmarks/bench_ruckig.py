@@ -77,7 +77,8 @@ def task_text(urdf: Path, start: np.ndarray, goal: np.ndarray, v: list, a: list,
 def main(n_tasks: int, seed: int, knots: int) -> None:
     reuse_freed_memory()  # as `trajplan solve` does: this process is the benchmark's own
     rng = np.random.default_rng(seed)
-    print(f"{'robot':6} {'task':>4} {'T_Ruckig [s]':>12} {'T [s]':>9} {'T/T_Ruckig':>10} {'binding':>22} {'solve [s]':>9}")
+    header = ("robot", "task", "T_Ruckig [s]", "T [s]", "T/T_Ruckig", "binding", "solve [s]")
+    print("{:6} {:>4} {:>12} {:>9} {:>10} {:>22} {:>9}".format(*header))
     ratios: dict[str, list[float]] = {}
     with TemporaryDirectory() as folder:
         for name, (urdf, v, a, j) in CASES.items():

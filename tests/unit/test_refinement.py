@@ -82,8 +82,9 @@ def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: floa
     np.testing.assert_allclose(at.inequality_jacobian, fd_rows, rtol=1e-6, atol=1e-6)
 
 
-# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is bang-bang, which the spline approaches as its
-# knots double (the bound: 0.5 %; measured 0.20-0.26 % at 17 knots, 0.07-0.15 % at 33).
+# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is
+# bang-bang, which the spline approaches as its knots double (the bound: 0.5 %; measured 0.20-0.26 % at
+# 17 knots, 0.07-0.15 % at 33).
 CLOSED_FORMS = [
     ("acceleration = [3.0]\neffort = [1000.0]", 2 * np.sqrt(1.2 / 3.0)),  # T = 2√(Δq/a)
     ("velocity = [1.0]\nacceleration = [3.0]\neffort = [1000.0]", 1.2 / 1.0 + 1.0 / 3.0),  # trapezoid Δq/v + v/a
