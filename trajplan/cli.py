@@ -175,6 +175,7 @@ def _print_summary(solution: Solution, folder: Path) -> None:
         rows.append(("reference", f"{shown} ({ref.source})"))
     rows += [
         ("binding limit", solution.binding),
+        ("ends", "q̇ = q̈ = 0" if solution.profile.ends == "acceleration" else "q̇ = 0 (the thesis's; q̈ steps)"),
         ("admissible T [s]", f"[{solution.interval[0]:.6g}, {solution.interval[1]:.6g}]"),
         ("evaluations", f"{history.evaluations} in {history.generations} generations"),
         ("search alone", f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"),

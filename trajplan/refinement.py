@@ -1,8 +1,8 @@
 """The local refinement after the genetic search: spline profiles Q(ξ) and T optimised together (README §Refinement).
 
 The genetic search (README §5) finds the basin; this stage goes to the bottom of it. The profile becomes one
-clamped cubic spline per joint through uniform knots in ξ (`trajplan.profile.spline_basis`), and its interior
-ordinates and T are optimised together by a constrained SQP method (`trajplan.local`) with every limit a
+cubic spline per joint through uniform knots in ξ, at rest at both ends (`trajplan.profile.spline_basis`), and
+its interior ordinates and T are optimised together by a constrained SQP method (`trajplan.local`) with every limit a
 constraint at every sample — never a penalty:
 
     minimise  J(C, T) = T [α + (1-α)(β Σ_s w_s Σ_i τ̄_si² + (1-β) Σ_s w_s Σ_i τ̄_si² (Q'_si / (T v_i))²)]  (eq. 3.14)
@@ -19,7 +19,12 @@ dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1
 
 The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
 spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
-reached.
+reached. For minimum time (α = 1) a last stage breaks ties: among the profiles within TIE of the least J it
+takes the one that moves least (`settle_model`), so that a joint which need not move stays still.
+
+The splines are those of `trajplan.profile.rest_spline` for the task's ends: with "acceleration" ends Q'' = 0 at
+ξ = 0 and 1 by construction (two more breakpoints, no extra constraint), and every exact row above runs over
+the breakpoints, not only the knots.
 """
 
 from __future__ import annotations
@@ -481,11 +486,13 @@ def refine_profile(
         finals.append((C, T, J))
     C, T, J = min(finals, key=lambda r: r[2])
     # Among the profiles of (nearly) the least J, the one that moves least: the optimum's own freedom (a joint
-    # that is not on the binding limit) is spent on staying still rather than left to the seed's wandering.
+    # that is not on the binding limit) is spent on staying still rather than left to the seed's wandering. Only
+    # minimum time has such ties: with α < 1 every joint's motion costs its torque in J.
     # (Accepted up to twice TIE: SLSQP meets the cap to its own accuracy; the exact best T follows on the dense grid.)
-    settled = run(C, T, J_cap=J * (1 + TIE))
-    if settled is not None and settled[2] <= J * (1 + 2 * TIE):
-        C, T, J = settled
+    if problem.alpha == 1.0:
+        settled = run(C, T, J_cap=J * (1 + TIE))
+        if settled is not None and settled[2] <= J * (1 + 2 * TIE):
+            C, T, J = settled
     return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
 
 

@@ -1,0 +1,36 @@
+"""The UR10 with its wrists at rest (start = goal): minimum time leaves them free, and the result keeps them still
+(README §Refinement, ties). Slow: a 6-joint solve with the refinement (~40-100 s here)."""
+
+from __future__ import annotations
+
+from importlib.metadata import distribution
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trajplan.problem import build_problem
+from trajplan.robot import load_robot
+from trajplan.solver import solve_problem
+from trajplan.task import load_task
+
+ROBOTS = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
+UR10 = ROBOTS / "ur_description" / "urdf" / "ur10_robot.urdf"
+
+
+@pytest.mark.slow
+def test_ur10_wrists_that_need_not_move_stay_within_a_milliradian(tmp_path: Path) -> None:
+    (tmp_path / "ur10.toml").write_text(
+        f'name = "ur10"\nrobot = "{UR10.as_posix()}"\n[motion]\n'
+        "start = [0.0, -1.2, 1.0, 0.0, 1.57, 0.0]\ngoal = [1.5, -1.0, 1.4, 0.0, 1.57, 0.0]\n"
+        "[limits]\nacceleration = 10\njerk = 100\n"
+    )
+    task = load_task(tmp_path / "ur10.toml")
+    problem = build_problem(task, load_robot(task.robot_path))
+    solution = solve_problem(problem)
+    q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
+    deviation = np.max(np.abs(q - problem.start), axis=0)
+    assert np.all(deviation[3:] <= 1e-3), deviation
+    assert solution.verify().ok
+    ends = solution.sample(np.array([0.0, solution.T]))
+    assert np.max(np.abs(ends.qdd)) <= 1e-9
