@@ -43,6 +43,7 @@ ALLOWED = {
     },
     "plotting": {"solution", "dynamics"},
     "output": {"__init__", "errors", "admissible", "profile", "task", "solution", "plotting"},
+    "verification": {"errors", "admissible", "problem", "profile", "robot", "solution", "solver", "output"},
     "export": {"solution"},
     "summary": set(),
     "batch": {"__init__", "errors", "task", "robot", "problem", "solver", "solution", "output", "plotting", "summary"},
@@ -57,6 +58,7 @@ ALLOWED = {
         "solution",
         "solver",
         "output",
+        "verification",
         "plotting",
         "summary",
         "batch",
@@ -67,8 +69,8 @@ ALLOWED = {
 # facades of the public API may have them, never at import time. `trajplan/__init__.py` loads the API lazily;
 # `Solution`'s convenience methods (save, plot, verify) call the writers and the verifier downstream of it.
 DEFERRED = {
-    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output"},
-    "solution": {"output", "solver"},
+    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output", "verification"},
+    "solution": {"output", "solver", "verification"},
 }
 # third-party library → the only modules that may import it (numpy and scipy: anywhere)
 RESTRICTED = {

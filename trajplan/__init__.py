@@ -27,8 +27,9 @@ if TYPE_CHECKING:
     from trajplan.output import read_solution
     from trajplan.robot import RobotModel, load_robot
     from trajplan.solution import Solution, Trajectory
-    from trajplan.solver import Progress, Verification, verify_solution
+    from trajplan.solver import Progress
     from trajplan.task import Task, load_task
+    from trajplan.verification import Verification, verify_solution
 
 __all__ = [
     "InfeasibleTaskError",
@@ -63,8 +64,8 @@ _LAZY = {
     "LimitUsage": "trajplan.admissible",
     "Solution": "trajplan.solution",
     "Trajectory": "trajplan.solution",
-    "Verification": "trajplan.solver",
-    "verify_solution": "trajplan.solver",
+    "Verification": "trajplan.verification",
+    "verify_solution": "trajplan.verification",
     "read_solution": "trajplan.output",
 }
 

@@ -261,12 +261,13 @@ def plot(
     if fmt not in PLOT_FORMATS:
         choices = f"{', '.join(PLOT_FORMATS[:-1])} or {PLOT_FORMATS[-1]}"
         raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
-    from trajplan.output import read_solution
+    from trajplan.output import read_solution, write_plots
 
     with _reported():
         solution = read_solution(result)
+        # Into the result's own folder, the folder is re-staged whole with a new manifest (`write_plots`).
         directory = output if output is not None else result.parent
-        for path in solution.plot(directory, fmt):
+        for path in write_plots(directory, solution, fmt):
             typer.echo(str(path))
 
 
@@ -274,30 +275,36 @@ def plot(
 def verify(
     result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
 ) -> None:
-    """Rebuild a result from its profile, recompute its torques with its robot, and check every limit and J."""
+    """Rebuild a result from its profile and task, check every limit, and every stored item and file."""
     from rich.table import Table
 
     from trajplan.admissible import LIMIT_KINDS
     from trajplan.output import read_solution
-    from trajplan.solver import reuse_freed_memory, verify_solution
+    from trajplan.solver import reuse_freed_memory
+    from trajplan.verification import verify_result
 
     reuse_freed_memory()  # this process is the command's own
     with _reported():
-        solution = read_solution(result)
-        check = verify_solution(solution)
+        joint_names = read_solution(result).joint_names
+        check = verify_result(result)
         table = Table(title=f"verify {result}")
         table.add_column("limit")
-        for name in solution.joint_names:
+        for name in joint_names:
             table.add_column(name, justify="right")
         for kind in LIMIT_KINDS:
             table.add_row(kind, *(f"{u:.6f}" for u in getattr(check.usage, kind)))
         _console().print(table)
         typer.echo(f"T = {check.T:.6g} s, J = {check.J:.6g} (stored {check.stored_J:.6g})")
+        if not check.manifest:
+            typer.echo(f"note: no manifest.json beside {result.name}: the folder's other files were not checked")
         if not check.ok:
             for line in check.problems:
                 typer.echo(f"error: {result}: {line}", err=True)
             raise typer.Exit(code=EXIT_INPUT)
-        typer.echo("ok: every limit holds on the dense grid and the stored figures agree")
+        typer.echo(
+            "ok: every limit holds on the dense grid; every stored item agrees with its recomputation or its "
+            "SHA-256" + ("; every file matches manifest.json" if check.manifest else "")
+        )
 
 
 @app.command()

@@ -34,3 +34,14 @@ class InfeasibleTaskError(TrajplanError):
     def __init__(self, message: str, binding: str = "") -> None:
         self.binding = binding
         super().__init__(message)
+
+
+class OutputError(TrajplanError):
+    """A result cannot be written where asked: a file in the way, no permission, a full or read-only disk.
+
+    The message names the path, what it should have been and the operating system's reason.
+    """
+
+    def __init__(self, path: Path | str, expected: str, got: str) -> None:
+        self.path, self.expected, self.got = Path(path), expected, got
+        super().__init__(f"{path}: output: expected {expected}, got {got}")

@@ -1,9 +1,14 @@
 """`Solution` ↔ HDF5 (``trajectory.h5``), and the one atomic writer of files and result folders.
 
-Every file trajplan writes goes through `atomic_file` and every result folder through `atomic_folder`: the content
-is staged under a fresh, unpredictable hidden name in the destination's own folder (``tempfile``), flushed to disk,
-then renamed into place, so that a file or folder under its final name is always complete. A result folder
-(`write_result`) holds ``trajectory.h5``, the plots, and any extra files (a batch's ``result.json``) written last.
+A result folder is complete or absent. `write_result` renders everything in memory (the HDF5 image, the plots),
+writes it into a fresh private staging folder made by `tempfile.mkdtemp` beside the destination (files created
+exclusively, never through a symlink), adds ``manifest.json`` (every file's SHA-256 and size), flushes files and
+folder to disk and swaps the folder into place with one rename (renameat2 RENAME_EXCHANGE on Linux): a reader
+sees the earlier result or the new one, never a mix. Any failure (a full or read-only disk, an interrupt) removes
+the staging folder and leaves the earlier result as it was; the operating system's reason becomes an
+`OutputError`. Single files (a batch's summary) go through `atomic_file`: a fresh temporary file renamed over the
+destination. Every item of ``trajectory.h5`` that `trajplan verify` cannot recompute is covered by a SHA-256
+recorded in ``/integrity`` (`RECOMPUTED` lists the others).
 
 Layout (also in the README):
 - root datasets ``t`` (n_t,), ``q qd qdd qddd tau`` (n_t, n_dof), each with a ``unit`` attribute; root attributes
@@ -18,25 +23,35 @@ Layout (also in the README):
   attributes; datasets ``best mean feasible`` per generation; ``stages/`` with one dataset per field of a
   refinement stage (``knots samples T J iterations status seconds``), one row per stage.
 - ``reference/``: attributes ``source T J`` of a published result, when the task gives one.
+- ``integrity/``: attribute ``sha256``, a JSON table of item → SHA-256 of its bytes, for every item not in
+  `RECOMPUTED` (items are named ``/group/dataset`` and ``/group/@attribute``).
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import errno
+import functools
+import hashlib
+import io
+import json
 import os
 import shutil
+import stat
+import sys
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 import h5py
 import numpy as np
 
 from trajplan import __version__
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
-from trajplan.errors import InputError
+from trajplan.errors import InputError, OutputError
 from trajplan.plotting import figures, save_figure
 from trajplan.profile import CompositeProfile, Profile, SplineProfile
 from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
@@ -73,6 +88,32 @@ def _units(joint_unit: str, kind: str) -> str:
 
 # ------------------------------------------------------------------------------------------------ atomic writing
 
+MANIFEST = "manifest.json"  # a result folder's other files with their SHA-256 and size, written last
+_RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2  # renameat2(2) flags, from <linux/fs.h>
+_AT_FDCWD = -100  # renameat2(2): paths relative to the working directory
+_SWAP_ATTEMPTS = 100  # renames tried against concurrent writers of the same folder before giving up
+# A file of a staging folder is always new: never opened through a symlink or over an existing file.
+_OPEN_NEW = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+
+
+class _RenameUnsupportedError(Exception):
+    """renameat2(2) is missing (not Linux, glibc < 2.28) or the file system refuses its flags (e.g. NFS)."""
+
+
+def _reason(err: OSError) -> str:
+    """The operating system's reason, e.g. ``No space left on device (ENOSPC)``."""
+    name = errno.errorcode.get(err.errno, "") if err.errno else ""
+    return f"{err.strerror or err}" + (f" ({name})" if name else "")
+
+
+@contextmanager
+def _reported(path: Path, expected: str) -> Iterator[None]:
+    """Turn an operating-system error (full or read-only disk, no permission, a file in the way) into the error line."""
+    try:
+        yield
+    except OSError as err:
+        raise OutputError(path, expected, _reason(err)) from err
+
 
 def _permissions(mode: int) -> int:
     """``mode`` less the process's umask: what a plain open() or mkdir() would have given (tempfile gives 0o600)."""
@@ -82,53 +123,161 @@ def _permissions(mode: int) -> int:
 
 
 def _fsync(path: Path) -> None:
-    """Flush a file or a folder's entries to disk (a rename is durable only once both are)."""
-    fd = os.open(path, os.O_RDONLY)
+    """Flush a file or a folder's entries to disk (a rename is durable only once both are); never via a symlink."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
 
 
-@contextmanager
-def atomic_file(path: Path) -> Iterator[Path]:
-    """Yield a fresh temporary path beside ``path``; when the block succeeds, flush it and rename it to ``path``.
+def _remove(path: Path) -> None:
+    """Remove a file, a symlink (not its target) or a folder tree (symlinks inside unfollowed); nothing if absent."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if stat.S_ISDIR(mode):
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        Path(path).unlink(missing_ok=True)
 
-    The temporary file (``.<name>.<random>.partial``, created empty and private by `tempfile.mkstemp`) is removed
-    if the block fails, so ``path`` either keeps its old content or holds the complete new one. A symlink at
-    ``path`` is replaced, never followed.
+
+def _write_new(path: Path, data: bytes) -> None:
+    """Create ``path`` (it must not exist; a symlink there is refused, not followed) holding ``data``."""
+    fd = os.open(path, _OPEN_NEW, 0o666)
+    try:
+        view = memoryview(data)
+        while view:  # os.write may write less than asked
+            view = view[os.write(fd, view) :]
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_file(path: Path) -> Iterator[BinaryIO]:
+    """Yield a binary stream to a fresh temporary file beside ``path``; when the block succeeds, flush it and rename
+    it to ``path``.
+
+    The temporary file (``.<name>.<random>.partial``, created exclusively and private by `tempfile.mkstemp`, and
+    written through its descriptor, never reopened by name) is removed if the block fails, so ``path`` either
+    keeps its old content or holds the complete new one. A symlink at ``path`` is replaced, never followed.
     """
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    os.close(fd)
-    temporary = Path(name)
+    temporary, done = Path(name), False
     try:
-        yield temporary
-        os.chmod(temporary, _permissions(0o666))
-        _fsync(temporary)
+        with os.fdopen(fd, "wb") as stream:
+            yield stream
+            stream.flush()
+            os.fchmod(stream.fileno(), _permissions(0o666))
+            os.fsync(stream.fileno())
         os.replace(temporary, path)
+        done = True
+        _fsync(path.parent)
     finally:
-        temporary.unlink(missing_ok=True)
+        if not done:
+            temporary.unlink(missing_ok=True)
 
 
 def write_text(path: Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically; return the path."""
-    with atomic_file(path) as temporary:
-        temporary.write_text(text, encoding="utf-8")
+    """Write ``text`` (UTF-8) to ``path`` atomically; return the path.
+
+    Raises
+    ------
+    OutputError
+        The file cannot be written (no permission, a full or read-only disk).
+    """
+    with _reported(path, "a writable file"), atomic_file(path) as stream:
+        stream.write(text.encode("utf-8"))
     return Path(path)
+
+
+@functools.cache
+def _renameat2() -> Callable[..., int] | None:
+    """glibc's renameat2(2), or None where there is none."""
+    if not sys.platform.startswith("linux"):
+        return None
+    function = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if function is not None:
+        function.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
+        function.restype = ctypes.c_int
+    return function
+
+
+def _rename(source: Path, target: Path, flags: int) -> None:
+    """renameat2(source, target, flags): atomic exchange or no-replace rename of two names (never follows links)."""
+    function = _renameat2()
+    if function is None:
+        raise _RenameUnsupportedError
+    if function(_AT_FDCWD, os.fsencode(source), _AT_FDCWD, os.fsencode(target), flags) != 0:
+        code = ctypes.get_errno()
+        if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+            raise _RenameUnsupportedError
+        raise OSError(code, os.strerror(code), str(source), None, str(target))
+
+
+def _swap_into_place(staging: Path, folder: Path) -> list[Path]:
+    """Put the complete ``staging`` folder at ``folder``; return the paths that now hold what was there, to remove.
+
+    On Linux the two names are exchanged in one step (renameat2 RENAME_EXCHANGE): a reader of ``folder`` sees
+    the old result or the new one, never neither and never a mix, and what was there (an earlier result, or a
+    symlink planted at the name) ends up under the staging name, unfollowed. Where nothing is there yet, the
+    folder is moved in with RENAME_NOREPLACE, so that a concurrent writer that lands first is exchanged with,
+    not silently merged. Elsewhere (no renameat2, or a file system without it) the old folder is renamed aside
+    first: ``folder`` is then briefly absent, but still never mixed.
+    """
+    for _ in range(_SWAP_ATTEMPTS):
+        try:
+            _rename(staging, folder, _RENAME_EXCHANGE)
+            return [staging]
+        except FileNotFoundError:
+            pass  # nothing at ``folder`` yet
+        except _RenameUnsupportedError:
+            return _swap_by_renaming(staging, folder)
+        try:
+            _rename(staging, folder, _RENAME_NOREPLACE)
+            return []
+        except FileExistsError:
+            continue  # another writer landed in between: exchange with its result
+    raise OSError(errno.EBUSY, "other writers keep replacing it", str(folder))
+
+
+def _swap_by_renaming(staging: Path, folder: Path) -> list[Path]:
+    """The portable swap: rename whatever is at ``folder`` aside (``.<name>.<random>.old``), then rename in."""
+    aside: list[Path] = []
+    for _ in range(_SWAP_ATTEMPTS):
+        try:
+            os.rename(staging, folder)  # replaces nothing but an absent name or an empty folder
+            return aside
+        except OSError as err:
+            if err.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+                raise
+        old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old", dir=folder.parent))
+        try:
+            if folder.is_symlink() or not folder.is_dir():
+                os.rmdir(old)  # only a folder may be renamed onto the (empty) placeholder
+            os.rename(folder, old)
+        except FileNotFoundError:
+            _remove(old)  # another writer moved it first
+            continue
+        aside.append(old)
+    raise OSError(errno.EBUSY, "other writers keep replacing it", str(folder))
 
 
 @contextmanager
 def atomic_folder(folder: Path) -> Iterator[Path]:
     """Yield a fresh private folder beside ``folder``; when the block succeeds, swap it into place as ``folder``.
 
-    The staging folder (``.<name>.<random>.partial``, from `tempfile.mkdtemp`) is removed if the block fails. An
-    existing ``folder`` is first renamed aside (``.<name>.<random>.old``) and removed after the swap: a crash in
-    between leaves it under a hidden name, never a half folder under the result's name. The parent is created.
+    The staging folder (``.<name>.<random>.partial``, from `tempfile.mkdtemp`: created exclusively, mode 0700)
+    is removed if the block fails (or the process is interrupted; only ``kill -9`` leaves it, under its hidden
+    name). On success its files and entries are flushed to disk and it replaces ``folder`` as a whole
+    (`_swap_into_place`); the earlier content is then removed. The parent is created.
     """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
+    replaced: list[Path] = []
     try:
         yield staging
         for child in staging.rglob("*"):
@@ -136,39 +285,56 @@ def atomic_folder(folder: Path) -> Iterator[Path]:
                 _fsync(child)
         os.chmod(staging, _permissions(0o777))
         _fsync(staging)
-        old = None
-        if folder.exists() or folder.is_symlink():
-            # A rename replaces only an empty folder, so move the old one aside onto an empty placeholder.
-            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old", dir=folder.parent))
-            os.replace(folder, old)
-        os.replace(staging, folder)
+        replaced = _swap_into_place(staging, folder)
         _fsync(folder.parent)
-        if old is not None:
-            if old.is_symlink() or not old.is_dir():
-                old.unlink()
-            else:
-                shutil.rmtree(old, ignore_errors=True)
     finally:
-        shutil.rmtree(staging, ignore_errors=True)  # only left when the block failed
+        for path in (staging, *replaced):  # the failed staging folder, or what the swap replaced
+            _remove(path)
 
 
 def check_result_folder(folder: Path) -> None:
-    """Check that ``folder`` can take a result: absent, empty, or an earlier result (it holds ``trajectory.h5``).
+    """Check, before any work, that ``folder`` can take a result; create nothing.
 
-    A result folder is replaced as a whole, so a folder with other content is refused rather than emptied.
+    ``folder`` must be absent, empty, or an earlier result (it holds ``trajectory.h5``), and its parent (or the
+    nearest existing ancestor, where the missing folders would be created) a folder this process may write in:
+    probed by creating and removing a fresh private folder there (`tempfile.mkdtemp`), which also catches a
+    read-only file system. A result folder is replaced as a whole, so a folder with other content is refused
+    rather than emptied; a symlink at its name is refused rather than written through.
 
     Raises
     ------
-    InputError
-        ``folder`` is a file, or a folder holding something other than an earlier result.
+    OutputError
+        ``folder`` is a file or a symlink, holds something other than an earlier result, or cannot be written.
     """
     folder = Path(folder)
-    if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
-        raise InputError(folder, "output", "a folder for the result", "a file")
-    if folder.is_dir() and any(folder.iterdir()) and not (folder / RESULT_H5).is_file():
-        raise InputError(
-            folder, "output", "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
-        )
+    with _reported(folder, "a folder where the result can be written"):
+        if folder.is_symlink():
+            raise OutputError(
+                folder, "a folder for the result", "a symbolic link (results are never written through one)"
+            )
+        if folder.exists() and not folder.is_dir():
+            raise OutputError(folder, "a folder for the result", "a file")
+        if folder.is_dir() and any(folder.iterdir()) and not (folder / RESULT_H5).is_file():
+            raise OutputError(
+                folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
+            )
+        parent = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists() or p.is_symlink())
+        if parent == folder.absolute():
+            parent = parent.parent  # the swap renames in the folder's parent
+        if not parent.is_dir():
+            raise OutputError(parent, "a folder to hold the result folder", "a file")
+        os.rmdir(tempfile.mkdtemp(prefix=".trajplan-probe.", dir=parent))
+
+
+def _result_files(folder: Path, files: Mapping[str, bytes]) -> None:
+    """Create ``files`` (name → content) in the new staging ``folder``, then the manifest that lists them."""
+    for name, data in files.items():
+        _write_new(folder / name, data)
+    listing = {
+        name: {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)} for name, data in sorted(files.items())
+    }
+    manifest = {"trajplan_version": __version__, "files": listing}
+    _write_new(folder / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
 
 
 def write_result(
@@ -177,53 +343,227 @@ def write_result(
     plot_format: PlotFormat | None = "png",
     extra_files: Mapping[str, str] | None = None,
 ) -> Path:
-    """Write a result folder atomically: ``trajectory.h5``, the plots, then ``extra_files``; return the folder.
+    """Write a result folder as a whole: ``trajectory.h5``, the plots, ``extra_files`` and ``manifest.json``.
+
+    Everything is rendered in memory first, then written into a fresh private staging folder and swapped into
+    place (`atomic_folder`): ``folder`` is the earlier result or the complete new one, never a mix, whatever
+    happens meanwhile (a full disk, an interrupt, another writer of the same folder).
 
     Parameters
     ----------
     folder : Path
-        The result folder; an earlier one there is replaced as a whole (see `atomic_folder`).
+        The result folder; an earlier one there is replaced as a whole.
     solution : Solution
     plot_format : "png", "svg", "pdf" or None
-        Format of the figures (`write_plots`); None draws none.
+        Format of the figures (`render_plots`); None draws none.
     extra_files : mapping of file name to text, optional
-        Written last, e.g. a batch's ``result.json``: a folder that holds them is complete.
+        E.g. a batch's ``result.json``.
 
     Raises
     ------
-    InputError
-        ``folder`` holds something other than an earlier result (`check_result_folder`).
+    OutputError
+        ``folder`` cannot take the result (`check_result_folder`), or writing it failed (ENOSPC, EROFS, EACCES,
+        …): nothing was left behind, and an earlier result there is intact.
     """
+    folder = Path(folder)
     check_result_folder(folder)
-    with atomic_folder(folder) as staging:
-        write_solution(staging / RESULT_H5, solution)
-        if plot_format is not None:
-            write_plots(staging, solution, plot_format)
-        for name, text in (extra_files or {}).items():
-            (staging / name).write_text(text, encoding="utf-8")
-    return Path(folder)
+    files = {RESULT_H5: solution_image(solution)}
+    if plot_format is not None:
+        files.update(render_plots(solution, plot_format))
+    files.update({name: text.encode("utf-8") for name, text in (extra_files or {}).items()})
+    with _reported(folder, "a folder where the result can be written"), atomic_folder(folder) as staging:
+        _result_files(staging, files)
+    return folder
+
+
+def render_plots(solution: Solution, fmt: PlotFormat = "png") -> dict[str, bytes]:
+    """Every figure of ``solution``, rendered in memory: file name ``<stem>.<fmt>`` → its bytes."""
+    rendered = {}
+    for stem, fig in figures(solution).items():
+        stream = io.BytesIO()
+        save_figure(fig, stream, fmt)
+        rendered[f"{stem}.{fmt}"] = stream.getvalue()
+    return rendered
 
 
 def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") -> list[Path]:
-    """Write every figure of ``solution`` into the existing ``directory`` as ``<stem>.<fmt>``, each atomically."""
-    written = []
-    for stem, fig in figures(solution).items():
-        path = Path(directory) / f"{stem}.{fmt}"
-        with atomic_file(path) as temporary:
-            save_figure(fig, temporary, fmt)
-        written.append(path)
-    return written
+    """Write every figure of ``solution`` into the existing ``directory`` as ``<stem>.<fmt>``; return the paths.
+
+    Into a result folder (one with ``manifest.json``), the folder is re-staged as a whole with its other files
+    and a new manifest (`atomic_folder`); elsewhere each figure is written atomically (`atomic_file`).
+
+    Raises
+    ------
+    OutputError
+        A figure cannot be written (no permission, a full or read-only disk).
+    """
+    directory = Path(directory)
+    rendered = render_plots(solution, fmt)
+    with _reported(directory, "a folder where the plots can be written"):
+        if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
+            kept = {}
+            for child in sorted(directory.iterdir()):
+                if child.name in rendered or child.name == MANIFEST:
+                    continue
+                if child.is_symlink() or not child.is_file():
+                    raise OutputError(child, "a file of the result folder", "a symbolic link or a folder")
+                kept[child.name] = child.read_bytes()
+            with atomic_folder(directory) as staging:
+                _result_files(staging, {**kept, **rendered})
+        else:
+            for name, data in rendered.items():
+                with atomic_file(directory / name) as stream:
+                    stream.write(data)
+    return [directory / name for name in rendered]
+
+
+def manifest_problems(folder: Path) -> tuple[str, ...] | None:
+    """Check a result folder against its ``manifest.json``: every file listed, whole, and nothing else.
+
+    Returns
+    -------
+    tuple of str or None
+        One line per difference, naming the file; None when the folder has no manifest (nothing to check).
+    """
+    path = Path(folder) / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        listing = json.loads(path.read_text(encoding="utf-8"))["files"]
+        expected = {str(name): (str(entry["sha256"]), int(entry["size"])) for name, entry in listing.items()}
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return (f"{MANIFEST}: not a manifest written by trajplan",)
+    problems = []
+    for name, (sha256, size) in sorted(expected.items()):
+        member = Path(folder) / name
+        if member.is_symlink() or not member.is_file():
+            problems.append(f"{name}: listed in {MANIFEST} but missing")
+            continue
+        data = member.read_bytes()
+        if len(data) != size or hashlib.sha256(data).hexdigest() != sha256:
+            problems.append(f"{name}: its SHA-256 differs from the one in {MANIFEST}: the file changed")
+    for child in sorted(Path(folder).iterdir()):
+        if child.name not in expected and child.name != MANIFEST:
+            problems.append(f"{child.name}: in the result folder but not in {MANIFEST}")
+    return tuple(problems)
 
 
 # ----------------------------------------------------------------------------------------------------------- HDF5
 
+INTEGRITY = "integrity"  # group of one attribute, sha256: a JSON table item → SHA-256 of its bytes
+# The items that `trajplan.verification.verify_solution` recomputes from the stored profile and task and compares;
+# every other dataset and attribute is covered by its SHA-256, recorded in /integrity when the file is written.
+RECOMPUTED = frozenset(
+    {
+        "/t",
+        *(f"/{kind}" for kind in _TIME_SERIES),
+        "/@joint_names",
+        "/@units",
+        "/@task_name",
+        "/@robot_sha256",
+        "/profile/xi",
+        *(f"/limits/{name}" for name in _LIMIT_NAMES),
+        *(f"/solution/@{name}" for name in ("T", "J", "alpha", "beta", "interval", "binding")),
+        *(f"/solution/usage/{kind}" for kind in LIMIT_KINDS),
+        "/reference/@source",
+        "/reference/@T",
+        "/reference/@J",
+    }
+)
+
+
+def _items(f: h5py.File) -> dict[str, object]:
+    """Every dataset (``/a/b``) and attribute (``/a/@name``, ``/@name`` at the root) of a file, as h5py reads it."""
+    items: dict[str, object] = {f"/@{name}": value for name, value in f.attrs.items()}
+
+    def visit(name: str, obj: h5py.Group | h5py.Dataset) -> None:
+        if name == INTEGRITY or name.startswith(f"{INTEGRITY}/"):
+            return
+        if isinstance(obj, h5py.Dataset):
+            items[f"/{name}"] = obj[()]
+        items.update({f"/{name}/@{key}": value for key, value in obj.attrs.items()})
+
+    f.visititems(visit)
+    return items
+
+
+def _digest(value: object) -> str:
+    """SHA-256 of an item's shape, type and bytes; strings (h5py gives str or bytes) by their UTF-8 encoding."""
+    array = np.asarray(value)
+    digest = hashlib.sha256(repr(array.shape).encode())
+    if array.dtype.kind in "OSU":
+        for element in array.ravel():
+            data = element if isinstance(element, bytes) else str(element).encode("utf-8")
+            digest.update(len(data).to_bytes(8, "little") + data)
+    else:
+        digest.update(array.dtype.str.encode() + np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
+def solution_image(solution: Solution) -> bytes:
+    """The complete ``trajectory.h5`` of ``solution``, built in memory.
+
+    HDF5 writes its metadata lazily from a cache; on a real file, a write that fails (a full disk) surfaces only at
+    close, leaves the library with half-closed objects, and its exit handler then crashes the process (SIGSEGV in
+    ``H5FO_top_decr`` from ``H5_term_library``). In memory nothing can fail that way: the bytes are written to
+    disk afterwards by plain system calls, whose errors are ordinary ``OSError``\\ s.
+    """
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
+        _write(f, solution)
+        digests = {name: _digest(value) for name, value in _items(f).items() if name not in RECOMPUTED}
+        f.create_group(INTEGRITY).attrs["sha256"] = json.dumps(digests, sort_keys=True)
+    return buffer.getvalue()
+
 
 def write_solution(path: Path, solution: Solution) -> Path:
-    """Write ``solution`` to the HDF5 file ``path`` atomically and return the path."""
+    """Write ``solution`` to the HDF5 file ``path`` atomically and return the path.
+
+    Raises
+    ------
+    OutputError
+        The file cannot be written (no permission, a full or read-only disk); nothing is left behind.
+    """
     path = Path(path)
-    with atomic_file(path) as temporary, h5py.File(temporary, "w") as f:
-        _write(f, solution)
+    data = solution_image(solution)
+    with _reported(path, "a writable file"), atomic_file(path) as stream:
+        stream.write(data)
     return path
+
+
+def integrity_problems(path: Path) -> tuple[str, ...]:
+    """Check every item of a ``trajectory.h5`` that is not recomputed (`RECOMPUTED`) against its recorded SHA-256.
+
+    Returns one line per difference, naming the item: changed, missing, or not written by trajplan.
+
+    Raises
+    ------
+    InputError
+        The file is not HDF5.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            items = _items(f)
+            recorded = f[INTEGRITY].attrs.get("sha256") if INTEGRITY in f else None
+    except OSError as err:
+        raise InputError(path, "file", "an HDF5 file written by trajplan", str(err)) from err
+    try:
+        digests = json.loads(_text(recorded)) if recorded is not None else None
+    except ValueError:
+        digests = None
+    if not isinstance(digests, dict):
+        return (f"/{INTEGRITY}: missing or unreadable: the file's history and settings cannot be checked",)
+    problems = []
+    for name in sorted(items.keys() - RECOMPUTED):
+        if name not in digests:
+            problems.append(f"{name}: not written by trajplan")
+        elif _digest(items[name]) != digests[name]:
+            problems.append(f"{name}: its SHA-256 differs from the one recorded when the file was written")
+    problems += [
+        f"{name}: recorded when the file was written, now missing" for name in sorted(digests.keys() - items.keys())
+    ]
+    return tuple(problems)
 
 
 def _write(f: h5py.File, s: Solution) -> None:

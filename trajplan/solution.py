@@ -15,8 +15,8 @@ from trajplan.profile import Profile, sample_profile, time_scale
 if TYPE_CHECKING:
     from trajplan.problem import Problem
     from trajplan.robot import RobotModel
-    from trajplan.solver import Verification
     from trajplan.task import PlotFormat, Reference
+    from trajplan.verification import Verification
 
 __all__ = ["LIMIT_KINDS", "History", "RefinementStage", "SolveSettings", "Solution", "Trajectory"]
 
@@ -94,7 +94,7 @@ class Solution:
     ``T`` and ``J`` are the transfer time T_Q (s) and the criterion J(T_Q) (Bendali 2012, eq. 3.14) in the notation
     of the README's method section. The methods are conveniences over the library's functions: `sample` (the
     profile's splines at any time, `save` (`trajplan.output.write_result`), `plot` (`trajplan.output.write_plots`)
-    and `verify` (`trajplan.solver.verify_solution`).
+    and `verify` (`trajplan.verification.verify_solution`).
     """
 
     task_name: str
@@ -176,8 +176,8 @@ class Solution:
         return write_plots(directory, self, format)
 
     def verify(self, robot: RobotModel | None = None) -> Verification:
-        """Re-check this result from its profile alone (`trajplan.solver.verify_solution`)."""
-        from trajplan.solver import verify_solution  # deferred: the solver is downstream of this module
+        """Re-check this result from its profile alone (`trajplan.verification.verify_solution`)."""
+        from trajplan.verification import verify_solution  # deferred: the verifier is downstream of this module
 
         return verify_solution(self, robot)
 

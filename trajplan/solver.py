@@ -44,7 +44,6 @@ from trajplan.profile import (
     path_range,
     profile_derivatives,
     quadrature_weights,
-    sample_profile,
     spline_breakpoint_jerk,
     spline_profile_derivatives,
     spline_range,
@@ -402,6 +401,21 @@ def refine_search(
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")
 
 
+def evaluate_profile(problem: Problem, profile: Profile, n_xi: int) -> Evaluation:
+    """Evaluate one profile of either kind on an ``n_xi``-sample grid (`evaluate_profiles`, `evaluate_splines`)."""
+    if isinstance(profile, SplineProfile):
+        return evaluate_splines(problem, profile.ordinates[None], n_xi)
+    return evaluate_profiles(problem, profile.path_ordinates[None], profile.motion_ordinates[None], n_xi)
+
+
+def admissible_interval(evaluation: Evaluation) -> tuple[float, float]:
+    """The interval of the admissible set (s; its upper end may be inf) that holds row 0's best T (README §3, §4)."""
+    duration = float(evaluation.duration[0])
+    lower, upper = evaluation.admissible.lower[0], evaluation.admissible.upper[0]
+    k = int(np.nanargmax(np.where(lower <= duration * (1 + 1e-12), lower, np.nan)))
+    return float(lower[k]), float(upper[k])
+
+
 def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, history: History) -> Solution:
     """The Solution of the profile evaluated (row 0 of ``evaluation``) on the dense grid."""
     task, robot, settings = problem.task, problem.robot, problem.task.optimizer
@@ -413,8 +427,6 @@ def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, histor
     usage = trajectory_usage(problem, trajectory)
     # The dense T_Q lies in the dense admissible set, so the limits hold there up to rounding.
     assert all(np.all(getattr(usage, kind) <= 1.0 + 1e-9) for kind in LIMIT_KINDS), usage
-    lower, upper = evaluation.admissible.lower[0], evaluation.admissible.upper[0]
-    k = int(np.nanargmax(np.where(lower <= duration * (1 + 1e-12), lower, np.nan)))
     return Solution(
         task_name=task.name,
         task_text=task.text,
@@ -431,7 +443,7 @@ def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, histor
         J=float(evaluation.value[0]),
         alpha=problem.alpha,
         beta=problem.beta,
-        interval=(float(lower[k]), float(upper[k])),
+        interval=admissible_interval(evaluation),
         binding=binding_limit(usage, robot.joint_names),
         usage=usage,
         history=history,
@@ -499,48 +511,6 @@ def trajectory_criterion(problem: Problem, trajectory: Trajectory) -> float:
     return float(duration * quadrature_weights(trajectory.t.size) @ integrand)
 
 
-VERIFY_TOLERANCE = 1e-9  # normalised use allowed above 1: rounding of the torque sums, nothing more
-VERIFY_RELATIVE = 1e-9  # stored J and τ against their recomputation: the same arithmetic, rounding only
-
-
-@dataclass(frozen=True, eq=False)
-class Verification:
-    """A result re-checked from its profile alone: the limits on the rebuilt trajectory, J, the stored figures."""
-
-    trajectory: Trajectory  # rebuilt from the stored profile and T, on the stored ξ grid, τ by inverse dynamics
-    usage: LimitUsage  # largest normalised use of each limit, (n_dof,) each
-    T: float  # s, as stored (the profile is run in this time)
-    J: float  # recomputed from the trajectory (`trajectory_criterion`)
-    stored_J: float  # as stored in the result
-    broken: tuple[str, ...]  # limits exceeded, e.g. "effort of joint 'j2' (1.02)"
-    problems: tuple[str, ...]  # everything that fails: the broken limits, then disagreements with what is stored
-
-    @property
-    def ok(self) -> bool:
-        """Whether every limit holds and the stored figures agree with the recomputed ones."""
-        return not self.problems
-
-
-def verify_profile(
-    problem: Problem, profile: Profile, duration: float, n_xi: int
-) -> tuple[Trajectory, LimitUsage, tuple[str, ...]]:
-    """Rebuild a trajectory from its profile's control points and T, recompute its torques, check every limit on it.
-
-    Returns the trajectory on an ``n_xi``-sample ξ grid, the use of each limit and the limits exceeded (by more
-    than VERIFY_TOLERANCE).
-    """
-    xi = xi_grid(n_xi)
-    trajectory = sample_trajectory(problem, sample_profile(profile, xi), xi, duration)
-    usage = trajectory_usage(problem, trajectory)
-    broken = tuple(
-        f"{kind} of joint '{name}' ({use:.6g})"
-        for kind in LIMIT_KINDS
-        for name, use in zip(problem.robot.joint_names, getattr(usage, kind))
-        if use > 1.0 + VERIFY_TOLERANCE
-    )
-    return trajectory, usage, broken
-
-
 def solution_problem(solution: Solution, robot: RobotModel | None = None) -> Problem:
     """Bind a stored solution's task (its TOML text) to its robot again, as the solve did.
 
@@ -556,44 +526,3 @@ def solution_problem(solution: Solution, robot: RobotModel | None = None) -> Pro
     if robot is None:
         robot = load_robot(task.robot_path, task.tip_link)
     return build_problem(task, robot)
-
-
-def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Verification:
-    """Re-check a result from its profile alone: rebuild it, recompute its torques, check every limit and J.
-
-    The trajectory is rebuilt from the stored control points and T on the stored ξ grid, the torques recomputed by
-    inverse dynamics with the task's robot (``robot``, by default loaded from the stored path), and J integrated
-    straight from them (`trajectory_criterion`, independent of the coefficients the optimizer used).
-
-    Returns
-    -------
-    Verification
-        ``ok`` when every limit holds (to VERIFY_TOLERANCE), the robot file is the one the solve used, and the stored
-        J and torques agree with the recomputed ones to VERIFY_RELATIVE.
-
-    Raises
-    ------
-    TaskError, RobotError
-        The stored task or its robot cannot be read any more.
-    """
-    problem = solution_problem(solution, robot)
-    trajectory, usage, broken = verify_profile(problem, solution.profile, solution.T, solution.xi.size)
-    J = trajectory_criterion(problem, trajectory)
-    problems = list(broken)
-    robot_path = problem.robot.path
-    if robot_path.is_file() and solution.robot_sha256 != file_sha256(robot_path):
-        problems.append(f"the robot file {robot_path} changed since the solve (sha256 differs)")
-    if not abs(J - solution.J) <= VERIFY_RELATIVE * abs(solution.J):
-        problems.append(f"stored J = {solution.J:.12g} but the trajectory gives {J:.12g}")
-    tau_gap = float(np.max(np.abs(trajectory.tau - solution.trajectory.tau)))
-    if not tau_gap <= VERIFY_RELATIVE * max(1.0, float(np.max(np.abs(solution.trajectory.tau)))):
-        problems.append(f"stored torques differ from the recomputed ones by {tau_gap:.3g}")
-    return Verification(
-        trajectory=trajectory,
-        usage=usage,
-        T=solution.T,
-        J=J,
-        stored_J=solution.J,
-        broken=broken,
-        problems=tuple(problems),
-    )

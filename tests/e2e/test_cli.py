@@ -19,7 +19,7 @@ from trajplan.dynamics import inverse_dynamics
 from trajplan.output import read_solution
 from trajplan.plotting import figures
 from trajplan.robot import attach_payload, load_robot
-from trajplan.solver import verify_solution
+from trajplan.verification import verify_solution
 
 ROOT = Path(__file__).resolve().parents[2]
 IBM = ROOT / "robots" / "ibm7535.urdf"
@@ -100,7 +100,10 @@ def test_verify_passes_on_a_fresh_result(solved: Path) -> None:
             cell.strip() for cell in row.strip("│┃ ").split("│")[1:]
         ], row
     assert f"T = {solution.T:.6g} s, J = {check.J:.6g} (stored {solution.J:.6g})" in result.output
-    assert "ok: every limit holds on the dense grid and the stored figures agree" in result.output
+    assert (
+        "ok: every limit holds on the dense grid; every stored item agrees with its recomputation or its SHA-256; "
+        "every file matches manifest.json" in result.output
+    )
 
 
 def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None:
@@ -122,7 +125,7 @@ def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None
 def test_plots_exist_and_hold_the_trajectory(solved: Path) -> None:
     for stem in ("q", "qd", "qdd", "tau", "convergence", "summary"):
         assert (solved / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(solved.glob(".*partial"))
+    assert not list(solved.glob(".*partial")) and not list(solved.parent.glob(".*partial"))
     solution = read_solution(solved / "trajectory.h5")
     drawn = figures(solution)
     for series in ("q", "qd", "qdd", "tau"):

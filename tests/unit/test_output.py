@@ -11,7 +11,7 @@ import pytest
 from data import task_text
 
 from trajplan.admissible import LIMIT_KINDS
-from trajplan.errors import InputError
+from trajplan.errors import InputError, OutputError
 from trajplan.output import (
     atomic_file,
     atomic_folder,
@@ -104,8 +104,8 @@ def test_missing_fields_are_named(solution: Solution, tmp_path: Path) -> None:
 
 def test_atomic_file_keeps_the_old_content_when_writing_fails(tmp_path: Path) -> None:
     path = write_text(tmp_path / "summary.csv", "old\n")
-    with pytest.raises(RuntimeError), atomic_file(path) as temporary:
-        temporary.write_text("half")
+    with pytest.raises(RuntimeError), atomic_file(path) as stream:
+        stream.write(b"half")
         raise RuntimeError("killed")
     assert path.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.csv"]
@@ -138,15 +138,15 @@ def test_atomic_folder_swaps_a_complete_folder_or_nothing(tmp_path: Path) -> Non
 
 def test_write_result_writes_extra_files_and_refuses_a_foreign_folder(solution: Solution, tmp_path: Path) -> None:
     folder = write_result(tmp_path / "r", solution, plot_format=None, extra_files={"result.json": "{}"})
-    assert sorted(p.name for p in folder.iterdir()) == ["result.json", "trajectory.h5"]
+    assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "result.json", "trajectory.h5"]
     write_result(folder, solution, plot_format=None)  # an earlier result is replaced
-    assert sorted(p.name for p in folder.iterdir()) == ["trajectory.h5"]
+    assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "trajectory.h5"]
     foreign = tmp_path / "home"
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("")
-    with pytest.raises(InputError, match="home: output: expected a new or empty folder"):
+    with pytest.raises(OutputError, match="home: output: expected a new or empty folder"):
         check_result_folder(foreign)
-    with pytest.raises(InputError):
+    with pytest.raises(OutputError):
         write_result(foreign, solution, plot_format=None)
     assert sorted(p.name for p in foreign.iterdir()) == ["thesis.tex"]
 

@@ -23,6 +23,7 @@ from trajplan.genetic import Fitness, rank_order
 from trajplan.problem import build_problem
 from trajplan.robot import load_robot
 from trajplan.task import load_task, parse_task, with_overrides
+from trajplan.verification import verify_solution
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = ROOT / "tasks" / "thesis" / "ex1-ibm7535-alpha0.5.toml"
@@ -161,12 +162,14 @@ def test_verify_solution_reports_a_changed_robot_and_a_wrong_value(tmp_path: Pat
     text = task_text("ibm-small.toml").replace(str(ROOT / "robots" / "ibm7535.urdf"), str(urdf))
     task = parse_task(text, tmp_path / "task.toml")
     solution = solver.solve_task(task, load_robot(task.robot_path, task.tip_link))
-    assert solver.verify_solution(solution).ok
+    assert verify_solution(solution).ok
     wrong = dataclasses.replace(solution, J=solution.J * (1 + 1e-6))
-    assert solver.verify_solution(wrong).problems == (
-        f"stored J = {wrong.J:.12g} but the trajectory gives {solution.verify().J:.12g}",
+    gap = abs(wrong.J - solution.J)  # the solver's exact evaluation gives the solve's J bit for bit
+    assert verify_solution(wrong).problems == (
+        f"/solution/@J: differs from its recomputed value by up to {gap:.3g} (tolerance 1e-09)",
+        f"/solution/@J: stored J = {wrong.J:.12g} but the trajectory's torques give {solution.verify().J:.12g}",
     )
     urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
-    assert solver.verify_solution(solution).problems == (
-        f"the robot file {urdf} changed since the solve (sha256 differs)",
+    assert verify_solution(solution).problems == (
+        f"/@robot_sha256: the robot file {urdf} changed since the solve (its SHA-256 differs)",
     )

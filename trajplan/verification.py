@@ -1,0 +1,232 @@
+"""Re-check a stored result from its profile and its task alone: `trajplan verify` checks everything it prints.
+
+Every item of a ``trajectory.h5`` is either recomputed here and compared with a stated tolerance, or covered by
+the SHA-256 of its bytes recorded when the file was written (`trajplan.output.integrity_problems`):
+
+- recomputed (`trajplan.output.RECOMPUTED`): the trajectory ``t q qd qdd qddd tau``, rebuilt from the profile's
+  control points and T on the ξ grid and by inverse dynamics with the task's robot; the grid ``profile/xi``;
+  ``limits/*``, ``alpha``, ``beta``, the reference, the joint names and units, the task's name, from the stored
+  task (its TOML text) bound to the robot again; T, J and the admissible interval, by the solver's own exact
+  evaluation of the profile on the dense grid (README §3, §4), and J once more straight from the torques
+  (`trajplan.solver.trajectory_criterion`); ``usage`` and ``binding`` from the rebuilt trajectory; the robot's
+  SHA-256 from the URDF file;
+- by SHA-256: the inputs that cannot be recomputed (the task's TOML text and paths, the profile's control points
+  and kind), the optimizer's settings and history, the refinement's stages, the units of the datasets, the version.
+
+A result folder is also checked against its ``manifest.json`` (every file whole, nothing added).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
+from trajplan.errors import InputError
+from trajplan.output import integrity_problems, manifest_problems, read_solution
+from trajplan.problem import Problem
+from trajplan.profile import SplineProfile, sample_profile, xi_grid
+from trajplan.robot import RobotModel
+from trajplan.solution import Solution, Trajectory
+from trajplan.solver import (
+    admissible_interval,
+    binding_limit,
+    dense_samples,
+    evaluate_profile,
+    file_sha256,
+    sample_trajectory,
+    solution_problem,
+    trajectory_criterion,
+    trajectory_usage,
+)
+
+__all__ = ["VERIFY_RELATIVE", "VERIFY_TOLERANCE", "Verification", "verify_result", "verify_solution"]
+
+VERIFY_TOLERANCE = 1e-9  # normalised use allowed above 1: rounding of the torque sums, nothing more
+# Stored floats against their recomputation, relative to the item's largest magnitude (at least 1): the same
+# arithmetic on the same inputs, so only rounding (measured: 0 on this machine; another BLAS may sum differently).
+VERIFY_RELATIVE = 1e-9
+_TIME_SERIES = ("t", "q", "qd", "qdd", "qddd", "tau")
+_LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(JointLimits))
+
+
+@dataclass(frozen=True, eq=False)
+class Verification:
+    """A result re-checked from its profile alone: the limits on the rebuilt trajectory, J, every stored item."""
+
+    trajectory: Trajectory  # rebuilt from the stored profile and T on the dense ξ grid, τ by inverse dynamics
+    usage: LimitUsage  # largest normalised use of each limit, (n_dof,) each
+    T: float  # s, as stored (the profile is run in this time)
+    J: float  # recomputed from the trajectory (`trajectory_criterion`)
+    stored_J: float  # as stored in the result
+    broken: tuple[str, ...]  # limits exceeded, e.g. "effort of joint 'j2' (1.02)"
+    problems: tuple[str, ...]  # everything that fails: the broken limits, then each item that disagrees, by name
+    manifest: bool = False  # the result folder's files were checked against its manifest.json
+
+    @property
+    def ok(self) -> bool:
+        """Whether every limit holds and every stored item agrees with its recomputation or its SHA-256."""
+        return not self.problems
+
+
+def _close(name: str, stored: object, recomputed: object) -> list[str]:
+    """A problem line unless ``stored`` equals ``recomputed`` to VERIFY_RELATIVE of the largest finite magnitude."""
+    a, b = np.asarray(stored, dtype=float), np.asarray(recomputed, dtype=float)
+    if a.shape != b.shape:
+        return [f"{name}: shape {a.shape}, but the recomputed one is {b.shape}"]
+    gap = np.zeros(a.shape)
+    differ = a != b  # equal infinities (no limit) agree, and inf - inf is never formed
+    gap[differ] = np.abs(a[differ] - b[differ])
+    finite = np.abs(b[np.isfinite(b)])
+    tolerance = VERIFY_RELATIVE * max(1.0, float(finite.max()) if finite.size else 1.0)
+    if np.all(gap <= tolerance):  # a NaN fails
+        return []
+    largest = float(np.max(np.where(np.isnan(gap), np.inf, gap)))  # a NaN counts as an infinite gap
+    return [f"{name}: differs from its recomputed value by up to {largest:.3g} (tolerance {tolerance:.3g})"]
+
+
+def _equal(name: str, stored: object, recomputed: object) -> list[str]:
+    """A problem line unless ``stored`` equals ``recomputed`` exactly: values copied from the task or the robot."""
+    a, b = np.asarray(stored), np.asarray(recomputed)
+    if a.shape == b.shape and np.array_equal(a, b):
+        return []
+    return [f"{name}: {_shown(stored)} but the stored task and robot give {_shown(recomputed)}"]
+
+
+def _shown(value: object) -> str:
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= 80 else f"{text[:77]}..."
+
+
+def _reference_problems(solution: Solution, problem: Problem) -> list[str]:
+    stored, expected = solution.reference, problem.task.reference
+    problems = []
+    for key in ("source", "T", "J"):
+        a = getattr(stored, key) if stored is not None else None
+        b = getattr(expected, key) if expected is not None else None
+        if a != b:
+            problems.append(f"/reference/@{key}: {_shown(a)} but the stored task gives {_shown(b)}")
+    return problems
+
+
+def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Verification:
+    """Recompute every recomputable item of a result from its profile and task, and check every limit.
+
+    The trajectory is rebuilt from the stored control points and T on the dense ξ grid, the torques recomputed by
+    inverse dynamics with the task's robot (``robot``, by default loaded from the task's path), J integrated
+    straight from them (`trajectory_criterion`, independent of the coefficients the optimizer used), and T, J and
+    the admissible interval re-derived by the solver's exact evaluation of the profile (README §3, §4). Stored
+    floats must agree to VERIFY_RELATIVE, copied values exactly. Items that cannot be recomputed are checked by
+    `verify_result` from the file.
+
+    Returns
+    -------
+    Verification
+        ``ok`` when every limit holds (to VERIFY_TOLERANCE), the robot file is the one the solve used, and every
+        recomputed item agrees; ``problems`` names each item (``/solution/@T``, ``/qdd``, …) that does not.
+
+    Raises
+    ------
+    TaskError, RobotError
+        The stored task or its robot cannot be read any more.
+    """
+    problem = solution_problem(solution, robot)
+    model, names = problem.robot, problem.robot.joint_names
+    n_dense = dense_samples(solution.settings.samples)
+    xi = xi_grid(n_dense)
+    trajectory = sample_trajectory(problem, sample_profile(solution.profile, xi), xi, solution.T)
+    usage = trajectory_usage(problem, trajectory)
+    broken = tuple(
+        f"{kind} of joint '{name}' ({use:.6g})"
+        for kind in LIMIT_KINDS
+        for name, use in zip(names, getattr(usage, kind))
+        if use > 1.0 + VERIFY_TOLERANCE
+    )
+    J = trajectory_criterion(problem, trajectory)
+    evaluation = evaluate_profile(problem, solution.profile, n_dense)
+    problems = list(broken)
+    if model.path.is_file() and solution.robot_sha256 != file_sha256(model.path):
+        problems.append(f"/@robot_sha256: the robot file {model.path} changed since the solve (its SHA-256 differs)")
+    problems += _equal("/@joint_names", solution.joint_names, names)
+    problems += _equal(
+        "/@units", solution.joint_units, ["m" if kind == "prismatic" else "rad" for kind in model.joint_types]
+    )
+    problems += _equal("/@task_name", solution.task_name, problem.task.name)
+    for kind in _TIME_SERIES:
+        problems += _close(f"/{kind}", getattr(solution.trajectory, kind), getattr(trajectory, kind))
+    problems += _close("/profile/xi", solution.xi, xi)
+    for name in _LIMIT_NAMES:
+        problems += _equal(f"/limits/{name}", getattr(solution.limits, name), getattr(problem.limits, name))
+    if evaluation.admissible.violation[0] > 0:
+        problems.append("/profile: breaks a limit on the dense grid whatever its T: no admissible T")
+    else:
+        problems += _close("/solution/@T", solution.T, evaluation.duration[0])
+        problems += _close("/solution/@J", solution.J, evaluation.value[0])
+        problems += _close("/solution/@interval", solution.interval, admissible_interval(evaluation))
+    if not abs(J - solution.J) <= VERIFY_RELATIVE * max(1.0, abs(solution.J)):
+        problems.append(f"/solution/@J: stored J = {solution.J:.12g} but the trajectory's torques give {J:.12g}")
+    problems += _equal("/solution/@alpha", solution.alpha, problem.alpha)
+    problems += _equal("/solution/@beta", solution.beta, problem.beta)
+    problems += _equal("/solution/@binding", solution.binding, binding_limit(usage, names))
+    for kind in LIMIT_KINDS:
+        problems += _close(f"/solution/usage/{kind}", getattr(solution.usage, kind), getattr(usage, kind))
+    problems += _reference_problems(solution, problem)
+    return Verification(
+        trajectory=trajectory,
+        usage=usage,
+        T=solution.T,
+        J=J,
+        stored_J=solution.J,
+        broken=broken,
+        problems=tuple(dict.fromkeys(problems)),
+    )
+
+
+def _check_shapes(path: Path, solution: Solution) -> None:
+    """Refuse a profile whose arrays cannot be a profile of this result's joints (nothing could be rebuilt)."""
+    n_dof, profile = len(solution.joint_names), solution.profile
+    if isinstance(profile, SplineProfile):
+        arrays = {"/profile/ordinates": (profile.ordinates, 2)}
+    else:
+        arrays = {
+            "/profile/path_ordinates": (profile.path_ordinates, 2),
+            "/profile/motion_ordinates": (profile.motion_ordinates, 1),
+        }
+    for name, (array, ndim) in arrays.items():
+        wanted = ndim == array.ndim and array.shape[0] >= 3 and (ndim == 1 or array.shape[1] == n_dof)
+        if not (wanted and np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))):
+            shape = "(n_knots ≥ 3,)" if ndim == 1 else f"(n_knots ≥ 3, {n_dof})"
+            raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
+    if not (np.isfinite(solution.T) and solution.T > 0):
+        raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
+    if not 5 <= solution.settings.samples <= 10**6:
+        raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
+
+
+def verify_result(path: Path, robot: RobotModel | None = None) -> Verification:
+    """Check a ``trajectory.h5`` completely: `verify_solution`, every other item's SHA-256, and the folder's manifest.
+
+    Returns
+    -------
+    Verification
+        ``problems`` holds `verify_solution`'s, then `trajplan.output.integrity_problems`' (items whose SHA-256
+        differs, is missing or was never recorded), then `trajplan.output.manifest_problems`' for the folder
+        holding the file, when it has a ``manifest.json`` (``manifest`` says whether it had).
+
+    Raises
+    ------
+    InputError
+        The file is not a trajplan result (missing parts, a profile of the wrong shape).
+    TaskError, RobotError
+        The stored task or its robot cannot be read any more.
+    """
+    path = Path(path)
+    solution = read_solution(path)
+    _check_shapes(path, solution)
+    check = verify_solution(solution, robot)
+    manifest = manifest_problems(path.parent)
+    problems = check.problems + integrity_problems(path) + (manifest or ())
+    return dataclasses.replace(check, problems=problems, manifest=manifest is not None)
