@@ -387,7 +387,7 @@ def render_plots(solution: Solution, fmt: PlotFormat = "png") -> dict[str, bytes
 
 
 def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") -> list[Path]:
-    """Write every figure of ``solution`` into the existing ``directory`` as ``<stem>.<fmt>``; return the paths.
+    """Write every figure of ``solution`` into ``directory`` (created if missing) as ``<stem>.<fmt>``; return the paths.
 
     Into a result folder (one with ``manifest.json``), the folder is re-staged as a whole with its other files
     and a new manifest (`atomic_folder`); elsewhere each figure is written atomically (`atomic_file`).
@@ -400,6 +400,7 @@ def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") ->
     directory = Path(directory)
     rendered = render_plots(solution, fmt)
     with _reported(directory, "a folder where the plots can be written"):
+        directory.mkdir(parents=True, exist_ok=True)
         if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
             kept = {}
             for child in sorted(directory.iterdir()):

@@ -656,3 +656,16 @@ def test_a_profile_of_the_wrong_shape_is_the_error_line(stored: Path, tmp_path: 
         f"error: {tampered}: /profile/ordinates: expected finite numbers of shape (n_knots ≥ 3, 2), "
         "got 'float64 (9, 3)'\n"
     )
+
+
+def test_plot_into_a_new_folder_or_onto_a_file(stored: Path, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["plot", str(stored), "--output", str(tmp_path / "new" / "plots")])
+    assert result.exit_code == 0, result.output
+    assert _listing(tmp_path / "new" / "plots") == PLOTS  # no manifest: not a result folder, files one by one
+    (tmp_path / "file").write_text("in the way")
+    result = runner.invoke(app, ["plot", str(stored), "--output", str(tmp_path / "file")])
+    assert result.exit_code == 1
+    assert result.output == (
+        f"error: {tmp_path / 'file'}: output: expected a folder where the plots can be written, "
+        "got File exists (EEXIST)\n"
+    )
