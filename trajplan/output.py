@@ -645,6 +645,8 @@ def read_solution(path: Path) -> Solution:
         raise InputError(path, "file", "an HDF5 file written by trajplan", str(err)) from err
     except KeyError as err:
         raise InputError(path, str(err.args[0]) if err.args else "layout", "the trajplan HDF5 layout") from err
+    except (ValueError, TypeError) as err:  # an item of the wrong type or shape, e.g. a text where T was
+        raise InputError(path, "layout", "the trajplan HDF5 layout", str(err)[:80]) from err
 
 
 def _text(value: object) -> str:

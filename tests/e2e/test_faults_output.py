@@ -669,3 +669,14 @@ def test_plot_into_a_new_folder_or_onto_a_file(stored: Path, tmp_path: Path) -> 
         f"error: {tmp_path / 'file'}: output: expected a folder where the plots can be written, "
         "got File exists (EEXIST)\n"
     )
+
+
+def test_an_item_of_the_wrong_type_is_the_error_line(stored: Path, tmp_path: Path) -> None:
+    tampered = tmp_path / "trajectory.h5"
+    tampered.write_bytes(stored.read_bytes())
+    with h5py.File(tampered, "r+") as f:
+        f["solution"].attrs["T"] = "fast"
+    result = runner.invoke(app, ["verify", str(tampered)])
+    assert result.exit_code == 1
+    assert result.output.startswith(f"error: {tampered}: layout: expected the trajplan HDF5 layout, got ")
+    assert len(result.output.splitlines()) == 1
