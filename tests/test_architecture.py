@@ -24,6 +24,7 @@ ALLOWED = {
     "genetic": set(),
     "local": set(),
     "problem": {"errors", "task", "robot", "dynamics", "admissible"},
+    "budget": {"errors", "task"},
     "solution": {"admissible", "dynamics", "profile", "problem", "robot", "task"},
     "refinement": {"profile", "admissible", "criterion", "dynamics", "problem", "local", "solution", "errors"},
     "solver": {
@@ -60,6 +61,7 @@ ALLOWED = {
         "plotting",
         "summary",
         "batch",
+        "budget",
     },
     "__main__": {"cli"},
 }

@@ -61,6 +61,22 @@ _REFINE_OPTION = typer.Option(
     "--no-refine is the thesis's method alone.",
     show_default=False,
 )
+_MAX_MEMORY_OPTION = typer.Option(
+    "--max-memory",
+    help="Refuse, before solving, a task whose estimated memory exceeds this size (2G, 500M, …; "
+    "default: half the machine's physical memory).",
+    show_default=False,
+)
+
+
+def _memory_bound(text: str | None) -> int | None:
+    """The --max-memory option in bytes (None: the default bound); a malformed size is a usage error (exit 2)."""
+    from trajplan.budget import parse_size
+
+    try:
+        return None if text is None else parse_size(text)
+    except ValueError as err:
+        raise typer.BadParameter(str(err), param_hint="--max-memory") from err
 
 
 @contextmanager
@@ -109,8 +125,10 @@ def solve(
     mutation: Annotated[float | None, typer.Option(help="Mutation probability per gene.")] = None,
     refine: Annotated[bool | None, _REFINE_OPTION] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no summary.")] = False,
+    max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None,
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
+    from trajplan.budget import check_memory
     from trajplan.output import check_result_folder, write_result
     from trajplan.problem import build_problem
     from trajplan.robot import load_robot
@@ -118,6 +136,7 @@ def solve(
     from trajplan.task import load_task, with_overrides
 
     reuse_freed_memory()  # this process is the command's own
+    bound = _memory_bound(max_memory)
     with _reported(quiet):
         overrides = {
             k: v
@@ -136,7 +155,9 @@ def solve(
         directory = output if output is not None else task.output.directory
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         robot = load_robot(task.robot_path, task.tip_link)
-        solution = _solve_with_progress(build_problem(task, robot), quiet)
+        problem = build_problem(task, robot)
+        check_memory(task, problem.robot.n_dof, bound)  # before any generation: a task too large wastes no time
+        solution = _solve_with_progress(problem, quiet)
         folder = write_result(directory, solution, task.output.format)  # only now is there something to write
         if not quiet:
             _print_summary(solution, folder)
@@ -186,10 +207,11 @@ def _print_summary(solution: Solution, folder: Path) -> None:
 
 
 @app.command()
-def check(task_path: TaskArgument) -> None:
+def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None) -> None:
     """Validate a task and its robot and print them; solve nothing."""
     from rich.table import Table
 
+    from trajplan.budget import check_memory, format_size
     from trajplan.problem import build_problem
     from trajplan.robot import load_robot
     from trajplan.task import load_task
@@ -198,6 +220,7 @@ def check(task_path: TaskArgument) -> None:
         task = load_task(task_path)
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
+        memory = check_memory(task, problem.robot.n_dof, _memory_bound(max_memory))
         model, limits = problem.robot, problem.limits
         console = _console()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
@@ -247,6 +270,7 @@ def check(task_path: TaskArgument) -> None:
             f"samples {opt.samples}, seed {opt.seed}"
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
         )
+        typer.echo(f"memory: an estimated {format_size(memory.needed)} for the solve")
 
 
 @app.command()

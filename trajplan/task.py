@@ -71,6 +71,20 @@ PLOT_FORMATS: tuple[PlotFormat, ...] = ("png", "svg", "pdf")
 
 _SAFE_NAME = re.compile(r"[A-Za-z0-9._-]+")
 _EXPRESSION = "a number or an expression in pi (numbers, pi, unary + -, * / + - and parentheses)"
+# Bounds checked on the text before Python's parser sees it: its recursion (and the walk's) grows with the nesting,
+# and 500 parentheses or 10^5 unary minus signs would exhaust the stack. A joint value needs neither: the thesis's
+# longest is "-7*pi/36".
+MAX_EXPRESSION_CHARS = 200  # characters of an expression, as written
+MAX_EXPRESSION_DEPTH = 32  # nesting of parentheses and unary signs, e.g. "-(-(1))" is 4 deep
+MAX_SHOWN_CHARS = 80  # characters of a user's value echoed in an error message, ellipsis included
+# Upper bounds of the optimizer's sizes: beyond them a solve is hours long or its arrays do not fit in any memory
+# (the memory of a task within them is checked against the machine by `trajplan.budget`).
+MAX_KNOTS = 64  # control points per spline of the search (its defaults are 5; 13 already stalls it, README)
+MAX_REFINE_KNOTS = 257  # the refinement's finest spline: 6 joints give 1531 SLSQP variables, dense O(n²) to O(n³)
+MAX_POPULATION = 100_000  # individuals per generation
+MAX_GENERATIONS = 1_000_000  # generations (and stall generations)
+MAX_SAMPLES = 100_001  # ξ samples of the search's grid (the dense re-check has ten times as many)
+MAX_SEED = 2**63 - 1  # the largest TOML integer, and what an HDF5 attribute (int64) can store
 _TOP_KEYS = (
     "name",
     "description",
@@ -155,11 +169,13 @@ class JointValues:
         listing = ", ".join(joint_names)
         if self.names is None:
             if len(self.values) != n_dof:
-                raise TaskError(path, self.field, f"{n_dof} values (one per joint: {listing})", list(self.values))
+                raise TaskError(
+                    path, self.field, f"{n_dof} values (one per joint: {listing})", _shown(list(self.values))
+                )
             return np.array(self.values, dtype=float)
         unknown = [name for name in self.names if name not in joint_names]
         if unknown:
-            raise TaskError(path, self.field, f"only joints of the robot ({listing})", unknown[0])
+            raise TaskError(path, self.field, f"only joints of the robot ({listing})", _shown(unknown[0]))
         missing = [name for name in joint_names if name not in self.names]
         if missing and not partial:
             raise TaskError(path, self.field, f"a value for every joint ({listing}); missing {', '.join(missing)}")
@@ -363,9 +379,13 @@ def parse_task(text: str, path: Path) -> Task:
     """
     path = Path(path)
     try:
-        doc = tomllib.loads(text)
+        doc = tomllib.loads(text, parse_float=_toml_float)
     except tomllib.TOMLDecodeError as err:
         raise TaskError(path, *_decode_error_place(str(err))) from err
+    except RecursionError as err:  # tomllib recurses once per nested array or inline table
+        raise TaskError(path, "document", "valid TOML whose arrays and inline tables nest less deeply") from err
+    except ValueError as err:  # tomllib lets int()'s own refusal through: an integer of over 4300 digits
+        raise TaskError(path, "document", "valid TOML", _shown(str(err))) from err
     folder = path.parent
 
     _check_keys(doc, _TOP_KEYS, "", path)
@@ -376,17 +396,19 @@ def parse_task(text: str, path: Path) -> Task:
         raise TaskError(path, "robot", "the path of the robot's URDF file (required)")
     robot_path = (folder / robot).resolve()
     if not robot_path.is_file():
-        raise TaskError(path, "robot", "an existing URDF file", robot)
+        raise TaskError(path, "robot", "an existing URDF file", _shown(robot))
     tip_link = _string(doc, "tip_link", None, path)
     if tip_link == "":
-        raise TaskError(path, "tip_link", "a link name", tip_link)
+        raise TaskError(path, "tip_link", "a link name", _shown(tip_link))
     gravity = _vector(doc, "gravity", 3, DEFAULT_GRAVITY, path, "gravity")
 
     motion = _table(doc, "motion", path, required=True)
     _check_keys(motion, ("start", "goal"), "motion", path)
     start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
     if start.names is None and goal.names is None and len(start.values) != len(goal.values):
-        raise TaskError(path, "motion.goal", f"{len(start.values)} values (as many as motion.start)", list(goal.values))
+        raise TaskError(
+            path, "motion.goal", f"{len(start.values)} values (as many as motion.start)", _shown(list(goal.values))
+        )
 
     return Task(
         path=path,
@@ -462,25 +484,40 @@ def parse_expression(text: str) -> float:
 
     The text is parsed by Python's own parser (`ast.parse` in ``"eval"`` mode), so operators associate to the
     left and ``* /`` bind tighter than ``+ -`` exactly as in Python, and ``"2*pi/3"`` gives exactly
-    ``2 * math.pi / 3``. The tree is then walked against a whitelist; nothing is ever passed to ``eval``.
+    ``2 * math.pi / 3``. The tree is then walked against a whitelist; nothing is ever passed to ``eval``. The
+    text's length and nesting are bounded (MAX_EXPRESSION_CHARS, MAX_EXPRESSION_DEPTH) before it is parsed, and
+    every number and intermediate value must be finite: an overflow never turns into "no limit".
 
     Raises
     ------
+    ExpressionBoundError
+        The text is too long or too deeply nested, or a value overflows (a `ValueError`).
     ValueError
         Anything else (names other than ``pi``, calls, attributes, ``**``, a division by zero, an empty string).
     """
+    if len(text) > MAX_EXPRESSION_CHARS:
+        raise ExpressionBoundError(f"an expression of at most {MAX_EXPRESSION_CHARS} characters")
     source = _normalised(text)
     if "#" in source:
         # The one token Python's parser drops without a trace in the tree: "pi # x" would read as pi.
         raise ValueError("unexpected '#'")
+    if _nesting(source) > MAX_EXPRESSION_DEPTH:
+        raise ExpressionBoundError(
+            f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep (parentheses and unary signs)"
+        )
     try:
         tree = ast.parse(source, mode="eval")
         return _evaluate(tree.body, source)
     except SyntaxError as err:
-        raise ValueError(f"not an expression: {text!r} ({err.msg})") from err
+        raise ValueError(f"not an expression: {_shown(text)!r} ({err.msg})") from err
     except (RecursionError, MemoryError) as err:
-        # CPython's parser reports nesting deeper than its stack as MemoryError; the walk recurses once per node.
-        raise ValueError(f"expression nested too deeply: {text[:20]!r}…") from err
+        # A safety net: the bounds above keep the parser and the walk far from the stack's end. CPython's parser
+        # reports nesting deeper than its stack as MemoryError; the walk recurses once per node.
+        raise ExpressionBoundError("expression nested too deeply") from err
+
+
+class ExpressionBoundError(ValueError):
+    """An expression breaks a bound of `parse_expression`; the message says what was expected."""
 
 
 # ------------------------------------------------------------------------------------------------ expression walker
@@ -489,12 +526,15 @@ def parse_expression(text: str) -> float:
 # octal and binary literals, "1_000", "1j" and (NFKC-normalised) full-width "ｐｉ"; each leaf's source text is
 # matched again here so that the grammar stays exactly this one. \d would accept other scripts' digits.
 _NUMBER = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_TOKEN = re.compile(r"\s*(?:([0-9.]+(?:[eE][+-]?[0-9]+)?|[A-Za-z_]\w*)|(.))")
 _BINARY: dict[type[ast.operator], Callable[[float, float], float]] = {
     ast.Add: operator.add,
     ast.Sub: operator.sub,
     ast.Mult: operator.mul,
     ast.Div: operator.truediv,
 }
+_OVERFLOW = 'an expression whose values are all finite (only "inf" itself means no limit)'
+_OVERFLOW_NUMBER = 'a number within the range of a float (only "inf" itself means no limit)'
 
 
 def _normalised(text: str) -> str:
@@ -509,6 +549,33 @@ def _normalised(text: str) -> str:
     return re.sub(r"(?<![0-9A-Za-z_.])0+(?=[0-9])", "", one_line)
 
 
+def _nesting(source: str) -> int:
+    """Return the deepest nesting of parentheses and unary signs in ``source``, read token by token, no recursion.
+
+    Each open parenthesis counts one level, and so does each unary sign until the operand it applies to is
+    complete (a number, a name or a parenthesised group): ``"-(-(1))"`` is 4 deep, ``"-1 - -1"`` 1 deep. It bounds
+    the depth of the tree `ast.parse` would build from unary operators and parentheses; a text that is not an
+    expression is left to the parser to refuse.
+    """
+    signs = [0]  # unary signs pending at each open parenthesis level, outermost first
+    deepest, operand_expected = 0, True
+    for atom, other in _TOKEN.findall(source):
+        if atom:
+            signs[-1], operand_expected = 0, False
+        elif other == "(":
+            signs.append(0)
+            operand_expected = True
+        elif other == ")" and len(signs) > 1:
+            signs.pop()
+            signs[-1], operand_expected = 0, False
+        elif other in "+-" and operand_expected:
+            signs[-1] += 1
+        elif other in "+-*/":
+            operand_expected = True
+        deepest = max(deepest, len(signs) - 1 + sum(signs))
+    return deepest
+
+
 def _evaluate(node: ast.expr, source: str) -> float:
     """Return the value of a whitelisted node: a number, ``pi``, unary ``+ -`` or binary ``+ - * /``.
 
@@ -516,6 +583,8 @@ def _evaluate(node: ast.expr, source: str) -> float:
 
     Raises
     ------
+    ExpressionBoundError
+        A number or an operation's result is not finite (``"1e999"``, ``"1e308*10"``, ``"1/(1e308*10)"``).
     ValueError
         Any other node (a name, call, attribute, subscript, lambda, comprehension, string, power …), or a
         division by zero.
@@ -524,17 +593,43 @@ def _evaluate(node: ast.expr, source: str) -> float:
         left, right = _evaluate(node.left, source), _evaluate(node.right, source)
         if isinstance(node.op, ast.Div) and right == 0.0:
             raise ValueError("division by zero")
-        return _BINARY[type(node.op)](left, right)
+        return _finite(_BINARY[type(node.op)](left, right))
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.UAdd | ast.USub):
         value = _evaluate(node.operand, source)
         return -value if isinstance(node.op, ast.USub) else value
     spelling = ast.get_source_segment(source, node) or ""
     # A bool is an int to Python, and "True" a Constant: the spelling check refuses both.
     if isinstance(node, ast.Constant) and type(node.value) in (int, float) and _NUMBER.fullmatch(spelling):
-        return float(spelling)  # as the grammar reads a number: float("1" * 400) is inf, float(int) would raise
+        return _finite(float(spelling))  # as the grammar reads a number: float(int) would raise on 400 digits
     if isinstance(node, ast.Name) and spelling == "pi":
         return math.pi
-    raise ValueError(f"unexpected {spelling or type(node).__name__!r}")
+    raise ValueError(f"unexpected {_shown(spelling or type(node).__name__)!r}")
+
+
+def _finite(value: float) -> float:
+    """``value`` when finite: an overflow to ±inf (or inf - inf = nan) must not silently remove a limit."""
+    if not math.isfinite(value):
+        raise ExpressionBoundError(_OVERFLOW)
+    return value
+
+
+@dataclass(frozen=True)
+class _Cut:
+    """A value's representation cut to MAX_SHOWN_CHARS: its repr is the cut text, as ``{got!r}`` prints it."""
+
+    text: str
+
+    def __repr__(self) -> str:
+        return self.text
+
+
+def _shown(value: object) -> object:
+    """Return ``value`` for an error message, or a stand-in whose repr is cut to MAX_SHOWN_CHARS (with "…").
+
+    A rejected million-character expression or a 10^5-element list must not be echoed whole to stderr.
+    """
+    text = repr(value)
+    return value if len(text) <= MAX_SHOWN_CHARS else _Cut(text[: MAX_SHOWN_CHARS - 1] + "…")
 
 
 # ----------------------------------------------------------------------------------------------------- validation
@@ -553,6 +648,36 @@ def _decode_error_place(message: str) -> tuple[str, str, str]:
     return "document", "valid TOML", message
 
 
+@dataclass(frozen=True)
+class _Overflowed:
+    """A TOML float whose spelling overflows (``1e999``): kept as written, so that no rule reads it as ``inf``.
+
+    Every reader of a number refuses it (`_is_number` is false for it), and `_joint_value`, where ``inf`` means
+    "no limit", names the overflow. Its repr is the spelling, as an error message shows it.
+    """
+
+    spelling: str
+
+    def __repr__(self) -> str:
+        return self.spelling
+
+
+def _toml_float(spelling: str) -> float | _Overflowed:
+    """tomllib's ``parse_float``: a float as Python reads it, but only ``inf`` itself may be infinite."""
+    value = float(spelling)
+    if math.isinf(value) and spelling.lstrip("+-") != "inf":
+        return _Overflowed(spelling)
+    return value
+
+
+def _float(value: float) -> float:
+    """A TOML number as a float; NaN for an integer too large for one (10^400), which every rule then refuses."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan
+
+
 def _is_number(value: object) -> bool:
     # TOML's true/false are Python bools, which are ints: a boolean is never accepted as a number.
     return isinstance(value, int | float) and not isinstance(value, bool)
@@ -566,7 +691,9 @@ def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], section: str, 
     """Reject the first key of ``table`` that is not in ``allowed`` (typos must not be ignored silently)."""
     for key in table:
         if key not in allowed:
-            raise TaskError(path, _dotted(section, key), f"a known key (one of: {', '.join(allowed)})", key)
+            # The key is the user's text in the field too: cut there as well.
+            name = key if len(key) <= MAX_SHOWN_CHARS else key[: MAX_SHOWN_CHARS - 1] + "…"
+            raise TaskError(path, _dotted(section, name), f"a known key (one of: {', '.join(allowed)})", _shown(key))
 
 
 def _table(doc: Mapping[str, Any], key: str, path: Path, required: bool = False) -> dict[str, Any]:
@@ -576,7 +703,7 @@ def _table(doc: Mapping[str, Any], key: str, path: Path, required: bool = False)
         return {}
     value = doc[key]
     if not isinstance(value, dict):
-        raise TaskError(path, key, f"a [{key}] table", value)
+        raise TaskError(path, key, f"a [{key}] table", _shown(value))
     return value
 
 
@@ -585,7 +712,7 @@ def _string(doc: Mapping[str, Any], key: str, default: str | None, path: Path, s
         return default
     value = doc[key]
     if not isinstance(value, str):
-        raise TaskError(path, _dotted(section, key), "a string", value)
+        raise TaskError(path, _dotted(section, key), "a string", _shown(value))
     return value
 
 
@@ -595,7 +722,7 @@ def _name(doc: Mapping[str, Any], path: Path) -> str:
     name = name if given else path.stem
     if not _SAFE_NAME.fullmatch(name) or name in (".", ".."):
         hint = "" if given else f" (the file's stem {name!r} is not one: set name)"
-        raise TaskError(path, "name", f"a folder name of letters, digits, '-', '_' or '.'{hint}", name)
+        raise TaskError(path, "name", f"a folder name of letters, digits, '-', '_' or '.'{hint}", _shown(name))
     return name
 
 
@@ -603,9 +730,9 @@ def _number(
     value: object, field_: str, path: Path, check: _Check = math.isfinite, expected: str = "a finite number"
 ) -> float:
     """Return a plain TOML number (no expression, no boolean) that passes ``check``."""
-    if not _is_number(value) or not check(float(value)):
-        raise TaskError(path, field_, expected, value)
-    return float(value)
+    if not _is_number(value) or not check(_float(cast(float, value))):
+        raise TaskError(path, field_, expected, _shown(value))
+    return float(cast(float, value))
 
 
 def _vector(
@@ -614,7 +741,7 @@ def _vector(
     """Return ``doc[key]`` as ``size`` finite numbers (read-only array), or ``default`` when absent."""
     raw = doc.get(key, default)
     if not isinstance(raw, list | tuple) or len(raw) != size:
-        raise TaskError(path, field_, f"a list of {size} numbers", raw)
+        raise TaskError(path, field_, f"a list of {size} numbers", _shown(raw))
     out = np.array([_number(x, f"{field_}[{k}]", path, expected="a finite number") for k, x in enumerate(raw)])
     out.setflags(write=False)
     return out
@@ -629,15 +756,19 @@ def _joint_value(raw: object, field_: str, path: Path, check: _Check, expected: 
         else:
             try:
                 value = parse_expression(raw)
+            except ExpressionBoundError as err:
+                raise TaskError(path, field_, str(err), _shown(raw)) from err
             except (ValueError, OverflowError) as err:
-                raise TaskError(path, field_, _EXPRESSION, raw) from err
+                raise TaskError(path, field_, _EXPRESSION, _shown(raw)) from err
+    elif isinstance(raw, _Overflowed):
+        raise TaskError(path, field_, _OVERFLOW_NUMBER, raw)
     elif _is_number(raw):
-        value = float(cast(float, raw))
+        value = _float(cast(float, raw))
     else:
-        raise TaskError(path, field_, _EXPRESSION, raw)
+        raise TaskError(path, field_, _EXPRESSION, _shown(raw))
     # Written as "not check" so that NaN (TOML's nan) fails every rule.
     if not check(value):
-        raise TaskError(path, field_, expected, raw)
+        raise TaskError(path, field_, expected, _shown(raw))
     return value
 
 
@@ -651,7 +782,7 @@ def _joint_values(
     if isinstance(raw, dict) and raw:
         values = tuple(_joint_value(x, f"{field_}.{name}", path, check, expected, allow_inf) for name, x in raw.items())
         return JointValues(field=field_, names=tuple(raw), values=values)
-    raise TaskError(path, field_, "a non-empty list (one value per joint) or a table keyed by joint name", raw)
+    raise TaskError(path, field_, "a non-empty list (one value per joint) or a table keyed by joint name", _shown(raw))
 
 
 def _motion_end(motion: Mapping[str, Any], key: str, path: Path) -> JointValues:
@@ -741,10 +872,13 @@ def _objective(table: Mapping[str, Any], path: Path) -> Objective:
     return Objective(**weights)
 
 
-def _integer(raw: Mapping[str, Any], key: str, default: int, minimum: int, path: Path) -> int:
+def _integer(raw: Mapping[str, Any], key: str, default: int, minimum: int, path: Path, maximum: int) -> int:
+    """Return ``raw[key]`` (or ``default``): an integer in [minimum, maximum], no boolean."""
     value = raw.get(key, default)
     if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-        raise TaskError(path, f"optimizer.{key}", f"an integer ≥ {minimum}", value)
+        raise TaskError(path, f"optimizer.{key}", f"an integer ≥ {minimum}", _shown(value))
+    if value > maximum:
+        raise TaskError(path, f"optimizer.{key}", f"an integer ≤ {maximum}", _shown(value))
     return value
 
 
@@ -755,41 +889,42 @@ def _optimizer(
     _check_keys(raw, _OPTIMIZER_KEYS, "optimizer", path)
     if explicit_from_raw:
         explicit = frozenset(raw)
-    knots = _integer(raw, "knots", DEFAULT_KNOTS, 3, path)
+    knots = _integer(raw, "knots", DEFAULT_KNOTS, 3, path, MAX_KNOTS)
     refine = raw.get("refine", DEFAULT_REFINE)
     if not isinstance(refine, bool):
-        raise TaskError(path, "optimizer.refine", "true or false", refine)
+        raise TaskError(path, "optimizer.refine", "true or false", _shown(refine))
     budget = (
         (REFINED_POPULATION, REFINED_GENERATIONS, REFINED_STALL_GENERATIONS)
         if refine
         else (DEFAULT_POPULATION, DEFAULT_GENERATIONS, DEFAULT_STALL_GENERATIONS)
     )
-    population = _integer(raw, "population", budget[0], 4, path)
-    samples = _integer(raw, "samples", DEFAULT_SAMPLES, 5, path)
+    population = _integer(raw, "population", budget[0], 4, path, MAX_POPULATION)
+    samples = _integer(raw, "samples", DEFAULT_SAMPLES, 5, path, MAX_SAMPLES)
     if samples % 2 == 0:
         # Composite Simpson on the ξ grid needs an even number of intervals.
         raise TaskError(path, "optimizer.samples", "an odd integer ≥ 5", samples)
-    elitism = _integer(raw, "elitism", DEFAULT_ELITISM, 0, path)
+    elitism = _integer(raw, "elitism", DEFAULT_ELITISM, 0, path, MAX_POPULATION)
     if elitism >= population:
         raise TaskError(path, "optimizer.elitism", f"an integer below optimizer.population ({population})", elitism)
     survival = raw.get("survival", DEFAULT_SURVIVAL)
     if survival not in get_args(Survival):
-        raise TaskError(path, "optimizer.survival", " or ".join(f'"{rule}"' for rule in get_args(Survival)), survival)
+        rules = " or ".join(f'"{rule}"' for rule in get_args(Survival))
+        raise TaskError(path, "optimizer.survival", rules, _shown(survival))
     probability = {
         key: _number(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
         for key, default in (("crossover", DEFAULT_CROSSOVER), ("mutation", DEFAULT_MUTATION))
     }
     return OptimizerSettings(
         knots=knots,
-        path_knots=_integer(raw, "path_knots", knots, 3, path),
-        motion_knots=_integer(raw, "motion_knots", knots, 3, path),
+        path_knots=_integer(raw, "path_knots", knots, 3, path, MAX_KNOTS),
+        motion_knots=_integer(raw, "motion_knots", knots, 3, path, MAX_KNOTS),
         population=population,
-        generations=_integer(raw, "generations", budget[1], 1, path),
-        stall_generations=_integer(raw, "stall_generations", budget[2], 1, path),
+        generations=_integer(raw, "generations", budget[1], 1, path, MAX_GENERATIONS),
+        stall_generations=_integer(raw, "stall_generations", budget[2], 1, path, MAX_GENERATIONS),
         elitism=elitism,
         survival=survival,
         samples=samples,
-        seed=_integer(raw, "seed", DEFAULT_SEED, 0, path),
+        seed=_integer(raw, "seed", DEFAULT_SEED, 0, path, MAX_SEED),
         refine=refine,
         refine_tolerance=_number(
             raw.get("refine_tolerance", DEFAULT_REFINE_TOLERANCE),
@@ -808,8 +943,10 @@ def _refine_knots(raw: Mapping[str, Any], path: Path) -> int:
     """``refine_knots``: 2^k + 1 with k ≥ 3 (9, 17, 33, …), since each refinement stage doubles the pieces from 8."""
     value = raw.get("refine_knots", DEFAULT_REFINE_KNOTS)
     pieces = value - 1 if isinstance(value, int) and not isinstance(value, bool) else 0
-    if not (pieces >= 8 and pieces & (pieces - 1) == 0):
-        raise TaskError(path, "optimizer.refine_knots", "9, 17, 33, 65, … (2^k + 1 with k ≥ 3)", value)
+    if not (8 <= pieces <= MAX_REFINE_KNOTS - 1 and pieces & (pieces - 1) == 0):
+        raise TaskError(
+            path, "optimizer.refine_knots", "9, 17, 33, 65, 129 or 257 (2^k + 1 with 3 ≤ k ≤ 8)", _shown(value)
+        )
     return value
 
 
@@ -817,10 +954,10 @@ def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> Ou
     _check_keys(table, ("directory", "format"), "output", path)
     directory = _string(table, "directory", None, path, "output")
     if directory == "":
-        raise TaskError(path, "output.directory", "a folder path", directory)
+        raise TaskError(path, "output.directory", "a folder path", _shown(directory))
     fmt = _string(table, "format", DEFAULT_FORMAT, path, "output")
     if fmt not in PLOT_FORMATS:
-        raise TaskError(path, "output.format", f"one of {', '.join(PLOT_FORMATS)}", fmt)
+        raise TaskError(path, "output.format", f"one of {', '.join(PLOT_FORMATS)}", _shown(fmt))
     # Given: relative to the task file, so a task folder is self-contained. Defaulted: relative to the
     # working directory, so that running many tasks collects their results under one ./outputs.
     resolved = DEFAULT_OUTPUT_ROOT / name if directory is None else (folder / directory).resolve()
@@ -834,7 +971,9 @@ def _reference(doc: Mapping[str, Any], path: Path) -> Reference | None:
     _check_keys(table, ("source", "T", "J"), "reference", path)
     source = _string(table, "source", None, path, "reference")
     if not source:
-        raise TaskError(path, "reference.source", "a non-empty string naming the publication (required)", source)
+        raise TaskError(
+            path, "reference.source", "a non-empty string naming the publication (required)", _shown(source)
+        )
     values = {
         key: _number(table[key], f"reference.{key}", path, lambda v: 0 < v < math.inf, "a positive finite number")
         if key in table

@@ -16,6 +16,9 @@ from trajplan import genetic
 from trajplan import task as task_module
 from trajplan.errors import TaskError
 from trajplan.task import (
+    MAX_EXPRESSION_CHARS,
+    MAX_EXPRESSION_DEPTH,
+    ExpressionBoundError,
     JointValues,
     LimitOverrides,
     Task,
@@ -241,8 +244,11 @@ def test_parse_expression_keeps_the_grammar_of_the_former_parser() -> None:
     assert parse_expression("1.e3") == 1e3
     assert parse_expression("\tpi/2\n+ 1") == math.pi / 2 + 1
     assert parse_expression("2\u00a0*\u00a0pi") == 2 * math.pi  # no-break spaces: Unicode whitespace, as before
-    assert parse_expression("1e999") == math.inf  # then refused as "a finite value" by the field's rule
-    assert parse_expression("1" * 400) == math.inf  # read like float("1…1"), not float(int), which would raise
+    assert parse_expression("1" * 200) == float("1" * 200)  # read like float("1…1"), not float(int)
+    # An overflow is refused wherever it happens: only the literal "inf" means "no limit" (issue 12).
+    for overflow in ("1e999", "1e308*10", "-1e308*10", "1/(1e308*10)", "1e308*10 - 1e308*10", "1" * 400):
+        with pytest.raises(ExpressionBoundError):
+            parse_expression(overflow)
 
 
 # Each is valid Python that the walk must refuse, by node type: nothing of it may be evaluated.
@@ -318,11 +324,50 @@ def test_parse_expression_never_evaluates(tmp_path: Path, monkeypatch: pytest.Mo
 
 
 def test_parse_expression_refuses_deep_nesting_with_a_value_error() -> None:
-    # Python's parser runs out of stack (MemoryError, RecursionError) or refuses >200 parentheses (SyntaxError):
-    # either is reported as a bad expression, never as a crash.
+    # Python's parser would run out of stack (MemoryError, RecursionError): the text's length and nesting are
+    # bounded before it is parsed, and either is reported as a bad expression, never as a crash.
     for text in ("-" * 100_000 + "1", "(" * 1000 + "1" + ")" * 1000, "+".join(["1"] * 5000)):
-        with pytest.raises(ValueError, match="^(expression nested too deeply|not an expression)"):
+        with pytest.raises(ExpressionBoundError, match=f"at most {MAX_EXPRESSION_CHARS} characters"):
             parse_expression(text)
+    for text in ("-" * 33 + "1", "(" * 33 + "1" + ")" * 33, "-(" * 16 + "-1" + ")" * 16):
+        with pytest.raises(ExpressionBoundError, match=f"nested at most {MAX_EXPRESSION_DEPTH} deep"):
+            parse_expression(text)
+
+
+@pytest.mark.parametrize(
+    ("text", "depth"),
+    [
+        ("1", 0),
+        ("-1", 1),
+        ("-(-(1))", 4),
+        ("-1 - -1", 1),
+        ("(1)*(2)+((3))", 2),
+        ("-(1) * -(2)", 2),
+        ("--+1", 3),
+        ("-(pi/2 + -(1e-3))", 4),
+        ("1e-3 - 2E+4", 0),
+        ("1)(", 1),  # unbalanced: counted without failing, the parser refuses it
+    ],
+)
+def test_expression_nesting_counts_parentheses_and_pending_unary_signs(text: str, depth: int) -> None:
+    assert task_module._nesting(task_module._normalised(text)) == depth
+
+
+def test_parse_expression_accepts_the_bounds_and_refuses_one_more() -> None:
+    # At the bounds: 200 characters, 32 levels (of parentheses, of unary signs, and of both mixed).
+    longest = "+".join(["1"] * 100)  # 199 characters
+    assert parse_expression(longest + " ") == 100.0 and len(longest + " ") == MAX_EXPRESSION_CHARS
+    with pytest.raises(ExpressionBoundError):
+        parse_expression(longest + "  ")
+    for at_bound, over in (
+        ("(" * 32 + "pi" + ")" * 32, "(" * 33 + "pi" + ")" * 33),
+        ("-" * 32 + "pi", "-" * 33 + "pi"),
+        ("-(" * 16 + "pi" + ")" * 16, "-(" * 16 + "-pi" + ")" * 16),
+    ):
+        assert parse_expression(at_bound) == math.pi  # an even number of minus signs in each
+        with pytest.raises(ExpressionBoundError):
+            parse_expression(over)
+    assert parse_expression("1e308") == 1e308 and parse_expression("1e308*1.7") == 1e308 * 1.7  # finite, kept
 
 
 def test_survival_rules_agree_with_the_genetic_search() -> None:
