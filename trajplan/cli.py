@@ -216,11 +216,12 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
     from trajplan.robot import load_robot
     from trajplan.task import load_task
 
+    bound = _memory_bound(max_memory)
     with _reported():
         task = load_task(task_path)
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
-        memory = check_memory(task, problem.robot.n_dof, _memory_bound(max_memory))
+        memory = check_memory(task, problem.robot.n_dof, bound)
         model, limits = problem.robot, problem.limits
         console = _console()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")

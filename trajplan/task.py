@@ -80,11 +80,13 @@ MAX_SHOWN_CHARS = 80  # characters of a user's value echoed in an error message,
 # Upper bounds of the optimizer's sizes: beyond them a solve is hours long or its arrays do not fit in any memory
 # (the memory of a task within them is checked against the machine by `trajplan.budget`).
 MAX_KNOTS = 64  # control points per spline of the search (its defaults are 5; 13 already stalls it, README)
-MAX_REFINE_KNOTS = 257  # the refinement's finest spline: 6 joints give 1531 SLSQP variables, dense O(n²) to O(n³)
+# The refinement's finest spline: at 257 knots 6 joints give 1531 SLSQP variables, and one evaluation of the
+# stage's model takes 3 s and 0.9 GB (measured on the PUMA 560); SLSQP's work per iteration grows as n² to n³.
+MAX_REFINE_KNOTS = 257  # knots per joint, ends included (2^8 + 1)
 MAX_POPULATION = 100_000  # individuals per generation
 MAX_GENERATIONS = 1_000_000  # generations (and stall generations)
 MAX_SAMPLES = 100_001  # ξ samples of the search's grid (the dense re-check has ten times as many)
-MAX_SEED = 2**63 - 1  # the largest TOML integer, and what an HDF5 attribute (int64) can store
+MAX_SEED = 2**63 - 1  # the largest TOML integer; --seed 10^20 would pass, and fail in the HDF5 writer after the solve
 _TOP_KEYS = (
     "name",
     "description",
@@ -502,9 +504,7 @@ def parse_expression(text: str) -> float:
         # The one token Python's parser drops without a trace in the tree: "pi # x" would read as pi.
         raise ValueError("unexpected '#'")
     if _nesting(source) > MAX_EXPRESSION_DEPTH:
-        raise ExpressionBoundError(
-            f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep (parentheses and unary signs)"
-        )
+        raise ExpressionBoundError(_TOO_DEEP)
     try:
         tree = ast.parse(source, mode="eval")
         return _evaluate(tree.body, source)
@@ -513,7 +513,7 @@ def parse_expression(text: str) -> float:
     except (RecursionError, MemoryError) as err:
         # A safety net: the bounds above keep the parser and the walk far from the stack's end. CPython's parser
         # reports nesting deeper than its stack as MemoryError; the walk recurses once per node.
-        raise ExpressionBoundError("expression nested too deeply") from err
+        raise ExpressionBoundError(_TOO_DEEP) from err
 
 
 class ExpressionBoundError(ValueError):
@@ -533,6 +533,7 @@ _BINARY: dict[type[ast.operator], Callable[[float, float], float]] = {
     ast.Mult: operator.mul,
     ast.Div: operator.truediv,
 }
+_TOO_DEEP = f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep (parentheses and unary signs)"
 _OVERFLOW = 'an expression whose values are all finite (only "inf" itself means no limit)'
 _OVERFLOW_NUMBER = 'a number within the range of a float (only "inf" itself means no limit)'
 

@@ -287,9 +287,9 @@ def _measured_peak(text: str, tmp_path: Path) -> tuple[int, int]:
     ids=["small", "medium"],
 )
 def test_the_estimate_is_within_a_factor_2_of_the_measured_peak(tmp_path: Path, population: int, samples: int) -> None:
-    # Measured when the factors were calibrated: 1.09 (small) and 1.06 (medium) on these tasks, 1.03 at 1000 × 1001.
-    # The estimate errs upwards (it assumes the refinement's re-run on the dense grid, which the solve may skip), but
-    # never by more than 2, and never below half: a model that lost a term or a factor fails here.
+    # Estimate / measured peak: 1.09 (small) and 1.04 (medium) here, 1.03 at 1000 × 1001; on the PUMA 560 1.06 at
+    # 400 × 301 and 1.56 at 40 × 501 with refine_knots = 33 (the estimate allows for the refinement's re-run on the
+    # dense grid, which that solve did not need). [0.5, 2] catches a model that lost a term or a factor.
     text = (
         SMALL_TASK.replace("population = 20", f"population = {population}")
         .replace("samples = 31", f"samples = {samples}")
