@@ -531,3 +531,48 @@ def test_bad_refinement_settings(tmp_path: Path, line: str, field: str) -> None:
     path = _write(tmp_path, MINIMAL + f"[optimizer]\n{line}\n")
     with pytest.raises(TaskError, match=f"{path}: {field}: expected"):
         load_task(path)
+
+
+def _random_expression(rng: np.random.Generator, budget: int) -> str:
+    """A random expression of the grammar (numbers, pi, unary signs, parentheses, + - * /), about ``budget`` long."""
+    kind = rng.integers(4) if budget > 0 else 0
+    if kind == 0:
+        return str(rng.choice(["pi", "1", "0.5", "3e2", "1e308", "7"]))
+    run = int(rng.integers(1, 12))  # runs of signs and parentheses: nesting adds up to the depth bound
+    if kind == 1:
+        return "".join(rng.choice(["-", "+"], size=run)) + _random_expression(rng, budget - run)
+    if kind == 2:
+        return "(" * run + _random_expression(rng, budget - 2 * run) + ")" * run
+    split = int(rng.integers(budget))
+    operator = str(rng.choice(["+", "-", "*", "/"]))
+    return _random_expression(rng, split) + operator + _random_expression(rng, budget - split - 1)
+
+
+def test_parse_expression_gives_a_finite_float_or_a_bound_error_on_random_expressions() -> None:
+    # Random expressions of the grammar, from short to well over the bounds: each is either a finite float within
+    # both bounds, or refused for a bound (length, depth, overflow), or a division by zero; never a crash.
+    rng = np.random.default_rng(12)
+    outcomes: dict[str, int] = {}
+    for _ in range(2000):
+        text = _random_expression(rng, int(rng.integers(1, 250)))
+        try:
+            value = parse_expression(text)
+        except ExpressionBoundError as err:
+            outcome = str(err).split(" (")[0]
+        except ValueError as err:
+            assert str(err) == "division by zero", (text, err)
+            outcome = "division by zero"
+        else:
+            assert math.isfinite(value), text
+            assert len(text) <= MAX_EXPRESSION_CHARS
+            assert task_module._nesting(task_module._normalised(text)) <= MAX_EXPRESSION_DEPTH
+            outcome = "accepted"
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    # Every outcome occurs, so the test exercises each bound.
+    assert set(outcomes) == {
+        "accepted",
+        f"an expression of at most {MAX_EXPRESSION_CHARS} characters",
+        f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep",
+        "an expression whose values are all finite",
+        "division by zero",
+    }, outcomes
