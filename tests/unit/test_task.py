@@ -16,6 +16,9 @@ from trajplan import genetic
 from trajplan import task as task_module
 from trajplan.errors import TaskError
 from trajplan.task import (
+    MAX_EXPRESSION_CHARS,
+    MAX_EXPRESSION_DEPTH,
+    ExpressionBoundError,
     JointValues,
     LimitOverrides,
     Task,
@@ -241,8 +244,11 @@ def test_parse_expression_keeps_the_grammar_of_the_former_parser() -> None:
     assert parse_expression("1.e3") == 1e3
     assert parse_expression("\tpi/2\n+ 1") == math.pi / 2 + 1
     assert parse_expression("2\u00a0*\u00a0pi") == 2 * math.pi  # no-break spaces: Unicode whitespace, as before
-    assert parse_expression("1e999") == math.inf  # then refused as "a finite value" by the field's rule
-    assert parse_expression("1" * 400) == math.inf  # read like float("1…1"), not float(int), which would raise
+    assert parse_expression("1" * 200) == float("1" * 200)  # read like float("1…1"), not float(int)
+    # An overflow is refused wherever it happens: only the literal "inf" means "no limit" (issue 12).
+    for overflow in ("1e999", "1e308*10", "-1e308*10", "1/(1e308*10)", "1e308*10 - 1e308*10", "1" * 400):
+        with pytest.raises(ExpressionBoundError):
+            parse_expression(overflow)
 
 
 # Each is valid Python that the walk must refuse, by node type: nothing of it may be evaluated.
@@ -318,11 +324,50 @@ def test_parse_expression_never_evaluates(tmp_path: Path, monkeypatch: pytest.Mo
 
 
 def test_parse_expression_refuses_deep_nesting_with_a_value_error() -> None:
-    # Python's parser runs out of stack (MemoryError, RecursionError) or refuses >200 parentheses (SyntaxError):
-    # either is reported as a bad expression, never as a crash.
+    # Python's parser would run out of stack (MemoryError, RecursionError): the text's length and nesting are
+    # bounded before it is parsed, and either is reported as a bad expression, never as a crash.
     for text in ("-" * 100_000 + "1", "(" * 1000 + "1" + ")" * 1000, "+".join(["1"] * 5000)):
-        with pytest.raises(ValueError, match="^(expression nested too deeply|not an expression)"):
+        with pytest.raises(ExpressionBoundError, match=f"at most {MAX_EXPRESSION_CHARS} characters"):
             parse_expression(text)
+    for text in ("-" * 33 + "1", "(" * 33 + "1" + ")" * 33, "-(" * 16 + "-1" + ")" * 16):
+        with pytest.raises(ExpressionBoundError, match=f"nested at most {MAX_EXPRESSION_DEPTH} deep"):
+            parse_expression(text)
+
+
+@pytest.mark.parametrize(
+    ("text", "depth"),
+    [
+        ("1", 0),
+        ("-1", 1),
+        ("-(-(1))", 4),
+        ("-1 - -1", 1),
+        ("(1)*(2)+((3))", 2),
+        ("-(1) * -(2)", 2),
+        ("--+1", 3),
+        ("-(pi/2 + -(1e-3))", 4),
+        ("1e-3 - 2E+4", 0),
+        ("1)(", 1),  # unbalanced: counted without failing, the parser refuses it
+    ],
+)
+def test_expression_nesting_counts_parentheses_and_pending_unary_signs(text: str, depth: int) -> None:
+    assert task_module._nesting(task_module._normalised(text)) == depth
+
+
+def test_parse_expression_accepts_the_bounds_and_refuses_one_more() -> None:
+    # At the bounds: 200 characters, 32 levels (of parentheses, of unary signs, and of both mixed).
+    longest = "+".join(["1"] * 100)  # 199 characters
+    assert parse_expression(longest + " ") == 100.0 and len(longest + " ") == MAX_EXPRESSION_CHARS
+    with pytest.raises(ExpressionBoundError):
+        parse_expression(longest + "  ")
+    for at_bound, over in (
+        ("(" * 32 + "pi" + ")" * 32, "(" * 33 + "pi" + ")" * 33),
+        ("-" * 32 + "pi", "-" * 33 + "pi"),
+        ("-(" * 16 + "pi" + ")" * 16, "-(" * 16 + "-pi" + ")" * 16),
+    ):
+        assert parse_expression(at_bound) == math.pi  # an even number of minus signs in each
+        with pytest.raises(ExpressionBoundError):
+            parse_expression(over)
+    assert parse_expression("1e308") == 1e308 and parse_expression("1e308*1.7") == 1e308 * 1.7  # finite, kept
 
 
 def test_survival_rules_agree_with_the_genetic_search() -> None:
@@ -486,3 +531,48 @@ def test_bad_refinement_settings(tmp_path: Path, line: str, field: str) -> None:
     path = _write(tmp_path, MINIMAL + f"[optimizer]\n{line}\n")
     with pytest.raises(TaskError, match=f"{path}: {field}: expected"):
         load_task(path)
+
+
+def _random_expression(rng: np.random.Generator, budget: int) -> str:
+    """A random expression of the grammar (numbers, pi, unary signs, parentheses, + - * /), about ``budget`` long."""
+    kind = rng.integers(4) if budget > 0 else 0
+    if kind == 0:
+        return str(rng.choice(["pi", "1", "0.5", "3e2", "1e308", "7"]))
+    run = int(rng.integers(1, 12))  # runs of signs and parentheses: nesting adds up to the depth bound
+    if kind == 1:
+        return "".join(rng.choice(["-", "+"], size=run)) + _random_expression(rng, budget - run)
+    if kind == 2:
+        return "(" * run + _random_expression(rng, budget - 2 * run) + ")" * run
+    split = int(rng.integers(budget))
+    operator = str(rng.choice(["+", "-", "*", "/"]))
+    return _random_expression(rng, split) + operator + _random_expression(rng, budget - split - 1)
+
+
+def test_parse_expression_gives_a_finite_float_or_a_bound_error_on_random_expressions() -> None:
+    # Random expressions of the grammar, from short to well over the bounds: each is either a finite float within
+    # both bounds, or refused for a bound (length, depth, overflow), or a division by zero; never a crash.
+    rng = np.random.default_rng(12)
+    outcomes: dict[str, int] = {}
+    for _ in range(2000):
+        text = _random_expression(rng, int(rng.integers(1, 250)))
+        try:
+            value = parse_expression(text)
+        except ExpressionBoundError as err:
+            outcome = str(err).split(" (")[0]
+        except ValueError as err:
+            assert str(err) == "division by zero", (text, err)
+            outcome = "division by zero"
+        else:
+            assert math.isfinite(value), text
+            assert len(text) <= MAX_EXPRESSION_CHARS
+            assert task_module._nesting(task_module._normalised(text)) <= MAX_EXPRESSION_DEPTH
+            outcome = "accepted"
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    # Every outcome occurs, so the test exercises each bound.
+    assert set(outcomes) == {
+        "accepted",
+        f"an expression of at most {MAX_EXPRESSION_CHARS} characters",
+        f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep",
+        "an expression whose values are all finite",
+        "division by zero",
+    }, outcomes
