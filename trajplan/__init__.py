@@ -175,12 +175,11 @@ def export_solution(
         ``path`` is a folder.
     """
     from trajplan.export import check_export_path, export_trajectory
-    from trajplan.output import atomic_file
+    from trajplan.output import write_bytes
 
     path = Path(path)
     check_export_path(path)
     done = export_trajectory(solution, format, rate, dt, effort=effort)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(path) as temporary:
-        temporary.write_bytes(done.content)
+    write_bytes(path, done.content)
     return path

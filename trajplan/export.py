@@ -9,7 +9,7 @@ A grid time within 1 ns of T is T itself: a ROS ``Duration`` counts whole nanose
 not be told apart there.
 
 The functions here compute contents (text or bytes); writing them atomically is the caller's (``trajplan export``
-and `trajplan.export_solution` use `trajplan.output.atomic_file`).
+and `trajplan.export_solution` use `trajplan.output.write_bytes`).
 """
 
 from __future__ import annotations

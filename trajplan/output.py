@@ -188,8 +188,19 @@ def write_text(path: Path, text: str) -> Path:
     OutputError
         The file cannot be written (no permission, a full or read-only disk).
     """
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: Path, content: bytes) -> Path:
+    """Write ``content`` to ``path`` atomically (`atomic_file`); return the path.
+
+    Raises
+    ------
+    OutputError
+        The file cannot be written (no permission, a full or read-only disk).
+    """
     with _reported(path, "a writable file"), atomic_file(path) as stream:
-        stream.write(text.encode("utf-8"))
+        stream.write(content)
     return Path(path)
 
 

@@ -6,8 +6,8 @@ vectors may be written before the joint names are known (a list in chain order, 
 they are kept as `JointValues` and checked against the robot's joints by `JointValues.resolve`.
 
 Joint values may be numbers or tiny expressions in ``pi`` (``"2*pi/3"``, ``"-(pi/6)"``, ``"90*deg"``): numbers,
-``pi``, ``deg`` (π/180), unary ``+``/``-``, ``* / + -`` and parentheses, parsed by `ast.parse` and walked against that whitelist; nothing is ever
-passed to ``eval``.
+``pi``, ``deg`` (π/180), unary ``+``/``-``, ``* / + -`` and parentheses, parsed by `ast.parse` and walked against
+that whitelist; nothing is ever passed to ``eval``.
 """
 
 from __future__ import annotations
@@ -511,7 +511,7 @@ def task_hash(task: Task) -> str:
 
 
 def parse_expression(text: str) -> float:
-    """Evaluate a tiny arithmetic expression in ``pi``: numbers, ``pi``, ``deg`` (π/180), unary ``+ -``, ``* / + -``, parentheses.
+    """Evaluate a tiny arithmetic expression: numbers, ``pi``, ``deg`` (π/180), unary ``+ -``, ``* / + -``, parentheses.
 
     The text is parsed by Python's own parser (`ast.parse` in ``"eval"`` mode), so operators associate to the
     left and ``* /`` bind tighter than ``+ -`` exactly as in Python, and ``"2*pi/3"`` gives exactly
@@ -524,7 +524,8 @@ def parse_expression(text: str) -> float:
     ExpressionBoundError
         The text is too long or too deeply nested, or a value overflows (a `ValueError`).
     ValueError
-        Anything else (names other than ``pi`` and ``deg``, calls, attributes, ``**``, a division by zero, an empty string).
+        Anything else (names other than ``pi`` and ``deg``, calls, attributes, ``**``, a division by zero, an empty
+        string).
     """
     if len(text) > MAX_EXPRESSION_CHARS:
         raise ExpressionBoundError(f"an expression of at most {MAX_EXPRESSION_CHARS} characters")
