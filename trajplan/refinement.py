@@ -91,7 +91,10 @@ def stage_grid(n_knots: int, min_samples: int, ends: Ends = "velocity") -> Stage
     """The grid of a stage: uniform, with the knots on it and at least ``min_samples`` samples."""
     pieces = n_knots - 1
     per_piece = max(SAMPLES_PER_PIECE, math.ceil((min_samples - 1) / pieces))
-    per_piece += (pieces * per_piece) % 2  # an even number of intervals, for Simpson's rule
+    # An even number of intervals, for Simpson's rule; with "acceleration" ends, an even number per piece, so that
+    # the extra breakpoints mid-way into the end intervals are samples too: Q'' has a kink there, and so may the
+    # torque's peak (on the planar 3R, a 5 % overshoot between two samples before this rule).
+    per_piece += (pieces * per_piece) % 2 if ends == "velocity" else per_piece % 2
     xi = xi_grid(pieces * per_piece + 1)
     return StageGrid(
         ends=ends,

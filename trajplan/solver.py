@@ -87,6 +87,10 @@ def evaluate_profiles(
     # The limits are checked at the grid and where λ crosses a path knot: Q'' has a kink there, and a
     # torque peak between two samples would otherwise go unseen by the search (README §3).
     X = _with_samples(Q, knot_crossing_samples(path_ordinates, motion_ordinates, ends))
+    if ends == "acceleration":  # the motion's extra breakpoints (`rest_spline`) are kinks too, and off the grid
+        extra = rest_spline(motion_ordinates.shape[1], ends).breaks
+        extra = extra[~np.isin(extra, np.linspace(0.0, 1.0, motion_ordinates.shape[1]))]
+        X = _with_samples(X, profile_derivatives(path_ordinates, motion_ordinates, extra, ends)[0])
     jerk_samples = X.third
     if np.any(np.isfinite(problem.limits.jerk)):  # the jerk jumps at the splines' knots: check both sides of each
         jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates, ends)], axis=1)

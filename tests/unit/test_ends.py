@@ -172,3 +172,17 @@ def test_velocity_ends_keep_the_thesis_acceleration_step(tmp_path: Path) -> None
     # bang-bang: the acceleration jumps to its limit at t = 0 (T = 2√(Δq/a) within 0.5 %)
     assert 2 * np.sqrt(1.2 / 3.0) * 1.005 >= solution.T
     assert abs(solution.sample(np.array([0.0])).qdd[0, 0]) >= 0.9 * 3.0
+
+
+def test_check_warns_of_the_unbounded_jerk_of_velocity_ends(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from trajplan.cli import app
+
+    limits = "velocity = [1.0]\nacceleration = [3.0]\njerk = [20.0]\neffort = [1000.0]"
+    for ends, warned in (("velocity", True), ("acceleration", False)):
+        _problem(tmp_path, limits, ends)  # writes task.toml
+        result = CliRunner().invoke(app, ["check", str(tmp_path / "task.toml")])
+        assert result.exit_code == 0, result.output
+        assert ("the jerk there is unbounded" in result.output) == warned
+        assert f"ends: {ends}" in result.output
