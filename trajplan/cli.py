@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,7 +21,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from trajplan import __version__
-from trajplan.errors import InfeasibleTaskError, TrajplanError
+from trajplan.errors import InfeasibleTaskError, InputError, TrajplanError
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -331,75 +333,223 @@ def batch(
             min=0, help="Resubmissions of a job whose worker was lost (default: the batch's, 1).", show_default=False
         ),
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no table.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display, no table.")] = False,
 ) -> None:
-    """Solve every task under DIRECTORY; write one folder per task and summary.csv / summary.md."""
-    from rich.console import Console
-    from rich.progress import Progress
+    """Solve every task under DIRECTORY; write one folder per task and summary.csv / summary.md.
 
+    Ctrl-C starts no more solves and lets the running ones finish; a second Ctrl-C, or SIGTERM, stops them at
+    once. Either way the summary of what finished is written, and the exit code is 130 (SIGINT) or 143 (SIGTERM).
+    """
     from trajplan.batch import (
         DEFAULT_RETRIES,
         SchedulerError,
+        Stop,
         cluster_workers,
         local_workers,
         plan_jobs,
-        reclaim_finished,
+        prepare_output,
         run_batch,
+        stop_on_signals,
         write_summary,
     )
-    from trajplan.summary import RunResult
+    from trajplan.summary import summary_rows, summary_table
 
     if not directory.is_dir():
         typer.echo(f"error: {directory}: expected a folder of task files", err=True)
         raise typer.Exit(code=EXIT_INPUT)
-    given = dict(population=population, generations=generations, knots=knots, refine=refine)
-    overrides = {k: v for k, v in given.items() if v is not None}
-    planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots, overrides=overrides)
-    if not planned:
-        typer.echo(f"error: {directory}: expected *.toml task files, found none", err=True)
-        raise typer.Exit(code=EXIT_INPUT)
-    console = Console(stderr=True, quiet=quiet)
-    try:
-        # Connect (or start the pool) before creating anything: an unreachable scheduler writes nothing.
-        pool = cluster_workers(scheduler) if scheduler else local_workers(jobs or os.cpu_count() or 1)
-        with pool as workers, Progress(*_bar(), console=console, transient=True) as bar:
-            output.mkdir(parents=True, exist_ok=True)
-            progress = bar.add_task("solves", total=len(planned))
-
-            def advance(result: RunResult) -> None:
-                bar.advance(progress)
-                for message in result.warnings:
-                    console.print(f"warning: {result.key}: {message}", markup=False, highlight=False)
-                if result.status != "ok":
-                    line = f"{result.status}: {result.key} (seed {result.seed}): {result.message}"
-                    console.print(line, style="red", markup=False, highlight=False)
-
-            report = run_batch(
-                planned,
-                workers,
-                resume=resume,
-                on_result=advance,
-                retries=DEFAULT_RETRIES if retries is None else retries,
+    retries = DEFAULT_RETRIES if retries is None else retries
+    stop = Stop()
+    # From here on, Ctrl-C and SIGTERM only set `stop`: the batch decides what to cut short, and always ends
+    # with the summary of what finished and its exit code, never a KeyboardInterrupt traceback.
+    with stop_on_signals(stop):
+        given = dict(population=population, generations=generations, knots=knots, refine=refine)
+        overrides = {k: v for k, v in given.items() if v is not None}
+        # The same checks as `solve` (trajplan.task.with_overrides): a bad value is an error row of each task.
+        planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots, overrides=overrides)
+        if not planned:
+            typer.echo(f"error: {directory}: expected *.toml task files, found none", err=True)
+            raise typer.Exit(code=EXIT_INPUT)
+        warm_up = next((job.task.robot_path for job in planned if job.task is not None), None)
+        display = _BatchDisplay(len(planned), stop, quiet, retries)
+        try:
+            # Connect (or start the pool) before creating anything: an unreachable scheduler writes nothing.
+            pool = cluster_workers(scheduler) if scheduler else local_workers(jobs or os.cpu_count() or 1, warm_up)
+            with pool as workers, warnings.catch_warnings(record=True) as caught, display:
+                warnings.simplefilter("always")  # shown after the display, not through it
+                prepare_output(output)
+                report = run_batch(
+                    planned,
+                    workers,
+                    resume=resume,
+                    retries=retries,
+                    stop=stop,
+                    on_start=display.started,
+                    on_result=display.finished,
+                    on_retry=display.retrying,
+                    on_stop=display.stopping,
+                )
+        except (SchedulerError, InputError) as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(code=EXIT_INPUT) from err
+        if not quiet:
+            for warning in caught:
+                typer.echo(f"warning: {warning.message}", err=True)
+        not_run = sum(r.status == "not run" for r in report.results)
+        summary_error = None
+        try:
+            csv_path, md_path = write_summary(output, report.results)
+        except InputError as err:  # the results written so far stay; only the table is missing
+            summary_error = err
+        if not quiet:
+            typer.echo(summary_table(summary_rows(report.results)), nl=False)
+            written = f"{csv_path}, {md_path}" if summary_error is None else "no summary written"
+            typer.echo(
+                f"{len(report.results)} solves ({report.reused} reused, {report.retried} retried), "
+                f"{len(report.failed) - not_run} failed, {not_run} not run; {written}"
             )
-            if report.interrupted:
-                console.print("interrupted: waiting for the running solves to finish", markup=False)
-    except SchedulerError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(code=EXIT_INPUT) from err
-    if report.interrupted:  # the pool has stopped: solves that were running have finished
-        report.results = reclaim_finished(planned, report.results)
-    csv_path, md_path = write_summary(output, report.results)
-    if not quiet:
-        typer.echo(md_path.read_text())  # as written: a terminal-wide wrap would break the Markdown table
+    if summary_error is not None:
+        typer.echo(f"error: {summary_error}", err=True)
+    if report.write_error:
+        typer.echo(f"error: {report.write_error}; {not_run} solve(s) not run", err=True)
+    if stop.signals:
+        signum = signal.SIGTERM if signal.SIGTERM in stop.signals else signal.SIGINT
+        finished = sum(r.status != "not run" for r in report.results)
         typer.echo(
-            f"{len(report.results)} solves ({report.reused} reused, {report.retried} retried), "
-            f"{len(report.failed)} failed; {csv_path}"
+            f"error: interrupted ({signal.Signals(signum).name}): {finished} finished, {not_run} not run; "
+            f"results in {output} (run again with --resume)",
+            err=True,
         )
-    if report.interrupted:
-        typer.echo(f"error: interrupted; finished results are in {output} (run again with --resume)", err=True)
-        raise typer.Exit(code=EXIT_INTERRUPTED)
+        raise typer.Exit(code=128 + signum)
+    if summary_error is not None or report.write_error:
+        raise typer.Exit(code=EXIT_INPUT)
     if report.failed:
         raise typer.Exit(code=EXIT_INPUT if any(r.status == "error" for r in report.failed) else EXIT_INFEASIBLE)
 
 
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a Ctrl-C
+class _BatchDisplay:
+    """What a batch shows on stderr: a live display on a terminal, one line per event otherwise (pipes, logs).
+
+    Live: done/total, failed so far, elapsed time, ETA, and the tasks running now; failures, retries and a
+    task's warnings are printed above it when the task ends, once per task, so they never cut into it. Without a
+    terminal: a ``start`` line when a solve starts and a ``[k/n]`` line when it ends. ``quiet`` shows only what
+    answers the user (Ctrl-C): the notice that the batch is stopping.
+    """
+
+    def __init__(self, total: int, stop: object, quiet: bool, retries: int) -> None:
+        from rich.console import Console
+
+        self.console = Console(stderr=True, quiet=quiet, highlight=False, soft_wrap=True)
+        self.live = self.console.is_terminal and not quiet
+        self.total, self.stop, self.quiet, self.attempts = total, stop, quiet, retries + 1
+        self.done = self.failed = self.solved = 0
+        self.running: dict[tuple[str, int], str] = {}
+        self.warned: set[tuple[str, str]] = set()
+        self.first_start: float | None = None
+        self.end: float | None = None  # projected, from the rate of the solves finished so far
+        self.progress = None
+
+    def __enter__(self) -> _BatchDisplay:
+        if self.live:
+            self.progress = _live_progress(self)
+            self.progress.start()
+            self.bar = self.progress.add_task("solves", total=self.total, failed=0)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+    def _print(self, text: str, style: str | None = None) -> None:
+        self.console.print(text, style=style, markup=False, highlight=False)
+
+    def _refresh(self) -> None:
+        if self.progress is not None:
+            self.progress.update(self.bar, completed=self.done, failed=self.failed)
+
+    def eta(self) -> str:
+        """The time left, at the rate of the solves finished so far ("-" before the first)."""
+        if self.end is None:
+            return "-"
+        left = max(0, round(self.end - time.monotonic()))
+        return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
+
+    def running_line(self) -> str:
+        return f"running: {', '.join(self.running.values())}" if self.running else ""
+
+    def started(self, job: object) -> None:
+        now = time.monotonic()
+        self.first_start = now if self.first_start is None else self.first_start
+        self.running[(job.key, job.run)] = label = f"{job.key} (seed {job.seed})"
+        if not self.live:
+            self._print(f"start {label}")
+        self._refresh()
+
+    def finished(self, result: object) -> None:
+        label = self.running.pop((result.key, result.run), f"{result.key} (seed {result.seed})")
+        self.done += 1
+        self.failed += result.status != "ok"
+        if self.first_start is not None and result.status != "not run":  # solved here, not reused
+            now = time.monotonic()
+            self.solved += 1
+            self.end = now + (self.total - self.done) * (now - self.first_start) / self.solved
+        if result.status == "ok":
+            ratio = result.J / result.reference_J if result.reference_J == result.reference_J else None
+            shown = f"T = {result.T:.4g} s, J = {result.J:.4g}" + (f" ({ratio:.4g} of J_ref)" if ratio else "")
+            line, style = f"ok {label}: {shown}, {result.wall_time:.1f} s", None
+        else:
+            line, style = f"{result.status}: {label}: {result.message}", "red"
+        if not self.live:
+            self._print(f"[{self.done}/{self.total}] {line}; {self.failed} failed, ETA {self.eta()}", style)
+        elif result.status != "ok":
+            self._print(line, style)
+        for message in result.warnings:
+            if (result.key, message) not in self.warned:
+                self.warned.add((result.key, message))
+                self._print(f"warning: {result.key}: {message}", "yellow")
+        self._refresh()
+
+    def retrying(self, job: object, err: BaseException) -> None:
+        label = self.running.pop((job.key, job.run), f"{job.key} (seed {job.seed})")
+        self._print(f"retry: {label} lost its worker ({type(err).__name__}); attempt {job.attempt} of {self.attempts}")
+        self._refresh()
+
+    def stopping(self, now: bool, running: list) -> None:
+        names = ", ".join(f"{job.key} (seed {job.seed})" for job in running)
+        if now:
+            text = f"stopping now: terminating {len(running)} running solve(s)" + (f": {names}" if names else "")
+        else:
+            why = "interrupted" if self.stop.signals else "stopped: the output takes no more results"
+            text = f"{why}: starting no more solves"
+            if running:
+                text += f"; waiting for the {len(running)} running to finish ({names}); Ctrl-C again stops them at once"
+        if self.quiet:
+            typer.echo(text, err=True)
+        else:
+            self._print(text, "bold")
+
+
+def _live_progress(display: _BatchDisplay) -> object:
+    """A rich Progress on the display's console: done/total, failed, elapsed, ETA, and the tasks running now."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
+    from rich.text import Text
+
+    class _Eta(ProgressColumn):
+        def render(self, task: object) -> Text:  # each refresh: the ETA counts down between results
+            return Text(f"ETA {display.eta()}", style="progress.remaining")
+
+    class _Progress(Progress):
+        def get_renderables(self):  # noqa: ANN202 - rich's extension point for what the display shows
+            yield self.make_tasks_table(self.tasks)
+            line = display.running_line()
+            if line:
+                yield Text(line, no_wrap=True, overflow="ellipsis")
+
+    columns = (
+        TextColumn("[bold]solves"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[failed]} failed"),
+        TimeElapsedColumn(),
+        _Eta(),
+    )
+    return _Progress(*columns, console=display.console, transient=True)

@@ -38,13 +38,14 @@ class RunResult:
     J: float = float("nan")
     binding: str = ""
     evaluations: int = 0
-    wall_time: float = 0.0  # s, in the worker, from receiving the job to its folder in place
+    wall_time: float = 0.0  # s, in the worker, from receiving the job to its solution (writing excluded)
     reference_source: str = ""
     reference_T: float = float("nan")
     reference_J: float = float("nan")
     warnings: tuple[str, ...] = ()  # warnings raised while solving (e.g. unrealisable inertia), for the client
     attempt: int = 1
     worker: str = ""  # host:pid of the process that solved it
+    write_failed: bool = False  # solved, but its folder could not be written (read-only or full output)
 
 
 SUMMARY_COLUMNS = (
@@ -158,3 +159,48 @@ def summary_markdown(rows: Sequence[dict[str, object]]) -> str:
         ),
     ]
     return "\n".join(lines) + "\n"
+
+
+TABLE_WIDTH = 100  # characters: the compact table a batch prints at its end fits a 100-column terminal
+_TABLE_HEADER = ("task", "T [s]", "J", "J/J_ref", "status")
+_TABLE_GAP = "  "
+_MIN_STATUS = 24  # characters of the status column kept when names are long ("infeasible: gravity torque…")
+
+
+def summary_table(rows: Sequence[dict[str, object]], width: int = TABLE_WIDTH) -> str:
+    """The rows as a plain-text table of task, T, J, J / J_ref and status, no line longer than ``width``.
+
+    The terminal's view of a batch (the full table is ``summary.md`` / ``summary.csv``): numbers to 4
+    significant digits, right-aligned; a task name or a status too long for its column is cut with "…".
+    """
+    cells = [
+        (
+            _line(row["task"]),
+            _cell(row.get("T")),
+            _cell(row.get("J")),
+            _cell(row.get("J_ratio")),
+            _line(row.get("status", "")),
+        )
+        for row in rows
+    ]
+    widths = [max(len(_TABLE_HEADER[k]), *(len(c[k]) for c in cells)) for k in range(len(_TABLE_HEADER))]
+    room = width - sum(widths[1:4]) - len(_TABLE_GAP) * (len(_TABLE_HEADER) - 1)
+    if widths[0] + widths[4] > room:  # give the status what it needs up to _MIN_STATUS, then the task
+        widths[0] = max(len(_TABLE_HEADER[0]), min(widths[0], room - min(widths[4], _MIN_STATUS)))
+        widths[4] = max(len(_TABLE_HEADER[4]), room - widths[0])
+
+    def line(values: tuple[str, ...]) -> str:
+        task, T, J, ratio, status = values
+        parts = (_cut(task, widths[0]).ljust(widths[0]), T.rjust(widths[1]), J.rjust(widths[2]))
+        parts += (ratio.rjust(widths[3]), _cut(status, widths[4]))
+        return _TABLE_GAP.join(parts).rstrip()
+
+    return "\n".join(line(values) for values in (_TABLE_HEADER, *cells)) + "\n"
+
+
+def _line(value: object) -> str:
+    return " ".join(str(value).split())  # one line: newlines and runs of spaces become one space
+
+
+def _cut(text: str, width: int) -> str:
+    return text if len(text) <= width else text[: max(0, width - 1)] + "…"

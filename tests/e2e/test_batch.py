@@ -1,36 +1,22 @@
 """End to end: `trajplan batch`: failures reported, not fatal; identical results on 1 or 2 processes; --resume;
---runs; Ctrl-C; and (slow) the whole thesis batch."""
+--runs; the options shared with `solve`; and (slow) the whole thesis batch. Signals, killed processes and
+unwritable output: tests/e2e/test_faults_batch.py."""
 
 from __future__ import annotations
 
 import csv
 import json
-import os
-import queue
 import shutil
-import signal
-import subprocess
-import sys
-import threading
 import time
 from concurrent.futures import Executor, Future
 from pathlib import Path
-from typing import IO
 
 import h5py
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.batch import (
-    RESULT_FILE,
-    Workers,
-    local_workers,
-    plan_jobs,
-    reclaim_finished,
-    run_batch,
-    write_summary,
-)
+from trajplan.batch import RESULT_FILE, Workers, local_workers, plan_jobs, run_batch, write_summary
 from trajplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -158,6 +144,11 @@ def test_failures_are_reported_and_do_not_stop_the_others(mixed: tuple[Path, Pat
     assert rows["bad"]["status"].startswith("error: ") and "objective.alpha" in rows["bad"]["status"]
     assert rows["infeasible"]["status"].startswith("infeasible: ")
     assert "| bad |" in (output / "summary.md").read_text()
+    # The terminal gets the compact table (task, T, J, ratio, status) within 100 columns, then the counts.
+    table = result.stdout.splitlines()[:-1]
+    assert table[0].split() == ["task", "T", "[s]", "J", "J/J_ref", "status"] and len(table) == 5
+    assert all(len(line) <= 100 for line in table), table
+    assert result.stdout.splitlines()[-1].startswith("4 solves (0 reused, 0 retried), 2 failed, 0 not run; ")
     # two result folders, none for the failures, nothing half-written
     assert sorted(p.parent.relative_to(output).as_posix() for p in output.rglob(RESULT_FILE)) == ["a-ibm", "sub/planar"]
     assert not (output / "bad").exists() and not (output / "infeasible").exists()
@@ -243,32 +234,50 @@ def test_runs_report_best_median_worst(tmp_path: Path) -> None:
     assert float(row["J_spread_pct"]) == pytest.approx(100 * (values[1] - values[0]) / values[0], rel=1e-12)
 
 
+def test_options_are_checked_as_on_solve(tmp_path: Path) -> None:
+    folder = _tasks(tmp_path / "tasks", {"a": IBM_TASK})
+    task = folder / "a.toml"
+    solve = runner.invoke(app, ["solve", str(task), "-o", str(tmp_path / "solved"), "--population", "1", "-q"])
+    assert solve.exit_code == 1 and solve.output.startswith(f"error: {task}: optimizer.population: ")
+    output = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "--population", "1", "-q"])
+    assert result.exit_code == 1, result.output
+    # The same rule (trajplan.task.with_overrides) gives the same message, in the task's row; nothing solved.
+    assert _summary(output)["a"]["status"] == solve.output.strip()
+    assert not (output / "a").exists()
+    result = runner.invoke(
+        app, ["batch", str(folder), "-o", str(output), "--population", "8", "--generations", "3", "--no-refine", "-q"]
+    )
+    assert result.exit_code == 0, result.output
+    stored = json.loads((output / "a" / RESULT_FILE).read_text())
+    assert (stored["population"], stored["generations"]) == (8, 3)
+    with h5py.File(output / "a" / "trajectory.h5") as f:
+        assert not f["optimizer"].attrs["refine"] and len(f["optimizer/stages/knots"]) == 0
+
+
 def test_interrupt_keeps_finished_results_and_leaves_nothing_half_written(tmp_path: Path) -> None:
     folder = _tasks(tmp_path / "tasks", {f"t{k}": IBM_TASK.replace("seed = 11", f"seed = {k}") for k in range(4)})
     output = tmp_path / "out"
     jobs = plan_jobs(folder, output, plots=False)
-    seen = []
+    seen, started = [], []
 
     def interrupt_after_first(result: object) -> None:
         seen.append(result)
         raise KeyboardInterrupt  # what Ctrl-C raises in the client while it waits for results
 
     with local_workers(1) as workers:
-        report = run_batch(jobs, workers, on_result=interrupt_after_first)
-    assert report.interrupted and len(seen) == 1 and seen[0].status == "ok"
+        report = run_batch(jobs, workers, on_result=interrupt_after_first, on_start=started.append)
+    assert report.interrupted and not report.terminated and len(seen) == 1 and seen[0].status == "ok"
+    # One process, one job submitted at a time: when t0's result raised, nothing else had been handed out.
+    assert [job.key for job in started] == ["t0"]
     assert [r.status for r in report.results] == ["ok", "not run", "not run", "not run"]
-    # The pool has shut down: the solves it had started (one executing, two queued) have put their folders in place.
-    results = reclaim_finished(jobs, report.results)
-    write_summary(output, results)
+    write_summary(output, report.results)
     rows = _summary(output)
     _no_partial(output)
-    finished = sorted(marker.parent.name for marker in output.rglob(RESULT_FILE))
-    assert finished == [key for key, row in rows.items() if row["status"] == "ok"]
-    assert finished[0] == "t0", finished  # how many more finished during shutdown depends on timing
-    assert all(rows[key]["status"] == "not run: interrupted" for key in rows if key not in finished)
-    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished  # no folder without its result
-    for key in finished:
-        _verify(output / key / "trajectory.h5")
+    assert [key for key, row in rows.items() if row["status"] == "ok"] == ["t0"]
+    assert all(rows[key]["status"] == "not run: interrupted" for key in ("t1", "t2", "t3"))
+    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == ["t0"]  # no folder without its result
+    _verify(output / "t0" / "trajectory.h5")
 
 
 class _WorkerLostError(Exception):
@@ -291,15 +300,21 @@ class _LosesFirstAttempts(Executor):
         return future
 
 
-def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    # The retry logic without processes (tests/e2e/test_dask.py kills a real Dask worker, marked slow).
+def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path) -> None:
+    # The retry logic without processes (tests/e2e/test_faults_batch.py kills a local worker, test_dask.py a Dask one).
     folder = _tasks(tmp_path / "tasks", {"a": IBM_TASK, "b": PLANAR_TASK})
     reference = run_batch(plan_jobs(folder, tmp_path / "reference", plots=False), _LosesFirstAttempts(set()))
     assert [r.status for r in reference.results] == ["ok", "ok"] and reference.retried == 0
     lossy = Workers(_LosesFirstAttempts({"b"}), (_WorkerLostError,), "a test executor")
-    report = run_batch(plan_jobs(folder, tmp_path / "retried", plots=False), lossy, retries=1)
+    retried: list[tuple[str, int, str]] = []
+    report = run_batch(
+        plan_jobs(folder, tmp_path / "retried", plots=False),
+        lossy,
+        retries=1,
+        on_retry=lambda job, err: retried.append((job.key, job.attempt, str(err))),
+    )
     assert [(r.status, r.attempt) for r in report.results] == [("ok", 1), ("ok", 2)] and report.retried == 1
-    assert "job b (seed 4) lost its worker" in caplog.text
+    assert retried == [("b", 2, "the worker of b was killed")]
     assert json.loads((tmp_path / "retried" / "b" / RESULT_FILE).read_text())["attempt"] == 2
     _assert_same_results(tmp_path / "reference", tmp_path / "retried", ["a", "b"])  # a retry changes no number
     given_up = run_batch(plan_jobs(folder, tmp_path / "given-up", plots=False), lossy, retries=0)
@@ -307,100 +322,6 @@ def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path, caplog: pytest.Lo
         "worker lost after 1 attempt(s): _WorkerLostError: the worker of b was killed"
     )
     assert not (tmp_path / "given-up" / "b").exists()
-
-
-def _children(pid: int) -> list[int]:
-    """Return the pids of the processes whose parent is ``pid``, read from /proc (Linux)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            text = stat.read_text()
-        except OSError:  # the process ended while we looked
-            continue
-        # After the command, in parentheses (it may hold spaces), come the state and the parent's pid.
-        if int(text.rsplit(")", 1)[1].split()[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
-
-
-def _lines(stream: IO[str]) -> queue.Queue[str]:
-    """Return a queue that a daemon thread fills with the lines of ``stream`` as they come (None at its end)."""
-    lines: queue.Queue[str] = queue.Queue()
-
-    def read() -> None:
-        for line in stream:
-            lines.put(line)
-        lines.put(None)  # type: ignore[arg-type]
-
-    threading.Thread(target=read, daemon=True).start()
-    return lines
-
-
-def _wait_for(lines: queue.Queue[str], text: str, seen: list[str]) -> None:
-    """Collect lines into ``seen`` until one contains ``text``; fail if the stream ends first."""
-    while True:
-        # The timeout only turns a hung command into a failure; the wait ends at the line, however slow the machine.
-        line = lines.get(timeout=GUARD)
-        assert line is not None, f"the command ended without printing {text!r}: {''.join(seen)}"
-        seen.append(line)
-        if text in line:
-            return
-
-
-def test_sigint_to_the_command(tmp_path: Path) -> None:
-    # The worker is frozen (SIGSTOP) once the first result is in place, so the batch cannot move on while the
-    # SIGINT is handled: at that moment the worker runs one job and the pool holds at most two more (its call
-    # queue takes max_workers + 1 ahead); the rest are cancelled. The worker resumes only once the command says
-    # it was interrupted, so the outcome follows from the state observed, not from how fast the machine is.
-    n = 8
-    longer = IBM_TASK.replace("population = 12\ngenerations = 5", "population = 40\ngenerations = 40")
-    longer = longer.replace("seed = 11", "stall_generations = 40\nseed = {k}")
-    folder = _tasks(tmp_path / "tasks", {f"t{k}": longer.format(k=k) for k in range(n)})
-    output = tmp_path / "out"
-    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "-j", "1", "--no-plots"]
-    # A shell starts a background job with SIGINT ignored, Python then installs no KeyboardInterrupt handler, and
-    # the command would never see the signal: give it SIGINT's default, as a terminal's Ctrl-C finds it.
-    with subprocess.Popen(
-        command,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    ) as process:
-        lines, seen = _lines(process.stderr), []
-        guard = time.monotonic() + GUARD
-        while not list(output.rglob(RESULT_FILE)):
-            assert process.poll() is None and time.monotonic() < guard, "no result appeared"
-            time.sleep(0.01)
-        workers = _children(process.pid)
-        assert workers, "no worker process"
-        for pid in workers:
-            os.kill(pid, signal.SIGSTOP)
-        try:
-            n_done = len(list(output.rglob(RESULT_FILE)))  # stable now: only the worker writes results
-            os.kill(process.pid, signal.SIGINT)
-            _wait_for(lines, "interrupted: waiting for the running solves to finish", seen)
-        finally:
-            for pid in workers:
-                os.kill(pid, signal.SIGCONT)
-        _wait_for(lines, "error: interrupted", seen)
-        while lines.get(timeout=GUARD) is not None:  # read to the end before the pipe is closed
-            pass
-    assert process.returncode == 130, "".join(seen)
-    rows = _summary(output)
-    assert sorted(rows) == [f"t{k}" for k in range(n)]
-    statuses = [rows[f"t{k}"]["status"] for k in range(n)]
-    n_ok = statuses.count("ok")
-    # Jobs start in order: the finished ones first, then the cancelled ones. The job that was running when the
-    # worker froze, and the ones already handed to the pool, finish during shutdown and are listed as done.
-    assert statuses == ["ok"] * n_ok + ["not run: interrupted"] * (n - n_ok), statuses
-    assert n_done + 1 <= n_ok <= n_done + 3 < n, (n_done, statuses)
-    _no_partial(output)
-    finished = sorted(marker.parent.name for marker in output.rglob(RESULT_FILE))
-    assert finished == [f"t{k}" for k in range(n_ok)]
-    for key in finished:
-        _verify(output / key / "trajectory.h5")
-    assert sorted(p.name for p in output.iterdir() if p.is_dir()) == finished
 
 
 # J* of each thesis task: an independent optimum of the same models (tests/data/j_star.json names its source). The

@@ -100,9 +100,12 @@ def local_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 def cluster(local_run: tuple[Path, Path]) -> Iterator[LocalCluster]:
     # allowed-failures = 0: the scheduler gives a task up (KilledWorker) at its first lost worker, so the retry
     # under test is trajplan's own (--retries), not Dask's silent rescheduling.
+    # Every port fresh: dashboard_address=None still starts the scheduler's HTTP server (its /health and
+    # /metrics routes) on port 8787, and a taken 8787 then fails the test (a warning, an error here). Port 0
+    # asks the system for a free one, on the loopback only; the scheduler and the workers' ports are 0 already.
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         cluster = LocalCluster(
-            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=":0"
+            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0"
         )
     yield cluster
     cluster.close()
@@ -173,7 +176,7 @@ def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None
     result = runner.invoke(app, ["batch", str(folder), "-o", str(reference), "-j", "2", "--no-plots", "-q"])
     assert result.exit_code == 0, result.output
     output = tmp_path / "cluster"
-    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "--no-plots", "-q"]
+    command = [sys.executable, "-m", "trajplan", "batch", str(folder), "-o", str(output), "--no-plots"]
     command += ["--scheduler", cluster.scheduler_address]
     with Client(cluster.scheduler_address, set_as_default=False) as client:
         pids = client.run(os.getpid)
@@ -181,10 +184,11 @@ def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None
             os.kill(_freeze_a_busy_worker(client, pids, process), signal.SIGKILL)
             _, stderr = process.communicate(timeout=GUARD)
     assert process.returncode == 0, stderr
-    # The killed worker held one running task and maybe one queued: each is resubmitted once.
+    # The batch keeps one job per worker thread on the cluster, so the killed worker held one task: it alone is
+    # resubmitted.
     attempts = [json.loads((output / f"t{k}" / RESULT_FILE).read_text())["attempt"] for k in range(n)]
-    assert set(attempts) == {1, 2}, attempts
-    assert "lost its worker" in stderr  # the client's log line for each resubmission
+    assert sorted(attempts) == [1] * (n - 1) + [2], attempts
+    assert stderr.count("lost its worker") == 1, stderr  # the client's line for the resubmission
     _assert_same(reference, output, n)  # the retried task gives the same numbers as an undisturbed run
     _verify_all(output, n)
     assert not [p for p in output.rglob("*") if p.name.endswith((".partial", ".old"))]
