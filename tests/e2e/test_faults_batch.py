@@ -10,6 +10,7 @@ forkserver); they are found in /proc (Linux).
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import os
 import queue
@@ -19,6 +20,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import IO
 
@@ -27,7 +29,7 @@ import pytest
 from data import task_text
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, plan_jobs, run_batch
+from trajplan.batch import RESULT_FILE, Workers, plan_jobs, run_batch
 from trajplan.cli import app
 
 # Seconds after which a wait for a subprocess's state fails the test: a guard against a hung command, never
@@ -360,3 +362,57 @@ def test_a_stop_before_the_first_job_runs_nothing(tmp_path: Path) -> None:
         report = run_batch(jobs, workers, stop=stop)
     assert report.interrupted and [r.status for r in report.results] == ["not run", "not run"]
     assert not (tmp_path / "out").exists()
+
+
+class _Inline(Executor):
+    """Run each job at once, in this process (so that a patched writer applies)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:  # type: ignore[no-untyped-def]
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as err:  # noqa: BLE001 - handed to the batch as a worker would
+            future.set_exception(err)
+        return future
+
+
+def _failing_writer(monkeypatch: pytest.MonkeyPatch, error: BaseException, after: int) -> None:
+    """Make every result folder after the first ``after`` fail with ``error``, as a full disk would."""
+    from trajplan import batch
+
+    calls: list[Path] = []
+
+    def write_result(folder: Path, *args: object, **kwargs: object) -> Path:
+        calls.append(folder)
+        if len(calls) > after:
+            raise error
+        return real(folder, *args, **kwargs)
+
+    real = batch.write_result
+    monkeypatch.setattr(batch, "write_result", write_result)
+
+
+def test_a_full_disk_stops_the_batch_with_the_error_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # ENOSPC in the middle of a batch: without root (for a tiny tmpfs) and without h5py's own failure modes on a
+    # full disk (trajplan.output's business), the writer is patched to fail the way the filesystem does.
+    _failing_writer(monkeypatch, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)), after=1)
+    output = tmp_path / "out"
+    jobs = plan_jobs(_tasks(tmp_path / "tasks", 4), output, plots=False)
+    stops: list[tuple[bool, list[str]]] = []
+    workers = Workers(_Inline(), (), "in this process", lambda: 1)
+    report = run_batch(jobs, workers, on_stop=lambda now, running: stops.append((now, [j.key for j in running])))
+    expected = f"{output / 't1'}: output: expected a writable folder with free space, got No space left on device"
+    assert [r.status for r in report.results] == ["ok", "error", "not run", "not run"]
+    assert report.results[1].message == expected and report.results[1].write_failed
+    assert report.write_error == expected and not report.interrupted and stops == [(False, [])]
+    assert sorted(p.name for p in output.iterdir()) == ["t0"]
+
+
+def test_a_bug_in_one_job_is_its_row_not_the_end_of_the_batch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _failing_writer(monkeypatch, RuntimeError("Can't decrement id ref count"), after=1)
+    jobs = plan_jobs(_tasks(tmp_path / "tasks", 2), tmp_path / "out", plots=False)
+    report = run_batch(jobs, Workers(_Inline(), (), "in this process", lambda: 1))
+    assert [r.status for r in report.results] == ["ok", "error"] and not report.write_error
+    assert (
+        report.results[1].message == "unexpected RuntimeError (a bug: please report it): Can't decrement id ref count"
+    )

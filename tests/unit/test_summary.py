@@ -6,10 +6,20 @@ import csv
 import io
 import math
 import statistics
+from pathlib import Path
 
 import pytest
 
-from trajplan.summary import SUMMARY_COLUMNS, RunResult, summary_csv, summary_markdown, summary_rows
+from trajplan.summary import (
+    SUMMARY_COLUMNS,
+    TABLE_WIDTH,
+    RunResult,
+    summary_csv,
+    summary_markdown,
+    summary_rows,
+    summary_table,
+)
+from trajplan.task import load_task
 
 
 def _ok(key: str, run: int, J: float, **given: object) -> RunResult:
@@ -79,3 +89,53 @@ def test_markdown_rounds_to_four_digits_and_escapes_cells() -> None:
     assert cells[SUMMARY_COLUMNS.index("binding")] == "effort of joint 'j2'"
     assert lines[3].startswith("| b\\|c |") and "error: x y" in lines[3]  # one table row per task, whatever the text
     assert len(lines) == 4 and not math.isnan(float(cells[SUMMARY_COLUMNS.index("T")]))
+
+
+def _thesis_results(tasks_dir: Path) -> list[RunResult]:
+    """A row per thesis task as a batch would give it, without solving: J a hair off the reference, T = 2 J."""
+    results = []
+    for path in sorted((tasks_dir / "thesis").glob("*.toml")):
+        task = load_task(path)
+        ref = task.reference
+        J = (ref.J if ref and ref.J else ref.T if ref and ref.T else 1.2345) * 1.0042
+        given = dict(
+            reference_source=ref.source if ref else "",
+            reference_T=ref.T if ref and ref.T else math.nan,
+            reference_J=ref.J if ref and ref.J else math.nan,
+        )
+        results.append(_ok(path.stem, 0, J, T=J * 2, alpha=task.objective.alpha, **given))
+    return results
+
+
+def test_terminal_table_of_the_thesis_fits_100_columns(tasks_dir: Path) -> None:
+    results = _thesis_results(tasks_dir)
+    # The longest failures the batch gives: an infeasible task, and a bad file's message with its whole path.
+    long_path = tasks_dir / "thesis" / ("sub-folder/" * 6) / "ex9-a-task-with-a-long-name.toml"
+    results[3] = RunResult(results[3].key, 0, 0, "infeasible", "gravity torque of joint 'j2' exceeds its effort limit")
+    results[4] = RunResult(results[4].key, 0, 0, "error", f"{long_path}: objective.alpha: expected a number, got 1.5")
+    rows = summary_rows(results)
+    lines = summary_table(rows).splitlines()
+    assert max(len(line) for line in lines) <= TABLE_WIDTH == 100, "\n".join(lines)
+    assert lines[0].split() == ["task", "T", "[s]", "J", "J/J_ref", "status"] and len(lines) == len(rows) + 1
+    for line, row in zip(lines[1:], rows, strict=True):
+        assert line.startswith(f"{row['task']} ")  # the names fit whole
+        if row["status"] == "ok":
+            cells = line.split()
+            assert cells[1:3] == [f"{row['T']:.4g}", f"{row['J']:.4g}"] and cells[-1] == "ok"
+            assert cells[3] == (f"{row['J_ratio']:.4g}" if row["J_ratio"] else "ok")
+    # A long status is cut, not wrapped (summary.md keeps it whole), and the line is exactly the width then.
+    for line in lines[4:6]:
+        assert line.split()[1] in ("infeasible:", "error:") and line.endswith("…") and len(line) == TABLE_WIDTH
+    assert lines[4].split(maxsplit=1)[1].startswith("infeasible: gravity torque of joint 'j2'")
+
+
+def test_terminal_table_columns_line_up_and_cut_what_does_not_fit() -> None:
+    rows = summary_rows([_ok("a", 0, 0.5, T=1.0), _ok("a-much-longer-name", 0, 12.5, T=0.125)])
+    lines = summary_table(rows).splitlines()
+    assert lines == [
+        "task                T [s]     J  J/J_ref  status",
+        "a                       1   0.5           ok",
+        "a-much-longer-name  0.125  12.5           ok",
+    ]
+    narrow = summary_table(summary_rows([_ok("x" * 80, 0, 0.5, T=1.0)]), width=60).splitlines()
+    assert max(map(len, narrow)) <= 60 and narrow[1].startswith("x" * 30) and "…" in narrow[1]
