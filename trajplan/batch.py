@@ -724,7 +724,7 @@ def cluster_workers(address: str, timeout: float = CONNECT_TIMEOUT) -> Iterator[
         # pure=False: a resubmitted job gets a new key, instead of the erred result of its first attempt.
         executor = client.get_executor(pure=False)
         threads = _ClusterThreads(client)
-        n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        n_workers = len(client.nthreads())
         yield Workers(
             executor,
             (KilledWorker,),
@@ -748,9 +748,8 @@ class _ClusterThreads:
 
     def __call__(self) -> int:
         if time.monotonic() - self._asked >= CAPACITY_REFRESH:
-            workers = self._client.scheduler_info(n_workers=-1).get("workers", {})
             # At least one: jobs then wait on the scheduler for a worker to join.
-            self._threads = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+            self._threads = max(1, sum(self._client.nthreads().values()))
             self._asked = time.monotonic()
         return self._threads
 

@@ -521,7 +521,7 @@ class _BatchDisplay:
             why = "interrupted" if self.stop.signals else "stopped: the output takes no more results"
             text = f"{why}: starting no more solves"
             if running:
-                text += f"; waiting for the {len(running)} running to finish ({names}); Ctrl-C again stops them at once"
+                text += f", waiting for the {len(running)} running to finish (Ctrl-C again stops them at once): {names}"
         if self.quiet:
             typer.echo(text, err=True)
         else:

@@ -176,7 +176,7 @@ def test_first_sigint_lets_the_running_solve_finish_and_starts_no_more(tmp_path:
         _thaw(workers)
     # The running solve is named, and it is the only one: nothing else is queued on a worker.
     (running,) = _named(notice)
-    assert f"waiting for the 1 running to finish ({running} (seed " in notice and "Ctrl-C again" in notice
+    assert f"waiting for the 1 running to finish (Ctrl-C again stops them at once): {running} (seed " in notice
     code, stderr, stdout = batch.finish()
     assert code == 130, stderr
     assert "error: interrupted (SIGINT): " in stderr
