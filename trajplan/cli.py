@@ -25,9 +25,12 @@ from trajplan.errors import InfeasibleTaskError, InputError, TrajplanError
 
 if TYPE_CHECKING:
     from rich.console import Console
+    from rich.progress import Progress
 
+    from trajplan.batch import Job, Stop
     from trajplan.problem import Problem
     from trajplan.solution import Solution
+    from trajplan.summary import RunResult
 
 # Plain click help and usage errors (rich_markup_mode=None): rich's help formatter costs ~0.2 s of start-up.
 app = typer.Typer(
@@ -435,7 +438,7 @@ class _BatchDisplay:
     answers the user (Ctrl-C): the notice that the batch is stopping.
     """
 
-    def __init__(self, total: int, stop: object, quiet: bool, retries: int) -> None:
+    def __init__(self, total: int, stop: Stop, quiet: bool, retries: int) -> None:
         from rich.console import Console
 
         self.console = Console(stderr=True, quiet=quiet, highlight=False, soft_wrap=True)
@@ -446,7 +449,7 @@ class _BatchDisplay:
         self.warned: set[tuple[str, str]] = set()
         self.first_start: float | None = None
         self.end: float | None = None  # projected, from the rate of the solves finished so far
-        self.progress = None
+        self.progress: Progress | None = None
 
     def __enter__(self) -> _BatchDisplay:
         if self.live:
@@ -476,7 +479,7 @@ class _BatchDisplay:
     def running_line(self) -> str:
         return f"running: {', '.join(self.running.values())}" if self.running else ""
 
-    def started(self, job: object) -> None:
+    def started(self, job: Job) -> None:
         now = time.monotonic()
         self.first_start = now if self.first_start is None else self.first_start
         self.running[(job.key, job.run)] = label = f"{job.key} (seed {job.seed})"
@@ -484,7 +487,7 @@ class _BatchDisplay:
             self._print(f"start {label}")
         self._refresh()
 
-    def finished(self, result: object) -> None:
+    def finished(self, result: RunResult) -> None:
         label = self.running.pop((result.key, result.run), f"{result.key} (seed {result.seed})")
         self.done += 1
         self.failed += result.status != "ok"
@@ -508,12 +511,12 @@ class _BatchDisplay:
                 self._print(f"warning: {result.key}: {message}", "yellow")
         self._refresh()
 
-    def retrying(self, job: object, err: BaseException) -> None:
+    def retrying(self, job: Job, err: BaseException) -> None:
         label = self.running.pop((job.key, job.run), f"{job.key} (seed {job.seed})")
         self._print(f"retry: {label} lost its worker ({type(err).__name__}); attempt {job.attempt} of {self.attempts}")
         self._refresh()
 
-    def stopping(self, now: bool, running: list) -> None:
+    def stopping(self, now: bool, running: list[Job]) -> None:
         names = ", ".join(f"{job.key} (seed {job.seed})" for job in running)
         if now:
             text = f"stopping now: terminating {len(running)} running solve(s)" + (f": {names}" if names else "")
@@ -528,7 +531,7 @@ class _BatchDisplay:
             self._print(text, "bold")
 
 
-def _live_progress(display: _BatchDisplay) -> object:
+def _live_progress(display: _BatchDisplay) -> Progress:
     """A rich Progress on the display's console: done/total, failed, elapsed, ETA, and the tasks running now."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
     from rich.text import Text

@@ -240,13 +240,15 @@ def test_options_are_checked_as_on_solve(tmp_path: Path) -> None:
     solve = runner.invoke(app, ["solve", str(task), "-o", str(tmp_path / "solved"), "--population", "1", "-q"])
     assert solve.exit_code == 1 and solve.output.startswith(f"error: {task}: optimizer.population: ")
     output = tmp_path / "out"
-    result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "--population", "1", "-q"])
+    result = runner.invoke(app, ["batch", str(folder), "-o", str(output), "-j", "1", "--population", "1", "-q"])
     assert result.exit_code == 1, result.output
     # The same rule (trajplan.task.with_overrides) gives the same message, in the task's row; nothing solved.
     assert _summary(output)["a"]["status"] == solve.output.strip()
     assert not (output / "a").exists()
     result = runner.invoke(
-        app, ["batch", str(folder), "-o", str(output), "--population", "8", "--generations", "3", "--no-refine", "-q"]
+        app,
+        ["batch", str(folder), "-o", str(output), "-j", "1", "--no-plots", "--population", "8", "--generations", "3"]
+        + ["--no-refine", "-q"],
     )
     assert result.exit_code == 0, result.output
     stored = json.loads((output / "a" / RESULT_FILE).read_text())
