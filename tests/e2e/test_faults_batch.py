@@ -160,7 +160,7 @@ def _named(notice: str) -> set[str]:
     return {part.rsplit(" ", 1)[-1].lstrip("(") for part in notice.split(" (seed ")[:-1]}
 
 
-@pytest.mark.slow  # ~15 s: a command, its pool, three solves
+# ~6 s (a command, its pool, two or three solves); the default run keeps one test of each signal path.
 def test_first_sigint_lets_the_running_solve_finish_and_starts_no_more(tmp_path: Path, command: list[_Command]) -> None:
     n = 6
     folder, output = _tasks(tmp_path / "tasks", n), tmp_path / "out"
@@ -191,8 +191,13 @@ def test_first_sigint_lets_the_running_solve_finish_and_starts_no_more(tmp_path:
     assert f"t{last}" in stdout  # the table of what finished
 
 
-@pytest.mark.slow  # ~10 s: a command, its pool, one solve
-@pytest.mark.parametrize(("signals", "code"), [((signal.SIGINT, signal.SIGINT), 130), ((signal.SIGTERM,), 143)])
+@pytest.mark.parametrize(
+    ("signals", "code"),
+    [
+        ((signal.SIGINT, signal.SIGINT), 130),  # ~6 s
+        pytest.param((signal.SIGTERM,), 143, marks=pytest.mark.slow),  # ~10 s (up to 25 s on a busy machine)
+    ],
+)
 def test_second_sigint_or_sigterm_terminates_the_workers(
     tmp_path: Path, command: list[_Command], signals: tuple[int, ...], code: int
 ) -> None:
@@ -227,7 +232,7 @@ def test_second_sigint_or_sigterm_terminates_the_workers(
     assert "not run: stopped while solving" in stdout
 
 
-@pytest.mark.slow  # ~15 s: a command, six solves and a retry on two processes
+@pytest.mark.slow  # ~12 s (up to 40 s on a busy machine): a command, six solves and a retry
 def test_a_killed_worker_costs_only_its_job(tmp_path: Path, command: list[_Command]) -> None:
     n = 6
     folder, output = _tasks(tmp_path / "tasks", n), tmp_path / "out"
@@ -255,7 +260,7 @@ def test_a_killed_worker_costs_only_its_job(tmp_path: Path, command: list[_Comma
     assert result.exit_code == 0, result.output
 
 
-@pytest.mark.slow  # ~10 s: a command and its pool
+# ~5 s: a command and its pool
 def test_workers_exit_when_the_client_is_killed(tmp_path: Path, command: list[_Command]) -> None:
     folder, output = _tasks(tmp_path / "tasks", 6), tmp_path / "out"
     batch = _Command(str(folder), "-o", str(output), "-j", "2", "--no-plots")
@@ -299,7 +304,7 @@ def test_read_only_output_is_an_error_line_before_any_solve(
     assert not list(folder.iterdir())
 
 
-@pytest.mark.slow  # ~10 s: a command, its pool, two solves
+@pytest.mark.slow  # ~7 s (up to 15 s on a busy machine): a command, its pool, two solves
 def test_output_turning_read_only_stops_the_batch_with_an_error_line(
     tmp_path: Path, read_only: tuple[Path, Callable[[], None]], command: list[_Command]
 ) -> None:
