@@ -363,7 +363,7 @@ class Stop:
 
 @contextmanager
 def stop_on_signals(stop: Stop) -> Iterator[Stop]:
-    """Turn SIGINT and SIGTERM into ``stop`` while the block runs (in the main thread), then restore the handlers.
+    """Turn SIGINT and SIGTERM into ``stop`` while the block runs, then restore the handlers (main thread only).
 
     The first SIGINT (Ctrl-C) sets ``finish``; a second one, or SIGTERM at any time, sets ``now`` too. The
     handlers only set events: whatever the main thread was doing goes on, and `run_batch` acts on them within
@@ -376,6 +376,9 @@ def stop_on_signals(stop: Stop) -> Iterator[Stop]:
             stop.now.set()
         stop.finish.set()
 
+    if threading.current_thread() is not threading.main_thread():  # Python runs signal handlers there only
+        yield stop
+        return
     previous = {signum: signal.signal(signum, handle) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield stop
