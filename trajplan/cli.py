@@ -61,6 +61,22 @@ _REFINE_OPTION = typer.Option(
     "--no-refine is the thesis's method alone.",
     show_default=False,
 )
+# Every option's help names its unit and its default. The defaults that come from the task file are those of
+# trajplan.task (DEFAULT_*, REFINED_*) and the resolution that of trajplan.plotting (DEFAULT_DPI); they are spelt
+# out here because importing those modules would cost the start-up of `--help` (tests/e2e/test_help.py checks them).
+DPI = 200  # px per inch of PNG plots: trajplan.plotting.DEFAULT_DPI
+_DPI_OPTION = typer.Option("--dpi", min=1, help="Resolution of PNG plots, pixels per inch.")
+_FORMAT_HELP = "png, svg or pdf"
+_TASK_DEFAULT = "default: the task's optimizer.{key}, {value}"
+_POPULATION_HELP = "Individuals per generation ({}).".format(
+    _TASK_DEFAULT.format(key="population", value="40; 200 with --no-refine")
+)
+_GENERATIONS_HELP = "Largest number of generations ({}).".format(
+    _TASK_DEFAULT.format(key="generations", value="60; 400 with --no-refine")
+)
+_KNOTS_HELP = "Control points per spline of the search, ends included ({}).".format(
+    _TASK_DEFAULT.format(key="knots", value=5)
+)
 
 
 @contextmanager
@@ -100,15 +116,33 @@ def main(
 @app.command()
 def solve(
     task_path: TaskArgument,
-    output: Annotated[Path | None, typer.Option("--output", "-o", help="Output folder (default: the task's).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Random seed of the genetic algorithm.")] = None,
-    population: Annotated[int | None, typer.Option(help="Individuals per generation.")] = None,
-    generations: Annotated[int | None, typer.Option(help="Largest number of generations.")] = None,
-    knots: Annotated[int | None, typer.Option(help="Control points per spline, ends included.")] = None,
-    crossover: Annotated[float | None, typer.Option(help="Crossover probability per mating.")] = None,
-    mutation: Annotated[float | None, typer.Option(help="Mutation probability per gene.")] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Output folder (default: the task's output.directory, outputs/NAME)."),
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option(help=f"Seed of the genetic algorithm ({_TASK_DEFAULT.format(key='seed', value=0)}).")
+    ] = None,
+    population: Annotated[int | None, typer.Option(help=_POPULATION_HELP)] = None,
+    generations: Annotated[int | None, typer.Option(help=_GENERATIONS_HELP)] = None,
+    knots: Annotated[int | None, typer.Option(help=_KNOTS_HELP)] = None,
+    crossover: Annotated[
+        float | None,
+        typer.Option(
+            help=f"Crossover probability per mating, 0 to 1 ({_TASK_DEFAULT.format(key='crossover', value=0.65)})."
+        ),
+    ] = None,
+    mutation: Annotated[
+        float | None,
+        typer.Option(
+            help=f"Mutation probability per gene, 0 to 1 ({_TASK_DEFAULT.format(key='mutation', value=0.04)})."
+        ),
+    ] = None,
     refine: Annotated[bool | None, _REFINE_OPTION] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no summary.")] = False,
+    dpi: Annotated[int, _DPI_OPTION] = DPI,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress bar, no summary (default: both shown).")
+    ] = False,
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
     from trajplan.output import check_result_folder, write_result
@@ -137,7 +171,7 @@ def solve(
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         robot = load_robot(task.robot_path, task.tip_link)
         solution = _solve_with_progress(build_problem(task, robot), quiet)
-        folder = write_result(directory, solution, task.output.format)  # only now is there something to write
+        folder = write_result(directory, solution, task.output.format, dpi=dpi)  # only now is there something to write
         if not quiet:
             _print_summary(solution, folder)
 
@@ -252,8 +286,11 @@ def check(task_path: TaskArgument) -> None:
 @app.command()
 def plot(
     result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
-    output: Annotated[Path | None, typer.Option("--output", "-o", help="Folder (default: beside the file).")] = None,
-    fmt: Annotated[str, typer.Option("--format", help="png, svg or pdf.")] = "png",
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="Folder for the plots (default: the result's folder).")
+    ] = None,
+    fmt: Annotated[str, typer.Option("--format", help=f"Format of the plots: {_FORMAT_HELP}.")] = "png",
+    dpi: Annotated[int, _DPI_OPTION] = DPI,
 ) -> None:
     """Redraw the plots of a result."""
     from trajplan.task import PLOT_FORMATS
@@ -261,12 +298,13 @@ def plot(
     if fmt not in PLOT_FORMATS:
         choices = f"{', '.join(PLOT_FORMATS[:-1])} or {PLOT_FORMATS[-1]}"
         raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
-    from trajplan.output import read_solution
+    from trajplan.output import read_solution, write_plots
 
     with _reported():
         solution = read_solution(result)
         directory = output if output is not None else result.parent
-        for path in solution.plot(directory, fmt):
+        directory.mkdir(parents=True, exist_ok=True)
+        for path in write_plots(directory, solution, fmt, dpi):
             typer.echo(str(path))
 
 
@@ -307,31 +345,40 @@ def batch(
         "outputs"
     ),
     jobs: Annotated[
-        int | None, typer.Option("--jobs", "-j", min=1, help="Local worker processes (default: cores).")
+        int | None,
+        typer.Option("--jobs", "-j", min=1, help="Local worker processes (default: the number of cores)."),
     ] = None,
     runs: Annotated[int, typer.Option(min=1, help="Solves per task, with seeds seed, seed+1, …")] = 1,
-    seed: Annotated[int | None, typer.Option(min=0, help="First seed (default: each task's own).")] = None,
+    seed: Annotated[
+        int | None, typer.Option(min=0, help="First seed (default: each task's optimizer.seed, 0 if it has none).")
+    ] = None,
     resume: Annotated[
-        bool, typer.Option("--resume", help="Skip tasks whose complete result matches the task.")
+        bool,
+        typer.Option("--resume", help="Skip tasks whose complete result matches the task (default: solve all)."),
     ] = False,
     scheduler: Annotated[
-        str | None, typer.Option(help="Run on the Dask cluster of this scheduler (tcp://HOST:PORT).")
+        str | None,
+        typer.Option(help="Run on the Dask cluster of this scheduler, tcp://HOST:PORT (default: local processes)."),
     ] = None,
     ship: Annotated[
-        bool, typer.Option("--ship", help="Send each robot's URDF text with its jobs (workers without the files).")
+        bool,
+        typer.Option(
+            "--ship",
+            help="Send each robot's URDF text with its jobs, for workers without the files (default: send paths).",
+        ),
     ] = False,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw each result's figures.")] = True,
-    population: Annotated[int | None, typer.Option(help="Individuals per generation, for every task.")] = None,
-    generations: Annotated[int | None, typer.Option(help="Largest number of generations, for every task.")] = None,
-    knots: Annotated[int | None, typer.Option(help="Control points per spline, for every task.")] = None,
+    population: Annotated[int | None, typer.Option(help=_POPULATION_HELP.replace(" (", ", for every task ("))] = None,
+    generations: Annotated[int | None, typer.Option(help=_GENERATIONS_HELP.replace(" (", ", for every task ("))] = None,
+    knots: Annotated[int | None, typer.Option(help=_KNOTS_HELP.replace(" (", ", for every task (", 1))] = None,
     refine: Annotated[bool | None, _REFINE_OPTION] = None,
     retries: Annotated[
         int | None,
-        typer.Option(
-            min=0, help="Resubmissions of a job whose worker was lost (default: the batch's, 1).", show_default=False
-        ),
+        typer.Option(min=0, help="Resubmissions of a job whose worker was lost (default: 1).", show_default=False),
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar, no table.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress bar, no table (default: both shown).")
+    ] = False,
 ) -> None:
     """Solve every task under DIRECTORY; write one folder per task and summary.csv / summary.md."""
     from rich.console import Console

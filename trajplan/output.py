@@ -37,7 +37,7 @@ import numpy as np
 from trajplan import __version__
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
 from trajplan.errors import InputError
-from trajplan.plotting import figures, save_figure
+from trajplan.plotting import DEFAULT_DPI, figures, save_figure
 from trajplan.profile import CompositeProfile, Profile, SplineProfile
 from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
 from trajplan.task import Reference
@@ -176,6 +176,7 @@ def write_result(
     solution: Solution,
     plot_format: PlotFormat | None = "png",
     extra_files: Mapping[str, str] | None = None,
+    dpi: int = DEFAULT_DPI,
 ) -> Path:
     """Write a result folder atomically: ``trajectory.h5``, the plots, then ``extra_files``; return the folder.
 
@@ -188,6 +189,8 @@ def write_result(
         Format of the figures (`write_plots`); None draws none.
     extra_files : mapping of file name to text, optional
         Written last, e.g. a batch's ``result.json``: a folder that holds them is complete.
+    dpi : int
+        Resolution of PNG figures, px per inch.
 
     Raises
     ------
@@ -198,19 +201,20 @@ def write_result(
     with atomic_folder(folder) as staging:
         write_solution(staging / RESULT_H5, solution)
         if plot_format is not None:
-            write_plots(staging, solution, plot_format)
+            write_plots(staging, solution, plot_format, dpi)
         for name, text in (extra_files or {}).items():
             (staging / name).write_text(text, encoding="utf-8")
     return Path(folder)
 
 
-def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") -> list[Path]:
-    """Write every figure of ``solution`` into the existing ``directory`` as ``<stem>.<fmt>``, each atomically."""
+def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> list[Path]:
+    """Write every figure of ``solution`` into the existing ``directory`` as ``<stem>.<fmt>``, each atomically
+    (PNGs at ``dpi`` px per inch)."""
     written = []
     for stem, fig in figures(solution).items():
         path = Path(directory) / f"{stem}.{fmt}"
         with atomic_file(path) as temporary:
-            save_figure(fig, temporary, fmt)
+            save_figure(fig, temporary, fmt, dpi)
         written.append(path)
     return written
 

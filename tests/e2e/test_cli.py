@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 import pytest
 from data import task_text
+from PIL import Image
 from typer.testing import CliRunner
 
 from trajplan.admissible import LIMIT_KINDS
@@ -120,20 +121,25 @@ def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None
 
 
 def test_plots_exist_and_hold_the_trajectory(solved: Path) -> None:
-    for stem in ("q", "qd", "qdd", "tau", "convergence", "summary"):
+    for stem in ("q", "qd", "qdd", "qddd", "tau", "usage", "convergence", "summary"):
         assert (solved / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(solved.glob(".*partial"))
     solution = read_solution(solved / "trajectory.h5")
     drawn = figures(solution)
-    for series in ("q", "qd", "qdd", "tau"):
+    for series in ("q", "qd", "qdd", "qddd", "tau"):
         for i, ax in enumerate(drawn[series].axes):
             x, y = ax.lines[0].get_data()
             np.testing.assert_array_equal(x, solution.trajectory.t)
             np.testing.assert_array_equal(y, getattr(solution.trajectory, series)[:, i])
-            assert solution.joint_names[i] in ax.get_ylabel()
-    # effort limits dashed at ±τmax on the torque panels
-    levels = sorted(line.get_ydata()[0] for line in drawn["tau"].axes[1].lines[1:])
-    assert levels == pytest.approx([-solution.limits.effort[1], solution.limits.effort[1]])
+            assert ax.get_title(loc="left") == solution.joint_names[i]
+    # effort limits dashed at ±τmax on the torque panels, or named off scale when far from the torque
+    for i, ax in enumerate(drawn["tau"].axes):
+        levels = sorted(line.get_ydata()[0] for line in ax.lines[1:] if line.get_linestyle() == "--")  # not T_ref
+        effort = solution.limits.effort[i]
+        if levels:
+            assert levels == pytest.approx([-effort, effort], rel=0, abs=1e-12)
+        else:
+            assert ax.get_legend().get_texts()[0].get_text() == f"limits ±{effort:.3g} N·m off scale"
     best = drawn["convergence"].axes[0].lines[0].get_ydata()
     np.testing.assert_array_equal(best, solution.history.best)
 
@@ -142,6 +148,12 @@ def test_plot_command_redraws(solved: Path, tmp_path: Path) -> None:
     result = runner.invoke(app, ["plot", str(solved / "trajectory.h5"), "--output", str(tmp_path), "--format", "svg"])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "summary.svg").read_text().lstrip().startswith("<?xml")
+    result = runner.invoke(app, ["plot", str(solved / "trajectory.h5"), "-o", str(tmp_path / "png"), "--dpi", "50"])
+    assert result.exit_code == 0, result.output
+    with Image.open(tmp_path / "png" / "usage.png") as small, Image.open(solved / "usage.png") as default:
+        assert small.info["dpi"] == pytest.approx((50, 50), abs=0.05)  # --dpi (PNG stores px per metre)
+        assert default.info["dpi"] == pytest.approx((200, 200), abs=0.05)  # solve's default
+        assert abs(small.size[0] - default.size[0] / 4) <= 1
 
 
 def test_check_prints_robot_and_task(tmp_path: Path) -> None:
