@@ -64,6 +64,8 @@ STYLE: dict[str, object] = {
 COLORS = {"motion": "C0", "limit": "C3", "reference": "0.35", "stage": "C3", "mean": "C1", "feasible": "C2"}
 LIMIT_STYLE = {"color": COLORS["limit"], "linestyle": "--", "linewidth": 1.0}
 REFERENCE_STYLE = {"color": COLORS["reference"], "linestyle": ":", "linewidth": 1.2}
+# A legend inside a panel keeps a white ground, so the curves behind it do not run through its text.
+PANEL_LEGEND = {"loc": "best", "frameon": True, "facecolor": "white", "framealpha": 0.85, "edgecolor": "none"}
 KIND_COLORS = dict(zip(LIMIT_KINDS, ("C0", "C1", "C2", "C4", "C3")))  # the usage figure's bars, one per kind
 
 _LABELS = {"q": "position", "qd": "velocity", "qdd": "acceleration", "qddd": "jerk", "tau": "torque"}
@@ -207,7 +209,7 @@ def _draw_series(axes: np.ndarray, solution: Solution, series: Series, titles: l
             ax.axhline(bound, **LIMIT_STYLE)
         if off:  # the axis stays on the motion: say where the limits are
             handle = Line2D([], [], **LIMIT_STYLE)  # not on the axes: a legend's sample only
-            ax.legend([handle], [_off_scale_text(off, unit)], loc="best", handlelength=1.5)
+            ax.legend([handle], [_off_scale_text(off, unit)], handlelength=1.5, **PANEL_LEGEND)
         if reference_T is not None:
             ax.axvline(reference_T, **REFERENCE_STYLE)
         ax.set_title(titles[i])
@@ -535,7 +537,7 @@ def figure_convergence(solution: Solution) -> Figure:
     ax_j.set_yticks(ticks, labels)
     ax_j.minorticks_off()
     ax_j.set_ylabel("J [s]")
-    ax_j.legend(loc="upper right")
+    ax_j.legend(**PANEL_LEGEND)
     ax_f.plot(generation, history.feasible, color=COLORS["feasible"])
     ax_f.set_ylabel("feasible fraction")
     ax_f.set_ylim(0.0, 1.05)
