@@ -52,7 +52,7 @@ import numpy as np
 from trajplan import __version__
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
 from trajplan.errors import InputError, OutputError
-from trajplan.plotting import figures, save_figure
+from trajplan.plotting import DEFAULT_DPI, figures, save_figure
 from trajplan.profile import ENDS, CompositeProfile, Profile, SplineProfile
 from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
 from trajplan.task import Reference
@@ -353,6 +353,7 @@ def write_result(
     solution: Solution,
     plot_format: PlotFormat | None = "png",
     extra_files: Mapping[str, str] | None = None,
+    dpi: int = DEFAULT_DPI,
 ) -> Path:
     """Write a result folder as a whole: ``trajectory.h5``, the plots, ``extra_files`` and ``manifest.json``.
 
@@ -369,6 +370,8 @@ def write_result(
         Format of the figures (`render_plots`); None draws none.
     extra_files : mapping of file name to text, optional
         E.g. a batch's ``result.json``.
+    dpi : int
+        Resolution of PNG figures, px per inch.
 
     Raises
     ------
@@ -380,24 +383,24 @@ def write_result(
     check_result_folder(folder)
     files = {RESULT_H5: solution_image(solution)}
     if plot_format is not None:
-        files.update(render_plots(solution, plot_format))
+        files.update(render_plots(solution, plot_format, dpi))
     files.update({name: text.encode("utf-8") for name, text in (extra_files or {}).items()})
     with _reported(folder, "a folder where the result can be written"), atomic_folder(folder) as staging:
         _result_files(staging, files)
     return folder
 
 
-def render_plots(solution: Solution, fmt: PlotFormat = "png") -> dict[str, bytes]:
-    """Every figure of ``solution``, rendered in memory: file name ``<stem>.<fmt>`` → its bytes."""
+def render_plots(solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> dict[str, bytes]:
+    """Every figure of ``solution``, rendered in memory: file name ``<stem>.<fmt>`` → its bytes (PNG at ``dpi``)."""
     rendered = {}
     for stem, fig in figures(solution).items():
         stream = io.BytesIO()
-        save_figure(fig, stream, fmt)
+        save_figure(fig, stream, fmt, dpi=dpi)
         rendered[f"{stem}.{fmt}"] = stream.getvalue()
     return rendered
 
 
-def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") -> list[Path]:
+def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> list[Path]:
     """Write every figure of ``solution`` into ``directory`` (created if missing) as ``<stem>.<fmt>``; return the paths.
 
     Into a result folder (one with ``manifest.json``), the folder is re-staged as a whole with its other files
@@ -409,7 +412,7 @@ def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png") ->
         A figure cannot be written (no permission, a full or read-only disk).
     """
     directory = Path(directory)
-    rendered = render_plots(solution, fmt)
+    rendered = render_plots(solution, fmt, dpi)
     with _reported(directory, "a folder where the plots can be written"):
         directory.mkdir(parents=True, exist_ok=True)
         if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
