@@ -40,9 +40,9 @@ runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
 # A solve of well under a second: these tests check the writer, not the optimizer.
 QUICK = ["--no-refine", "--population", "8", "--generations", "2", "--quiet"]
-PLOTS = ["convergence.png", "q.png", "qd.png", "qdd.png", "summary.png", "tau.png"]
+PLOTS = sorted(f"{stem}.png" for stem in ("convergence", "q", "qd", "qdd", "qddd", "summary", "tau", "usage"))
 RESULT_FILES = sorted([MANIFEST, "trajectory.h5", *PLOTS])
-NO_PLOTS = [MANIFEST, "trajectory.h5"]  # most tests skip the plots: six figures take seconds to draw
+NO_PLOTS = [MANIFEST, "trajectory.h5"]  # most tests skip the plots: eight figures take seconds to draw
 
 
 @pytest.fixture(scope="module")
@@ -168,11 +168,11 @@ def test_a_failure_while_drawing_the_plots_leaves_the_old_folder(
     drawn = []
     real_save = output.save_figure
 
-    def killed_at_the_third(fig: object, target: object, fmt: str) -> None:
+    def killed_at_the_third(fig: object, target: object, fmt: str, **options: object) -> None:
         if len(drawn) == 2:
             raise KeyboardInterrupt
         drawn.append(fig)
-        real_save(fig, target, fmt)
+        real_save(fig, target, fmt, **options)
 
     monkeypatch.setattr(output, "save_figure", killed_at_the_third)
     with pytest.raises(KeyboardInterrupt):
