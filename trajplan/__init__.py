@@ -175,11 +175,10 @@ def export_solution(
         ``path`` is a folder.
     """
     from trajplan.export import check_export_path, export_trajectory
-    from trajplan.output import write_bytes
+    from trajplan.output import add_files
 
     path = Path(path)
     check_export_path(path)
     done = export_trajectory(solution, format, rate, dt, effort=effort)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_bytes(path, done.content)
+    add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
     return path

@@ -425,11 +425,10 @@ def export(
         export_step(rate, dt)  # a bad rate is reported before the file is read
         path = output if output is not None else result.with_suffix(f".{fmt}")
         check_export_path(path)
-        from trajplan.output import read_solution, write_bytes
+        from trajplan.output import add_files, read_solution
 
         done = export_trajectory(read_solution(result), fmt, rate, dt, effort=effort)
-        path.parent.mkdir(parents=True, exist_ok=True)  # only now is there something to write
-        write_bytes(path, done.content)
+        add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
         t = done.trajectory.t
         typer.echo(
             f"wrote {len(t)} points, t = 0 to {t[-1]:.6g} s every {done.step:.6g} s ({1 / done.step:.6g} Hz; "

@@ -403,33 +403,50 @@ def render_plots(solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT
 def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> list[Path]:
     """Write every figure of ``solution`` into ``directory`` (created if missing) as ``<stem>.<fmt>``; return the paths.
 
-    Into a result folder (one with ``manifest.json``), the folder is re-staged as a whole with its other files
-    and a new manifest (`atomic_folder`); elsewhere each figure is written atomically (`atomic_file`).
+    Into a result folder (one with ``manifest.json``) they join it as `add_files` does; elsewhere each figure is
+    written atomically (`atomic_file`).
 
     Raises
     ------
     OutputError
         A figure cannot be written (no permission, a full or read-only disk).
     """
+    return add_files(directory, render_plots(solution, fmt, dpi), "a folder where the plots can be written")
+
+
+def add_files(
+    directory: Path, files: Mapping[str, bytes], expected: str = "a folder where files can be written"
+) -> list[Path]:
+    """Write ``files`` (name → bytes) into ``directory`` (created if missing); return their paths.
+
+    Into a result folder (one with ``manifest.json`` and ``trajectory.h5``), the folder is re-staged as a whole
+    with its other files and a new manifest (`atomic_folder`), so that it stays complete and `trajplan verify`
+    accounts for every file; elsewhere each file is written atomically (`atomic_file`).
+
+    Raises
+    ------
+    OutputError
+        A file cannot be written (no permission, a full or read-only disk), or the result folder holds a link or a
+        folder.
+    """
     directory = Path(directory)
-    rendered = render_plots(solution, fmt, dpi)
-    with _reported(directory, "a folder where the plots can be written"):
+    with _reported(directory, expected):
         directory.mkdir(parents=True, exist_ok=True)
         if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
             kept = {}
             for child in sorted(directory.iterdir()):
-                if child.name in rendered or child.name == MANIFEST:
+                if child.name in files or child.name == MANIFEST:
                     continue
                 if child.is_symlink() or not child.is_file():
                     raise OutputError(child, "a file of the result folder", "a symbolic link or a folder")
                 kept[child.name] = child.read_bytes()
             with atomic_folder(directory) as staging:
-                _result_files(staging, {**kept, **rendered})
+                _result_files(staging, {**kept, **files})
         else:
-            for name, data in rendered.items():
+            for name, data in files.items():
                 with atomic_file(directory / name) as stream:
                     stream.write(data)
-    return [directory / name for name in rendered]
+    return [directory / name for name in files]
 
 
 def manifest_problems(folder: Path) -> tuple[str, ...] | None:

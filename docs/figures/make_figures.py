@@ -2,8 +2,10 @@
 
     python docs/figures/make_figures.py            # from the repository's root; ~1 min on 2 cores
 
+- ``planar3r-summary.png``, ``planar3r-qdd.png``: tasks/examples/planar3r.toml (3 joints, the README's task), with
+  its own settings: at rest with zero acceleration at both ends;
 - ``ex1-summary.png``, ``ex1-convergence.png``: thesis example 1 (IBM 7535, 2 joints),
-  tasks/thesis/ex1-ibm7535-alpha0.5.toml, with the task's own settings;
+  tasks/thesis/ex1-ibm7535-alpha0.5.toml, with the task's own settings (the thesis's ends: q̈ steps at t = 0, T);
 - ``ur5-q.png``, ``ur5-usage.png``: a UR5 (6 joints, position limits ±2π: off scale), the task below;
 - ``panda-summary.png``, ``panda-usage.png``: a Franka Panda (7 joints), the task below.
 
@@ -78,10 +80,13 @@ def write_png(fig: object, path: Path) -> int:
 
 
 def main() -> None:
+    planar3r = trajplan.solve(ROOT / "tasks" / "examples" / "planar3r.toml")
     ex1 = trajplan.solve(ROOT / "tasks" / "thesis" / "ex1-ibm7535-alpha0.5.toml")
     ur5 = trajplan.solve(parse_task(UR5_TASK, HERE / "ur5.toml"), **QUICK)
     panda = trajplan.solve(parse_task(PANDA_TASK, HERE / "panda.toml"), **QUICK)
     drawn = {
+        "planar3r-summary": figure_summary(planar3r),
+        "planar3r-qdd": figure_series(planar3r, "qdd"),
         "ex1-summary": figure_summary(ex1),
         "ex1-convergence": figure_convergence(ex1),
         "ur5-q": figure_series(ur5, "q"),

@@ -202,3 +202,16 @@ def test_a_folder_as_output_and_an_unknown_format_are_refused(result: Path, tmp_
     done = runner.invoke(app, ["export", str(result), "--format", "xml", "--rate", "100"])
     assert done.exit_code == 2 and "expected csv, json or npz, got 'xml'" in done.stderr  # a usage error
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_export_into_a_result_folder_keeps_it_verifiable(tmp_path: Path, result: Path) -> None:
+    from trajplan.output import write_result
+
+    folder = write_result(tmp_path / "r", read_solution(result), None)  # a result folder, with its manifest
+    outcome = runner.invoke(app, ["export", str(folder / "trajectory.h5"), "--format", "csv", "--rate", "50"])
+    assert outcome.exit_code == 0, outcome.output
+    assert (folder / "trajectory.csv").is_file()
+    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    assert "trajectory.csv" in json.dumps(manifest)
+    verified = runner.invoke(app, ["verify", str(folder / "trajectory.h5")])
+    assert verified.exit_code == 0, verified.output
