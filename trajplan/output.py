@@ -673,13 +673,32 @@ def read_solution(path: Path) -> Solution:
         raise InputError(path, "file", "an existing trajectory.h5")
     try:
         with h5py.File(path, "r") as f:
-            return _read(f)
+            solution = _read(f)
     except OSError as err:
         raise InputError(path, "file", "an HDF5 file written by trajplan", str(err)) from err
     except KeyError as err:
         raise InputError(path, str(err.args[0]) if err.args else "layout", "the trajplan HDF5 layout") from err
     except (ValueError, TypeError) as err:  # an item of the wrong type or shape, e.g. a text where T was
         raise InputError(path, "layout", "the trajplan HDF5 layout", str(err)[:80]) from err
+    _check_series(path, solution)
+    return solution
+
+
+def _check_series(path: Path, solution: Solution) -> None:
+    """Refuse time series that do not share one time axis and one column per joint (a plot would not draw them)."""
+    trajectory, n_dof = solution.trajectory, len(solution.joint_names)
+    n_t = trajectory.t.shape[0] if trajectory.t.ndim == 1 else -1
+    if n_t < 2:
+        raise InputError(path, "/t", "a time axis of at least 2 samples", f"shape {trajectory.t.shape}")
+    for name in _TIME_SERIES:
+        shape = getattr(trajectory, name).shape
+        if shape != (n_t, n_dof):
+            raise InputError(
+                path,
+                f"/{name}",
+                f"shape ({n_t}, {n_dof}): one row per time of /t, one column per joint",
+                f"shape {shape}",
+            )
 
 
 def _text(value: object) -> str:

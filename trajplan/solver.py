@@ -430,7 +430,7 @@ def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, histor
     return Solution(
         task_name=task.name,
         task_text=task.text,
-        task_path=str(task.path),
+        task_path=str(Path(task.path).resolve()),  # absolute: verify and sample rebuild it from anywhere
         robot_path=str(robot.path),
         robot_sha256=file_sha256(robot.path),
         joint_names=robot.joint_names,

@@ -680,3 +680,45 @@ def test_an_item_of_the_wrong_type_is_the_error_line(stored: Path, tmp_path: Pat
     assert result.exit_code == 1
     assert result.output.startswith(f"error: {tampered}: layout: expected the trajplan HDF5 layout, got ")
     assert len(result.output.splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["tau", "qddd", "t"])
+def test_a_time_series_of_the_wrong_length_is_an_error_line_for_plot_and_verify(
+    tmp_path: Path, stored: Path, name: str
+) -> None:
+    path = tmp_path / "trajectory.h5"
+    path.write_bytes(stored.read_bytes())
+    with h5py.File(path, "r+") as f:
+        short = f[name][()][:10]
+        del f[name]
+        f.create_dataset(name, data=short)
+    for command in (["plot", str(path), "-o", str(tmp_path / "plots")], ["verify", str(path)]):
+        result = runner.invoke(app, command)
+        assert result.exit_code == 1 and result.exception is None or isinstance(result.exception, SystemExit)
+        assert f"{path}: /" in result.output and "shape" in result.output, result.output
+    assert not (tmp_path / "plots").exists() or not any((tmp_path / "plots").iterdir())
+
+
+def test_a_result_verifies_from_any_working_directory(
+    tmp_path: Path, task_file: Path, robot: RobotModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The task is read by a relative path (its robot relative to it); the result stores the task's path absolute,
+    # so verify rebuilds the problem from another working directory too.
+    from trajplan.task import load_task, with_overrides
+
+    import os
+    import re
+
+    relative = Path(os.path.relpath(robot.path, tmp_path)).as_posix()
+    text = re.sub(r'(?m)^robot = ".*"$', f'robot = "{relative}"', task_file.read_text())
+    (tmp_path / "task.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    task = with_overrides(load_task("task.toml"), population=8, generations=2, refine=False)
+    solved = solver.solve_task(task, robot)
+    assert Path(solved.task_path).is_absolute()
+    folder = write_result(tmp_path / "r", solved, None)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    result = runner.invoke(app, ["verify", str(folder / "trajectory.h5")])
+    assert result.exit_code == 0, result.output
