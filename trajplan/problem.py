@@ -16,7 +16,6 @@ from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.robot import RobotModel, attach_payload, replace_joint_data
 from trajplan.task import Ends, JointValues, LimitOverrides, Task
 
-LIMIT_SOURCES = ("robot", "limits_file", "limits")  # where a limit can come from, in the order they override
 STILL = 1e-12  # rad or m: start and goal closer than this on every joint leave nothing to plan
 
 
@@ -179,20 +178,16 @@ def _resolve_limits(task: Task, robot: RobotModel) -> tuple[JointLimits, dict[st
         layers.append((file_limits, task.limits_file.path.name))
     layers.append((task.limits, "task"))
     for overrides, source in layers:
+        # the position bounds together, so that a bound crossing the other (here or in an earlier layer) is refused
+        values["lower"], values["upper"] = overrides.resolve_position(names, path, values["lower"], values["upper"])
         for kind in robot_limits:
             given: JointValues | None = getattr(overrides, kind)
             if given is None:
                 continue
-            values[kind] = given.resolve(names, path, default=values[kind], partial=True)
+            if kind not in ("lower", "upper"):
+                values[kind] = given.resolve(names, path, default=values[kind], partial=True)
             named = np.ones(n_dof, bool) if given.names is None else np.isin(names, given.names)
             sources[kind][named] = source
-        lower, upper = values["lower"], values["upper"]
-        crossed = np.flatnonzero(~(lower < upper))
-        if crossed.size:
-            i = int(crossed[0])
-            raise TaskError(
-                path, "limits.lower", f"lower < upper for joint {names[i]!r} (upper is {upper[i]!r})", float(lower[i])
-            )
     for kind in ("velocity", "acceleration", "jerk"):  # "inf" in [limits] removes a limit
         sources[kind][~np.isfinite(values[kind])] = "none"
     limits = JointLimits(**{kind: np.asarray(values[kind], float) for kind in robot_limits})
