@@ -19,8 +19,9 @@ dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1
 
 The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
 spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
-reached. For minimum time (α = 1) a last stage breaks ties: among the profiles within TIE of the least J it
-takes the one that moves least (`settle_model`), so that a joint which need not move stays still.
+reached. A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
+joint sets T): a final check puts it back at rest (`hold_still`) when that keeps every limit and costs at most TIE
+of J. Where its motion does lower J (example 2: moving joint 1 makes the arm faster), it keeps it.
 
 The splines are those of `trajplan.profile.rest_spline` for the task's ends: with "acceleration" ends Q'' = 0 at
 ξ = 0 and 1 by construction (two more breakpoints, no extra constraint), and every exact row above runs over
@@ -60,8 +61,9 @@ SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`tr
 END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
-TIE = 1e-4  # relative J: profiles this close to the optimum are equal, and the one that moves least is kept
-STILL_SPAN = 0.1  # rad or m: the motion scale of a joint whose start and goal (nearly) coincide
+TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
+STILL = 1e-12  # rad or m: a joint whose goal is this close to its start need not move
+FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 
 
@@ -354,54 +356,15 @@ def stage_model(problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.n
     return model
 
 
-def settle_model(
-    problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.ndarray, J_cap: float, scale: float
-) -> Model:
-    """The tie-breaking NLP (README §Refinement): the least motion among the profiles with J ≤ ``J_cap``.
-
-    Minimises E = Σ_i ∫ (Q'_i / s_i)² dξ, s_i = max(|goal_i - start_i|, STILL_SPAN) (E is least for the straight
-    line), subject to every limit and J(C, T) ≤ J_cap. With α = 1 nothing in J holds a joint that need not move
-    (only the slowest joint sets T), so without this stage such joints wander along the motion.
-    """
-    n_knots, n_dof = grid.basis.shape[2], start.size
-    weight = 1.0 / np.maximum(np.abs(goal - start), STILL_SPAN) ** 2
-    B1 = grid.basis[1]
-    line = np.linspace(0.0, 1.0, n_knots)[:, None] * (goal - start) + start
-    E_scale = max(float(grid.weights @ ((B1 @ line) ** 2 @ weight)), 1e-12)
-
-    def model(x: np.ndarray) -> ModelValues:
-        C = np.concatenate([start[None], x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-        state = stage_state(problem, grid, C, float(x[-1]))
-        J, dJ = stage_criterion(state)
-        Q1 = B1 @ C
-        E = float(grid.weights @ (Q1**2 @ weight)) / E_scale
-        dE = 2.0 * np.einsum("s,si,sk->ki", grid.weights, Q1 * weight, B1[:, 1:-1]).ravel() / E_scale
-        rows = [family(state) for family in CONSTRAINTS]
-        rows.append((np.array([(J_cap - J) / scale]), -dJ[None] / scale, 1))
-        return ModelValues(
-            groups=_group_ids([(g.size, block) for g, _, block in rows]),
-            value=E,
-            gradient=np.concatenate([dE, [0.0]]),
-            inequality=np.concatenate([g for g, _, _ in rows]),
-            inequality_jacobian=np.concatenate([dg for _, dg, _ in rows]),
-            equality=np.zeros(0),
-            equality_jacobian=np.zeros((0, x.size)),
-        )
-
-    return model
-
-
 def optimise_stage(
     problem: Problem,
     ordinates: np.ndarray,
     T: float,
     min_samples: int,
     max_iterations: int = 150,
-    J_cap: float | None = None,
 ) -> tuple[np.ndarray, float, float, LocalResult, int]:
     """Optimise the interior ordinates (n_knots, n_dof) and T of one spline profile together (README §Refinement).
 
-    With ``J_cap``, the tie-breaking stage instead: the least motion with J ≤ J_cap (`settle_model`).
     Returns the ordinates, T, J, the optimiser's result and the grid's number of samples.
     """
     n_knots, n_dof = ordinates.shape
@@ -411,22 +374,14 @@ def optimise_stage(
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T]])
     # J relative to its start value: SLSQP's ftol is then relative.
     scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
-    if J_cap is None:
-        model = stage_model(problem, grid, start, goal, scale)
-    else:
-        model = settle_model(problem, grid, start, goal, J_cap, scale)
+    model = stage_model(problem, grid, start, goal, scale)
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T]])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf]])
     result = minimize_constrained(
         model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
     )
     C = np.concatenate([start[None], result.x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-    J = (
-        float(result.value * scale)
-        if J_cap is None
-        else stage_criterion(stage_state(problem, grid, C, result.x[-1]))[0]
-    )
-    return C, float(result.x[-1]), J, result, grid.xi.size
+    return C, float(result.x[-1]), float(result.value * scale), result, grid.xi.size
 
 
 def refine_profile(
@@ -461,9 +416,9 @@ def refine_profile(
     """
     stages: list[RefinementStage] = []
 
-    def run(ordinates: np.ndarray, T: float, J_cap: float | None = None) -> tuple[np.ndarray, float, float] | None:
+    def run(ordinates: np.ndarray, T: float) -> tuple[np.ndarray, float, float] | None:
         started = time.perf_counter()
-        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples, J_cap=J_cap)
+        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples)
         stages.append(
             RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
@@ -488,15 +443,38 @@ def refine_profile(
                 break
         finals.append((C, T, J))
     C, T, J = min(finals, key=lambda r: r[2])
-    # Among the profiles of (nearly) the least J, the one that moves least: the optimum's own freedom (a joint
-    # that is not on the binding limit) is spent on staying still rather than left to the seed's wandering. Only
-    # minimum time has such ties: with α < 1 every joint's motion costs its torque in J.
-    # (Accepted up to twice TIE: SLSQP meets the cap to its own accuracy; the exact best T follows on the dense grid.)
-    if problem.alpha == 1.0:
-        settled = run(C, T, J_cap=J * (1 + TIE))
-        if settled is not None and settled[2] <= J * (1 + 2 * TIE):
-            C, T, J = settled
+    C, T, J = rest_idle_joints(problem, C, T, J, min_samples)
     return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
+
+
+def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
+    """The ordinates (n_knots, n_dof) with every joint whose goal is its start held there (README §Refinement, ties)."""
+    idle = np.abs(problem.goal - problem.start) <= STILL
+    held = np.array(ordinates, dtype=float)
+    held[:, idle] = problem.start[idle]
+    return held
+
+
+def rest_idle_joints(
+    problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int
+) -> tuple[np.ndarray, float, float]:
+    """Put the joints that need not move back at rest when every limit still holds and J grows by at most TIE.
+
+    With α = 1 the search's profiles let such a joint wander at no cost, and the refinement, which follows J's
+    gradient, has no reason to bring it back; a gain in J below TIE is no reason to move either. Checked on the
+    stage's own rows (`CONSTRAINTS`) at T and at T (1 + TIE); the caller's dense check follows.
+    """
+    held = hold_still(problem, C)
+    if np.array_equal(held, C):
+        return C, T, J
+    grid = stage_grid(C.shape[0], min_samples, problem.ends)
+    for duration in (T, T * (1 + TIE)):
+        state = stage_state(problem, grid, held, duration)
+        rows = np.concatenate([family(state)[0] for family in CONSTRAINTS])
+        J_held = stage_criterion(state)[0]
+        if rows.min() >= -FEASIBLE and J_held <= J * (1 + TIE):
+            return held, duration, J_held
+    return C, T, J
 
 
 def spline_seeds(

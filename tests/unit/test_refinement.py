@@ -98,7 +98,7 @@ def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits:
     result = refine_profile(problem, [(_smooth_seed(problem), 2.0)], max_knots=17, tolerance=1e-4, min_samples=41)
     assert expected <= result.T * (1 + 1e-6)  # nothing beats the closed form (up to the SQP's feasibility)
     assert expected * 1.005 >= result.T
-    assert [s.knots for s in result.stages] == [9, 17, 17]  # the last: the ties of minimum time (α = 1)
+    assert [s.knots for s in result.stages] == [9, 17]
     assert result.stages[-1].J <= result.stages[0].J
 
 
@@ -143,7 +143,7 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     bent = smooth.copy()
     bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]
     result = refine_profile(problem, [(smooth, 2.0), (bent, 1.5)], max_knots=17, tolerance=1e-4, min_samples=41)
-    assert [s.knots for s in result.stages] == [9, 9, 17, 17]  # the last: the ties of minimum time
+    assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
 
 
