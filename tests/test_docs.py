@@ -58,9 +58,8 @@ def test_the_docs_show_commands() -> None:
 def test_a_documented_command_parses_and_names_files_that_exist(doc: str, command: str) -> None:
     words = shlex.split(command)
     for word in words:
-        if word.startswith(SHIPPED) and not word.startswith("docs/figures/") or word.endswith(".toml"):
-            if word.startswith(SHIPPED) or word.startswith("tasks"):
-                assert (ROOT / word).exists(), f"{doc}: `{command}` names {word}, which the repository lacks"
+        if word.startswith(SHIPPED):
+            assert (ROOT / word).exists(), f"{doc}: `{command}` names {word}, which the repository lacks"
     if words[0] == "trajplan":
         group = typer.main.get_command(app)  # typer's own click (typer._click): reached through its objects
         sub = group.commands.get(words[1])

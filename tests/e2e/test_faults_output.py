@@ -704,10 +704,10 @@ def test_a_result_verifies_from_any_working_directory(
 ) -> None:
     # The task is read by a relative path (its robot relative to it); the result stores the task's path absolute,
     # so verify rebuilds the problem from another working directory too.
-    from trajplan.task import load_task, with_overrides
-
     import os
     import re
+
+    from trajplan.task import load_task, with_overrides
 
     relative = Path(os.path.relpath(robot.path, tmp_path)).as_posix()
     text = re.sub(r'(?m)^robot = ".*"$', f'robot = "{relative}"', task_file.read_text())
