@@ -230,6 +230,28 @@ def tip_pose(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return link_poses(model, q)[..., -1, :, :] @ model.tip_offset
 
 
+def collision_poses(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Return the pose of every collision primitive in the root link's frame.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : array_like, shape (..., n_dof)
+        Joint positions, rad or m.
+
+    Returns
+    -------
+    ndarray, shape (..., n_primitives, 4, 4)
+        ``T_0k = T_0b(q) · pose_k`` for primitive ``k`` on body ``b = model.collision.body[k]``, with ``T_00`` the
+        identity (the fixed root) and ``T_0i`` from `link_poses`; primitive order, kinds and sizes as in
+        `RobotModel.collision`.
+    """
+    geometry = model.collision
+    poses = link_poses(model, q)
+    bodies = np.concatenate([np.broadcast_to(np.eye(4), (*poses.shape[:-3], 1, 4, 4)), poses], axis=-3)
+    return bodies[..., geometry.body, :, :] @ geometry.pose
+
+
 def _rows(model: RobotModel, *arrays: np.ndarray) -> tuple[tuple[int, ...], list[np.ndarray]]:
     """Broadcast ``(..., n_dof)`` arrays and lay each out as contiguous ``(n_dof, B)`` rows."""
     arrays = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in arrays))

@@ -30,6 +30,16 @@ repeats a single one), every ``<limit>``, ``<dynamics>``, ``<mass>`` and ``<iner
 finite number. Then yourdfpy reads and validates the same bytes, and the model's own checks follow
 (a complete ``<inertial>``, the joint types, a tree, a non-zero axis, the limits).
 
+Collision geometry
+------------------
+Each link's ``<collision>`` primitives become `RobotModel.collision`, posed in the frame of the body that
+carries the link (the same poses as the merged inertias). A ``<box>`` stays a box and a ``<sphere>`` a sphere;
+a ``<cylinder>`` becomes the capsule with the same axis segment and radius, which contains it (the capsule is
+the cylinder plus two half-balls at its ends), so a distance kept from the capsule is kept from the cylinder.
+A ``<mesh>`` is never loaded: it is skipped and its link recorded in `CollisionGeometry.mesh_links`. On the raw
+XML, every ``<collision>`` has one ``<geometry>`` holding one of ``<box>``, ``<sphere>``, ``<cylinder>`` or
+``<mesh>`` (yourdfpy reads the first and drops the rest), and every size is finite and > 0.
+
 Limits beyond URDF: Drake's ``<limit drake:acceleration="…">`` (namespace ``http://drake.mit.edu``) and,
 read the same way, ``drake:jerk`` give `RobotModel.acceleration` and `RobotModel.jerk`.
 """
@@ -55,6 +65,7 @@ if TYPE_CHECKING:
     from lxml import etree
 
 JointType = Literal["revolute", "continuous", "prismatic"]
+PrimitiveKind = Literal["sphere", "capsule", "box"]
 
 _LOGGER = logging.getLogger(__name__)
 _ACTUATED = ("revolute", "continuous", "prismatic")
@@ -92,14 +103,61 @@ _SINGLE_CHILDREN = {
     "link": ("inertial",),
     "inertial": ("origin", "mass", "inertia"),
     "visual": ("origin",),
-    "collision": ("origin",),
+    "collision": ("origin", "geometry"),
 }
+# Size attributes of URDF's collision primitives, and how many numbers each holds (all finite and > 0).
+_PRIMITIVE_SIZES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1))}
 # Characters of a bad value shown in an error message: enough to recognise it, never a whole file.
 _SHOWN_CHARS = 80
 
 
 class InertiaWarning(UserWarning):
     """A link's inertia is not physically realisable (not positive semi-definite, or triangle inequality broken)."""
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionGeometry:
+    """The collision primitives of a robot, each fixed in the frame of the body that carries it.
+
+    Primitive ``k`` is of ``kind[k]``, placed at ``pose[k]`` in body ``body[k]``'s frame (0: the root link;
+    ``i`` ≥ 1: body ``i``, the child of actuated joint ``i``, whose pose is ``dynamics.link_poses(...)[..., i - 1]``),
+    with ``size[k]``:
+
+    - ``"box"``: (x, y, z) edge lengths in m, centred on the pose's origin, edges along its axes;
+    - ``"sphere"``: (r, 0, 0), centred on the pose's origin;
+    - ``"capsule"``: (r, length, 0), the points within r of the segment from −length/2 to +length/2 along the
+      pose's z axis. URDF cylinders are read as these capsules, which contain them (module docstring).
+
+    Per link of the URDF (file order) it also records the link's body and its frame's pose in that body, so
+    that geometry given in a link's frame can be placed on its body. Arrays are read-only.
+    """
+
+    body: np.ndarray  # (n_primitives,) int, 0 = root, i = body i
+    kind: tuple[PrimitiveKind, ...]  # (n_primitives,)
+    pose: np.ndarray  # (n_primitives, 4, 4): primitive frame in its body's frame, m
+    size: np.ndarray  # (n_primitives, 3) m, see above
+    link: tuple[str, ...]  # (n_primitives,): the URDF link it was read from
+    link_names: tuple[str, ...]  # every link of the URDF, file order
+    link_bodies: np.ndarray  # (n_links,) int: the body that carries each link
+    link_frames: np.ndarray  # (n_links, 4, 4): each link's frame in its body's frame
+    mesh_links: tuple[str, ...]  # links with a <collision> <mesh> (skipped, never loaded)
+    uncovered_links: tuple[str, ...]  # links with no primitive: only meshes, or no <collision> at all
+
+    def __post_init__(self) -> None:
+        for name, dtype in (
+            ("body", int),
+            ("pose", float),
+            ("size", float),
+            ("link_bodies", int),
+            ("link_frames", float),
+        ):
+            frozen = np.array(getattr(self, name), dtype=dtype)  # a copy: the caller's array stays the caller's
+            frozen.setflags(write=False)
+            object.__setattr__(self, name, frozen)
+
+    @property
+    def n_primitives(self) -> int:
+        return len(self.kind)
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +194,7 @@ class RobotModel:
     tip_offset: np.ndarray  # (4, 4): pose of the tip link's frame in the last body's frame
     massless_links: tuple[str, ...]  # links of bodies 1..n without <inertial> (massless, as URDF defines)
     unset_limits: tuple[str, ...]  # placeholder or absent limits, e.g. "joint 'j1' <limit velocity=\"0\">"
+    collision: CollisionGeometry  # the <collision> primitives, in body frames
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -229,8 +288,9 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
     RobotError
         A missing file or one above `MAX_URDF_BYTES`, malformed XML, two links or two joints of one name, a
         repeated single element (two ``<origin>`` in a joint), a vector that is not 3 finite numbers or a
-        number that is not one finite number (origins, axes, limits, dynamics, masses, inertias), a URDF
-        that yourdfpy rejects, an incomplete ``<inertial>``, an unsupported joint type, a bad tree, an
+        number that is not one finite number (origins, axes, limits, dynamics, masses, inertias), a
+        ``<collision>`` without exactly one ``<geometry>`` shape or with a size that is not finite and > 0, a
+        URDF that yourdfpy rejects, an incomplete ``<inertial>``, an unsupported joint type, a bad tree, an
         unknown or ambiguous tip link, a zero axis, or bad limits or friction. The message names the file,
         the element and the attribute.
 
@@ -305,6 +365,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         tip_offset=pose[tip_link],
         massless_links=massless,
         unset_limits=unset,
+        collision=_collision_geometry(links, owner, pose),
     )
 
 
@@ -338,6 +399,8 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, et
         _check_names(path, tag, elements)
     for element in (*raw_links, *raw_joints):
         _check_numbers(path, _place(element), element)
+    for element in raw_links:
+        _check_collisions(path, element)
     try:
         # The bytes already checked, not the file again: what yourdfpy reads is what was validated.
         urdf = yourdfpy.URDF.load(
@@ -410,6 +473,41 @@ def _check_numbers(path: Path, place: str, element: etree._Element) -> None:
             _check_count(path, f"{place} <{tag} {_attribute_name(key)}>", child.get(key), 1)
         if tag in ("inertial", "visual", "collision"):
             _check_numbers(path, f"{place} <{tag}>", child)
+
+
+def _check_collisions(path: Path, element: etree._Element) -> None:
+    """Require each <collision> of a <link> to hold one <geometry> with one known shape of valid sizes.
+
+    yourdfpy reads only the first child of <geometry> (a second shape is dropped), repeats a single box size
+    ("0.1" becomes a cube), and takes nan, inf or a negative radius; an empty <geometry> is an IndexError.
+    """
+    place = f"{_place(element)} <collision>"
+    for collision in element.findall("collision"):
+        line = f"(line {collision.sourceline})"
+        geometry = collision.find("geometry")
+        if geometry is None:
+            raise RobotError(path, place, f"a <geometry> {line}", "none")
+        shapes = [child for child in geometry if isinstance(child.tag, str)]
+        expected = f"one of <box>, <sphere>, <cylinder>, <mesh> {line}"
+        if len(shapes) != 1:
+            raise RobotError(path, f"{place} <geometry>", expected, " ".join(f"<{s.tag}>" for s in shapes) or "none")
+        shape = shapes[0]
+        if shape.tag == "mesh":
+            continue  # never loaded: its sizes do not matter
+        if shape.tag not in _PRIMITIVE_SIZES:
+            raise RobotError(path, f"{place} <geometry>", expected, f"<{shape.tag}>")
+        for key, count in _PRIMITIVE_SIZES[shape.tag]:
+            text = shape.get(key)
+            numbers = [] if text is None else text.split()
+            try:
+                values = [float(token) for token in numbers]
+            except ValueError:
+                values = []
+            if len(values) != count or not all(math.isfinite(x) and x > 0 for x in values):
+                what = "a finite number > 0" if count == 1 else f"{count} finite numbers > 0"
+                raise RobotError(
+                    path, f"{place} <{shape.tag} {key}>", f"{what} {line}", "none" if text is None else _shown(text)
+                )
 
 
 def _attribute_name(key: str) -> str:
@@ -613,6 +711,50 @@ def _body_inertias(
         if parts[i + 1]:
             masses[i], coms[i], inertias[i] = _combine(*zip(*parts[i + 1], strict=True))
     return masses, coms, inertias, tuple(massless)
+
+
+def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.ndarray]) -> CollisionGeometry:
+    """Collect every link's collision primitives in its body's frame; cylinders become capsules that contain them.
+
+    The sizes were checked on the raw XML (`_check_collisions`): one finite number > 0 each.
+    """
+    body, kind, poses, size, link_of, meshes, uncovered = [], [], [], [], [], [], []
+    for name, link in links.items():
+        n_found = 0
+        for collision in link.collisions:
+            geometry = collision.geometry
+            if geometry.mesh is not None:
+                meshes.append(name)
+                continue
+            if geometry.box is not None:
+                kind.append("box")
+                size.append(np.asarray(geometry.box.size, dtype=float))
+            elif geometry.sphere is not None:
+                kind.append("sphere")
+                size.append([geometry.sphere.radius, 0.0, 0.0])
+            else:
+                # URDF's cylinder is centred on its origin with its axis along z: the capsule of the same
+                # segment and radius contains it.
+                kind.append("capsule")
+                size.append([geometry.cylinder.radius, geometry.cylinder.length, 0.0])
+            body.append(owner[name])
+            poses.append(pose[name] @ _origin(collision.origin))  # body ← link ← collision frame
+            link_of.append(name)
+            n_found += 1
+        if n_found == 0:
+            uncovered.append(name)
+    return CollisionGeometry(
+        body=np.array(body, dtype=int),
+        kind=tuple(kind),
+        pose=np.array(poses, dtype=float).reshape(-1, 4, 4),
+        size=np.array(size, dtype=float).reshape(-1, 3),
+        link=tuple(link_of),
+        link_names=tuple(links),
+        link_bodies=np.array([owner[name] for name in links], dtype=int),
+        link_frames=np.array([pose[name] for name in links], dtype=float).reshape(-1, 4, 4),
+        mesh_links=tuple(dict.fromkeys(meshes)),
+        uncovered_links=tuple(uncovered),
+    )
 
 
 def _warn_unrealisable(path: Path, link: str, inertia: np.ndarray) -> None:
