@@ -15,16 +15,21 @@ from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Literal, ParamSpec, TypeVar
 
 import numpy as np
 
-from trajplan.solution import LIMIT_KINDS, Solution
+from trajplan.dynamics import link_poses
+from trajplan.solution import LIMIT_KINDS, Solution, _rebuild_problem
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+
+    from trajplan.dynamics import RobotModel  # the model's own module is not on this module's map
 
 Series = Literal["q", "qd", "qdd", "qddd", "tau"]
 PlotFormat = Literal["png", "svg", "pdf"]
@@ -61,7 +66,16 @@ STYLE: dict[str, object] = {
     "savefig.dpi": DEFAULT_DPI,
     "savefig.facecolor": "white",
 }
-COLORS = {"motion": "C0", "limit": "C3", "reference": "0.35", "stage": "C3", "mean": "C1", "feasible": "C2"}
+COLORS = {
+    "motion": "C0",
+    "limit": "C3",
+    "reference": "0.35",
+    "stage": "C3",
+    "mean": "C1",
+    "feasible": "C2",
+    "start": "0.2",  # the arm at t = 0; at t = T it has the motion's colour
+    "tip": "C1",
+}
 LIMIT_STYLE = {"color": COLORS["limit"], "linestyle": "--", "linewidth": 1.0}
 REFERENCE_STYLE = {"color": COLORS["reference"], "linestyle": ":", "linewidth": 1.2}
 # A legend inside a panel keeps a white ground, so the curves behind it do not run through its text.
@@ -294,6 +308,7 @@ def _page(
     panel_titles: bool = True,
     tick_lines: int = 1,
     sharex: bool = True,
+    projection: str | None = None,
 ) -> tuple[Figure, np.ndarray]:
     """A detached Figure (no pyplot) laid out from its texts, and its axes, shape (len(heights), n_columns).
 
@@ -310,6 +325,8 @@ def _page(
         Leave room above each panel for a one-line title.
     tick_lines : int
         Lines of the bottom row's x tick labels.
+    projection : str, optional
+        matplotlib's projection of every panel (``"3d"`` for `figure_arm`'s view of a spatial arm).
     """
     from matplotlib.figure import Figure
 
@@ -332,6 +349,7 @@ def _page(
         n_columns,
         sharex=sharex,
         squeeze=False,
+        subplot_kw=dict(projection=projection),
         gridspec_kw=dict(
             height_ratios=heights,
             left=_LEFT / width,
@@ -544,15 +562,239 @@ def figure_convergence(solution: Solution) -> Figure:
     return fig
 
 
+# ------------------------------------------------------------------------------------------------------ arm view
+
+PLANAR_TOLERANCE = 1e-9  # m (and rad, for the axes' directions): a motion this close to one plane is drawn in it
+ARM_WIDTH = 6.0  # in, of the arm figure
+ARM_HEIGHTS = (2.4, 5.0)  # in, the smallest and largest height of a planar arm's panel
+SPATIAL_HEIGHT = 4.6  # in, of a 3-D panel
+SPATIAL_ZOOM = 0.9  # of the 3-D box within its panel (matplotlib's default: 1)
+_AXIS_NAMES = ("x", "y", "z")
+
+
+@dataclass(frozen=True, eq=False)
+class ArmView:
+    """How `figure_arm` maps points of the root link's frame onto its axes.
+
+    ``basis`` has shape (2, 3) for a planar motion (orthonormal rows spanning the plane of the motion, whose normal
+    is ``normal``) or (3, 3) (the identity: a 3-D axes). Axes coordinates are ``points @ basis.T`` (`project`).
+    """
+
+    basis: np.ndarray
+    normal: np.ndarray | None  # (3,), unit; None for a spatial motion
+    labels: tuple[str, ...]  # one per axis, e.g. "x [m]"
+
+    @property
+    def planar(self) -> bool:
+        return self.normal is not None
+
+
+def project(view: ArmView, points: np.ndarray) -> np.ndarray:
+    """Map points of the root link's frame, shape (..., 3) in m, to the view's axes coordinates, (..., 2 or 3)."""
+    return np.asarray(points, dtype=float) @ view.basis.T
+
+
+@dataclass(frozen=True, eq=False)
+class ArmLayer:
+    """Something more to draw on `figure_arm`'s axes after the arm (obstacles, via points, a workpiece).
+
+    ``draw(ax, view)`` draws in the view's coordinates (`project` maps root-frame points there); ``label`` and
+    ``legend`` (`Line2D` keywords of the legend's sample) give its legend entry; an empty label gives none.
+    """
+
+    draw: Callable[[Axes, ArmView], None]
+    label: str = ""
+    legend: dict[str, object] = field(default_factory=dict)
+
+
+def arm_points(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The arm as a polyline: the root, every joint frame's origin, the tip, in the root link's frame.
+
+    q: shape (..., n_dof), rad or m. Returns shape (..., n_dof + 2, 3), m (`trajplan.dynamics.link_poses`, with the
+    tip link's frame at ``robot.tip_offset`` from the last body's).
+    """
+    poses = link_poses(robot, q)
+    tip = poses[..., -1, :, :] @ robot.tip_offset
+    root = np.zeros((*poses.shape[:-3], 1, 3))
+    return np.concatenate([root, poses[..., :3, 3], tip[..., None, :3, 3]], axis=-2)
+
+
+def _axis_label(direction: np.ndarray) -> str:
+    """``x``, ``-z``, … when ``direction`` (unit, (3,)) is one of the root frame's axes, else its components."""
+    k = int(np.argmax(np.abs(direction)))
+    if abs(abs(direction[k]) - 1.0) <= PLANAR_TOLERANCE:
+        return ("-" if direction[k] < 0 else "") + _AXIS_NAMES[k]
+    return "(" + ", ".join(f"{c:.2f}" for c in direction) + ")"
+
+
+def arm_view(robot: RobotModel, q: np.ndarray) -> ArmView:
+    """The view of a motion: the plane of the motion when there is one, else 3-D.
+
+    The motion is planar when, at every sample, every revolute joint's axis is parallel to one direction n, every
+    prismatic joint's axis is perpendicular to it, and every joint frame's origin and the tip lie in one plane
+    normal to n, all within PLANAR_TOLERANCE. The plane's 2-D coordinates are two of the root frame's axes when n
+    is the third (x–y for n = ±z, x–z for n = ±y, y–z for n = ±x), else the root's z (or y) projected on the plane
+    and its perpendicular.
+
+    q: shape (n_t, n_dof), rad or m, the samples checked.
+    """
+    poses = link_poses(robot, q)  # (n_t, n_dof, 4, 4)
+    axes = np.einsum("tiab,ib->tia", poses[..., :3, :3], robot.axes)  # each joint's axis in the root frame
+    revolute = np.array([kind != "prismatic" for kind in robot.joint_types])
+    points = arm_points(robot, q)[:, 1:].reshape(-1, 3)  # the root need not lie in the plane: it does not move
+    if revolute.any():
+        normal = axes[0, int(np.argmax(revolute))]
+    else:  # the plane through the points: the direction in which they spread least
+        normal = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)[2][-1]
+    parallel = np.linalg.norm(np.cross(axes[:, revolute], normal), axis=-1)
+    across = np.abs(axes[:, ~revolute] @ normal)
+    off = (parallel.max(initial=0.0), across.max(initial=0.0), np.ptp(points @ normal))
+    if max(off) > PLANAR_TOLERANCE:
+        return ArmView(basis=np.eye(3), normal=None, labels=tuple(f"{a} [m]" for a in _AXIS_NAMES))
+    k = int(np.argmax(np.abs(normal)))
+    if abs(abs(normal[k]) - 1.0) <= PLANAR_TOLERANCE:  # the plane of two of the root's axes, in their order
+        basis = np.delete(np.eye(3), k, axis=0)
+    else:
+        up = np.eye(3)[2] if abs(normal[2]) < 1.0 - 1e-6 else np.eye(3)[1]
+        second = up - (up @ normal) * normal
+        second /= np.linalg.norm(second)
+        first = np.cross(second, normal)
+        basis = np.array([first, second])
+    return ArmView(basis=basis, normal=normal, labels=tuple(f"{_axis_label(row)} [m]" for row in basis))
+
+
+def _frame_samples(t: np.ndarray, n_frames: int) -> np.ndarray:
+    """Indices of the stored samples nearest to ``n_frames`` evenly spaced times from t[0] to t[-1], both ends in."""
+    times = np.linspace(t[0], t[-1], n_frames)
+    return np.abs(t[:, None] - times[None, :]).argmin(axis=0)
+
+
+def _arm_robot(solution: Solution) -> RobotModel:
+    """The robot the solve used, or the one the stored task names (as `Solution.sample` rebuilds it)."""
+    problem = solution.problem if solution.problem is not None else _rebuild_problem(solution)
+    return problem.robot
+
+
+@_styled
+def figure_arm(
+    solution: Solution,
+    robot: RobotModel | None = None,
+    n_frames: int = 12,
+    layers: Sequence[ArmLayer] = (),
+) -> Figure:
+    """A stroboscopic view of the arm along its motion (as Bendali 2012, figures 4.11, 4.22 and 4.26).
+
+    The arm is drawn as a polyline, root → joint frames → tip (`arm_points`), at ``n_frames`` stored samples
+    evenly spaced in time, earlier ones lighter, the first and last emphasised; the tip's path is drawn through
+    every stored sample. A planar motion is drawn in its plane, otherwise in a 3-D projection (`arm_view`); the
+    scale is the same on every axis.
+
+    Parameters
+    ----------
+    solution : Solution
+    robot : RobotModel, optional
+        The arm; by default the solve's (``solution.problem``), else loaded again from the stored task.
+    n_frames : int
+        Poses drawn, at least 2 (the start and the goal).
+    layers : sequence of ArmLayer
+        Drawn after the arm, e.g. obstacles and via points.
+
+    Raises
+    ------
+    ValueError
+        ``n_frames`` below 2, or a robot with another number of joints than the solution.
+    TaskError, RobotError
+        The robot had to be rebuilt and its task or URDF no longer reads.
+    """
+    from matplotlib.lines import Line2D
+
+    if n_frames < 2:
+        raise ValueError(f"figure_arm: n_frames: expected at least 2, got {n_frames}")
+    robot = _arm_robot(solution) if robot is None else robot
+    q = solution.trajectory.q
+    if robot.n_dof != q.shape[-1]:
+        raise ValueError(f"figure_arm: expected a robot with {q.shape[-1]} joints, got {robot.n_dof}")
+    view = arm_view(robot, q)
+    shown = project(view, arm_points(robot, q))  # (n_t, n_dof + 2, 2 or 3)
+    frames = _frame_samples(solution.trajectory.t, n_frames)
+    step = solution.T / (n_frames - 1)
+    start_style = {"color": COLORS["start"], "linewidth": 2.0, "marker": "o", "markersize": 3.5}
+    goal_style = {"color": COLORS["motion"], "linewidth": 2.2, "marker": "o", "markersize": 3.5}
+    middle_style = {"color": COLORS["motion"], "linewidth": 1.0, "marker": "o", "markersize": 2.0}
+    tip_style = {"color": COLORS["tip"], "linewidth": 1.2}
+    handles = [Line2D([], [], **start_style), Line2D([], [], **goal_style)]
+    labels = ["start (t = 0)", f"goal (t = T = {solution.T:.4g} s)"]
+    if n_frames > 2:
+        handles.append(Line2D([], [], **middle_style, alpha=0.5))
+        labels.append(f"every {step:.3g} s (later: darker)")
+    handles.append(Line2D([], [], **tip_style))
+    labels.append("tip path")
+    for layer in layers:
+        if layer.label:
+            handles.append(Line2D([], [], **layer.legend))
+            labels.append(layer.label)
+    span = shown.reshape(-1, shown.shape[-1])
+    low, high = span.min(axis=0), span.max(axis=0)
+    pad = 0.05 * max(float(np.max(high - low)), 1e-3)  # m: the arm clear of the frame
+    low, high = low - pad, high + pad
+    if view.planar:
+        panel = _panel_width(ARM_WIDTH, 1)
+        height = float(np.clip(panel * (high[1] - low[1]) / (high[0] - low[0]), *ARM_HEIGHTS))
+    else:
+        height = SPATIAL_HEIGHT
+    fig, axes = _page(
+        ARM_WIDTH, [height], 1, _title(solution, "arm motion"), (handles, labels),
+        xlabel=view.labels[0] if view.planar else "", panel_titles=False, sharex=False,
+        projection=None if view.planar else "3d",
+    )  # fmt: skip
+    ax = axes[0, 0]
+    for n, k in enumerate(frames):
+        style = start_style if n == 0 else goal_style if n == n_frames - 1 else middle_style
+        # later poses darker: from 0.15 to 0.6 of the colour between the two emphasised ends
+        alpha = 1.0 if n in (0, n_frames - 1) else 0.15 + 0.45 * n / (n_frames - 1)
+        ax.plot(*shown[k].T, **style, alpha=alpha, gid=f"arm-pose-{n}", zorder=2 + n / n_frames)
+    ax.plot(*shown[:, -1].T, **tip_style, gid="tip-path", zorder=4)
+    ax.plot(*shown[0, :1].T, "s", color="black", markersize=5, gid="root", zorder=5)
+    if view.planar:
+        ax.set_xlim(low[0], high[0])
+        ax.set_ylim(low[1], high[1])
+        ax.set_aspect("equal", adjustable="datalim")  # the panel keeps its box; the longer axis takes the slack
+        ax.set_ylabel(view.labels[1])  # the x label is the page's, below the panel
+    else:
+        ax.set_xlim(low[0], high[0])
+        ax.set_ylim(low[1], high[1])
+        ax.set_zlim(low[2], high[2])
+        # equal scale: the box is as long as the data on each axis; zoomed out so that the z label, drawn beyond
+        # the box's right, stays on the page
+        ax.set_box_aspect(tuple(high - low), zoom=SPATIAL_ZOOM)
+        for name, label in zip("xyz", view.labels):
+            getattr(ax, f"set_{name}label")(label)
+    for layer in layers:
+        layer.draw(ax, view)
+    return fig
+
+
 # ------------------------------------------------------------------------------------------------------ the set
 
 
-def figures(solution: Solution) -> dict[str, Figure]:
-    """Every figure of a result, keyed by its file stem: q, qd, qdd, qddd, tau, usage, convergence, summary."""
+def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = True) -> dict[str, Figure]:
+    """Every figure of a result, keyed by its file stem: q, qd, qdd, qddd, tau, usage, convergence, summary, arm.
+
+    ``robot`` and ``arm``: the arm view's robot (`figure_arm`), and whether to draw it (a solution made by hand,
+    with no task or robot to rebuild, has none). Drawing and saving the arm view adds 3-7 % to the
+    set's time (examples 3 and 5 of the thesis, PNG and SVG).
+
+    Raises
+    ------
+    TaskError, RobotError
+        ``arm`` and the robot had to be rebuilt, and the stored task or its URDF no longer reads.
+    """
     result: dict[str, Figure] = {s: figure_series(solution, s) for s in ("q", "qd", "qdd", "qddd", "tau")}
     result["usage"] = figure_usage(solution)
     result["convergence"] = figure_convergence(solution)
     result["summary"] = figure_summary(solution)
+    if arm:
+        result["arm"] = figure_arm(solution, robot)
     return result
 
 

@@ -40,7 +40,7 @@ runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
 # A solve of well under a second: these tests check the writer, not the optimizer.
 QUICK = ["--no-refine", "--population", "8", "--generations", "2", "--quiet"]
-PLOTS = sorted(f"{stem}.png" for stem in ("convergence", "q", "qd", "qdd", "qddd", "summary", "tau", "usage"))
+PLOTS = sorted(f"{stem}.png" for stem in ("arm", "convergence", "q", "qd", "qdd", "qddd", "summary", "tau", "usage"))
 RESULT_FILES = sorted([MANIFEST, "trajectory.h5", *PLOTS])
 NO_PLOTS = [MANIFEST, "trajectory.h5"]  # most tests skip the plots: eight figures take seconds to draw
 

@@ -246,7 +246,7 @@ def test_shown_limits(values: np.ndarray, bounds: tuple[float, float], drawn: li
 @pytest.mark.parametrize("names", [PANDA_NAMES, LONG_NAMES, ("j1", "j2")])
 def test_no_two_texts_overlap_and_none_is_cut_off(names: tuple[str, ...]) -> None:
     solution = _solution(names=names, reference=Reference(source="Bendali 2012, figure 4.17", T=0.85, J=0.7))
-    for stem, fig in figures(solution).items():
+    for stem, fig in figures(solution, arm=False).items():  # no robot: the arm view is test_plotting_arm.py's
         texts, boxes = _boxes(fig)
         assert _overlaps(texts, boxes) == [], stem
         assert _outside(fig, texts, boxes) == [], stem
@@ -301,7 +301,7 @@ def test_png_is_200_dpi_by_default() -> None:
 
 def test_the_set_has_the_jerk_and_usage_figures() -> None:
     solution = _solution()
-    drawn = figures(solution)
+    drawn = figures(solution, arm=False)  # a hand-built solution has no robot to draw
     assert list(drawn) == ["q", "qd", "qdd", "qddd", "tau", "usage", "convergence", "summary"]
     jerk = drawn["qddd"]
     assert len(jerk.axes) == len(PANDA_NAMES)
