@@ -2,8 +2,8 @@
 
     python docs/figures/make_figures.py            # from the repository's root; ~1 min on 2 cores
 
-- ``planar3r-summary.png``, ``planar3r-qdd.png``: tasks/examples/planar3r.toml (3 joints, the README's task), with
-  its own settings: at rest with zero acceleration at both ends;
+- ``planar3r-summary.png``, ``planar3r-qdd.png``, ``planar3r-arm.png``: tasks/examples/planar3r.toml (3 joints, the
+  README's task), with its own settings: at rest with zero acceleration at both ends;
 - ``ex1-summary.png``, ``ex1-convergence.png``: thesis example 1 (IBM 7535, 2 joints),
   tasks/thesis/ex1-ibm7535-alpha0.5.toml, with the task's own settings (the thesis's ends: q̈ steps at t = 0, T);
 - ``ur5-q.png``, ``ur5-usage.png``: a UR5 (6 joints, position limits ±2π: off scale), the task below;
@@ -25,7 +25,15 @@ from pathlib import Path
 from PIL import Image
 
 import trajplan
-from trajplan.plotting import DEFAULT_DPI, figure_convergence, figure_series, figure_summary, figure_usage, save_figure
+from trajplan.plotting import (
+    DEFAULT_DPI,
+    figure_arm,
+    figure_convergence,
+    figure_series,
+    figure_summary,
+    figure_usage,
+    save_figure,
+)
 from trajplan.task import parse_task
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -87,6 +95,7 @@ def main() -> None:
     drawn = {
         "planar3r-summary": figure_summary(planar3r),
         "planar3r-qdd": figure_series(planar3r, "qdd"),
+        "planar3r-arm": figure_arm(planar3r),
         "ex1-summary": figure_summary(ex1),
         "ex1-convergence": figure_convergence(ex1),
         "ur5-q": figure_series(ur5, "q"),
