@@ -170,6 +170,14 @@ def test_the_set_has_the_arm_and_it_saves_as_png_and_svg(planar: Solution) -> No
     assert any(text.startswith(f"{planar.task_name}: arm motion") for text in texts)  # text kept as text
 
 
+@pytest.mark.parametrize("fmt", ["png", "svg", "pdf"])
+def test_the_3d_view_saves_in_every_format(puma: Solution, fmt: str) -> None:
+    stream = io.BytesIO()
+    save_figure(figure_arm(puma), stream, fmt)  # type: ignore[arg-type]
+    magic = {"png": b"\x89PNG", "svg": b"<?xml", "pdf": b"%PDF"}[fmt]
+    assert stream.getvalue().lstrip()[: len(magic)] == magic
+
+
 def test_no_two_texts_overlap_and_none_is_cut_off(planar: Solution) -> None:
     fig = figure_arm(planar)
     texts, boxes = _boxes(fig)
