@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import re
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +24,7 @@ from typing import IO, TYPE_CHECKING, Literal, ParamSpec, TypeVar
 import numpy as np
 
 from trajplan.dynamics import link_poses
+from trajplan.errors import InputError
 from trajplan.solution import LIMIT_KINDS, Solution, _rebuild_problem
 
 if TYPE_CHECKING:
@@ -784,17 +786,18 @@ def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = Tru
     with no task or robot to rebuild, has none). Drawing and saving the arm view adds 3-7 % to the
     set's time (examples 3 and 5 of the thesis, PNG and SVG).
 
-    Raises
-    ------
-    TaskError, RobotError
-        ``arm`` and the robot had to be rebuilt, and the stored task or its URDF no longer reads.
+    A result whose robot cannot be rebuilt any more (its task or URDF moved or changed) still gets every other
+    figure: the arm view is left out with a `UserWarning` naming the reason, which the commands print.
     """
     result: dict[str, Figure] = {s: figure_series(solution, s) for s in ("q", "qd", "qdd", "qddd", "tau")}
     result["usage"] = figure_usage(solution)
     result["convergence"] = figure_convergence(solution)
     result["summary"] = figure_summary(solution)
     if arm:
-        result["arm"] = figure_arm(solution, robot)
+        try:
+            result["arm"] = figure_arm(solution, robot)
+        except InputError as err:  # the time series need no robot; only the arm view does
+            warnings.warn(f"no arm view: {err}", UserWarning, stacklevel=2)
     return result
 
 

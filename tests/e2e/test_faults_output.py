@@ -722,3 +722,16 @@ def test_a_result_verifies_from_any_working_directory(
     monkeypatch.chdir(elsewhere)
     result = runner.invoke(app, ["verify", str(folder / "trajectory.h5")])
     assert result.exit_code == 0, result.output
+
+
+def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, stored: Path) -> None:
+    path = tmp_path / "trajectory.h5"
+    path.write_bytes(stored.read_bytes())
+    with h5py.File(path, "r+") as f:  # the robot's URDF has gone: the task names a file that is not there
+        text = f.attrs["task_toml"]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        f.attrs["task_toml"] = text.replace('robot = "', 'robot = "/nowhere/', 1)
+    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
+    assert result.exit_code == 0, result.output
+    assert "warning: no arm view:" in result.output and "robot" in result.output
+    assert _listing(tmp_path / "plots") == [p for p in PLOTS if p != "arm.png"]
