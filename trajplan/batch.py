@@ -43,7 +43,7 @@ from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from trajplan.errors import InfeasibleTaskError, InputError, TrajplanError
+from trajplan.errors import InfeasibleTaskError, InputError, OutputError, TrajplanError
 from trajplan.output import RESULT_H5, write_result, write_text
 from trajplan.robot import load_robot
 from trajplan.solver import reuse_freed_memory, solve_task
@@ -794,8 +794,8 @@ def write_summary(output: Path, results: Iterable[RunResult]) -> tuple[Path, Pat
         try:
             output.mkdir(parents=True, exist_ok=True)
             written.append(write_text(output / name, text))
-        except OSError as err:
-            raise InputError(
-                output / name, "summary", "a writable folder with free space", err.strerror or str(err)
-            ) from err
+        except (OSError, OutputError) as err:  # write_text reports the disk's error as OutputError
+            cause = err if isinstance(err, OSError) else err.__cause__
+            reason = cause.strerror if isinstance(cause, OSError) and cause.strerror else str(err)
+            raise InputError(output / name, "summary", "a writable folder with free space", reason) from err
     return written[0], written[1]

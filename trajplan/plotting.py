@@ -758,8 +758,11 @@ def figure_arm(
     ax.plot(*shown[:, -1].T, **tip_style, gid="tip-path", zorder=4)
     ax.plot(*shown[0, :1].T, "s", color="black", markersize=5, gid="root", zorder=5)
     if view.planar:
-        ax.set_xlim(low[0], high[0])
-        ax.set_ylim(low[1], high[1])
+        # The padded extent as data limits, autoscaled: fixed limits with an equal aspect on "datalim" make
+        # matplotlib log "Ignoring fixed y limits…" to stderr, in the middle of a command's output.
+        ax.update_datalim(np.array([low[:2], high[:2]]))
+        ax.margins(0.0)
+        ax.autoscale_view()
         ax.set_aspect("equal", adjustable="datalim")  # the panel keeps its box; the longer axis takes the slack
         ax.set_ylabel(view.labels[1])  # the x label is the page's, below the panel
     else:

@@ -321,7 +321,7 @@ def test_output_turning_read_only_stops_the_batch_with_an_error_line(
         _thaw(workers)
     code, stderr, stdout = batch.finish()
     assert code == 1, stderr
-    assert "Traceback" not in stderr
+    assert "Traceback" not in stderr, stderr
     # The first solve that found the folder read-only (t1, or t2 if t1 ended before the freeze) is an error
     # row; after it, nothing more is started.
     (failed,) = [line for line in stderr.splitlines() if line.startswith("[") and "] error: " in line]
