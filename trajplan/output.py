@@ -54,7 +54,7 @@ from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
 from trajplan.errors import InputError, OutputError
 from trajplan.plotting import DEFAULT_DPI, figures, save_figure
 from trajplan.profile import ENDS, CompositeProfile, Profile, SplineProfile
-from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory
+from trajplan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory, series_unit
 from trajplan.task import Reference
 
 if TYPE_CHECKING:
@@ -72,18 +72,6 @@ _HISTORY_ATTRS = {
     "search_J": float,
     "search_time": float,
 }
-
-
-def _units(joint_unit: str, kind: str) -> str:
-    """The SI unit of a time series of a joint measured in ``joint_unit`` (rad or m)."""
-    force = "N·m" if joint_unit == "rad" else "N"
-    return {
-        "q": joint_unit,
-        "qd": f"{joint_unit}/s",
-        "qdd": f"{joint_unit}/s²",
-        "qddd": f"{joint_unit}/s³",
-        "tau": force,
-    }[kind]
 
 
 # ------------------------------------------------------------------------------------------------ atomic writing
@@ -603,7 +591,7 @@ def _write(f: h5py.File, s: Solution) -> None:
     f.create_dataset("t", data=traj.t).attrs["unit"] = "s"
     for kind in _TIME_SERIES:
         dataset = f.create_dataset(kind, data=getattr(traj, kind))
-        dataset.attrs["unit"] = [_units(u, kind) for u in s.joint_units]
+        dataset.attrs["unit"] = [series_unit(u, kind) for u in s.joint_units]
     f.attrs["joint_names"] = list(s.joint_names)
     f.attrs["units"] = list(s.joint_units)
     f.attrs["task_name"] = s.task_name
