@@ -39,7 +39,7 @@ import numpy as np
 
 from trajplan.dynamics import torque_terms
 from trajplan.local import LocalResult, Model, ModelValues, minimize_constrained
-from trajplan.problem import Problem
+from trajplan.problem import STILL, Problem
 from trajplan.profile import (
     Ends,
     fit_spline,
@@ -62,7 +62,6 @@ END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an oversho
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
 TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
-STILL = 1e-12  # rad or m: a joint whose goal is this close to its start need not move
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 
