@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import InfeasibleTaskError, InputError, RobotError, TaskError, TrajplanError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 if TYPE_CHECKING:
     from trajplan.admissible import JointLimits, LimitUsage
