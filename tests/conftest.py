@@ -22,3 +22,21 @@ def tasks_dir() -> Path:
 @pytest.fixture
 def data_dir() -> Path:
     return Path(__file__).resolve().parent / "data"
+
+
+@pytest.fixture(scope="session")
+def solution(tmp_path_factory: pytest.TempPathFactory):
+    """One small refined solve (tests/data/ibm-small.toml, 3 generations), shared by the modules that only read it.
+
+    A module that needs another solve defines its own ``solution`` fixture, which takes precedence.
+    """
+    from data import task_text
+
+    from trajplan.robot import load_robot
+    from trajplan.solver import solve_task
+    from trajplan.task import parse_task
+
+    folder = tmp_path_factory.mktemp("task")
+    text = task_text("ibm-small.toml").replace("generations = 15", "generations = 3")
+    task = parse_task(text, folder / "task.toml")
+    return solve_task(task, load_robot(task.robot_path, task.tip_link))

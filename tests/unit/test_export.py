@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from data import task_text
 
 from trajplan.errors import InputError, TrajplanError
 from trajplan.export import (
@@ -26,10 +25,7 @@ from trajplan.export import (
     to_json,
     to_npz,
 )
-from trajplan.robot import load_robot
 from trajplan.solution import Solution, Trajectory
-from trajplan.solver import solve_task
-from trajplan.task import parse_task
 
 SERIES = ("q", "qd", "qdd", "qddd", "tau")
 INT32_MAX = 2**31 - 1
@@ -248,14 +244,6 @@ def test_a_folder_is_not_an_export_path(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------------------ a solution, exactly
-
-
-@pytest.fixture(scope="module")
-def solution(tmp_path_factory: pytest.TempPathFactory) -> Solution:
-    folder = tmp_path_factory.mktemp("task")
-    text = task_text("ibm-small.toml").replace("generations = 15", "generations = 3")
-    task = parse_task(text, folder / "task.toml")
-    return solve_task(task, load_robot(task.robot_path, task.tip_link))
 
 
 def test_export_at_the_dense_grids_step_gives_the_stored_samples(solution: Solution) -> None:

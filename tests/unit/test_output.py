@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from data import task_text
 
 from trajplan.admissible import LIMIT_KINDS
 from trajplan.errors import InputError, OutputError
@@ -21,18 +20,7 @@ from trajplan.output import (
     write_solution,
     write_text,
 )
-from trajplan.robot import load_robot
 from trajplan.solution import Solution
-from trajplan.solver import solve_task
-from trajplan.task import parse_task
-
-
-@pytest.fixture(scope="module")
-def solution(tmp_path_factory: pytest.TempPathFactory) -> Solution:
-    folder = tmp_path_factory.mktemp("task")
-    text = task_text("ibm-small.toml").replace("generations = 15", "generations = 3")
-    task = parse_task(text, folder / "task.toml")
-    return solve_task(task, load_robot(task.robot_path, task.tip_link))
 
 
 def _assert_equal(a: object, b: object, name: str) -> None:
