@@ -22,8 +22,14 @@ every sample, with the gradient of each distance with respect to the robot primi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from trajplan.dynamics import link_poses
+
+if TYPE_CHECKING:
+    from trajplan.robot import RobotModel
 
 DEGENERATE = 1e-24  # m², squared segment length under which a segment is treated as its first end point
 PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are treated as parallel
@@ -400,3 +406,122 @@ def _segment_box(
     n_local = np.where(apart[..., None], n_out, n_in)
     n_world = np.einsum("...ij,...j->...i", rotation, n_local)
     return np.where(apart, distance, -depth), np.where(apart, t_out, s_in), n_world
+
+
+# ------------------------------------------------------------------------------------------ the robot in its cell
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """The robot's collision primitives, each fixed on one of its bodies, and the obstacles of the cell.
+
+    The robot is spheres and capsules (a URDF box is carried as the capsule that contains it, see
+    `robot_primitives`); body 0 is the root link, body ``i`` ≥ 1 the child of actuated joint ``i``. Positions are in
+    the body's frame, m. The distance matrix of `scene_distances` has the spheres' rows, then the capsules', and
+    the obstacles' columns in `Obstacles` order (spheres, boxes, capsules).
+    """
+
+    sphere_body: np.ndarray  # (n_spheres,) int
+    sphere_center: np.ndarray  # (n_spheres, 3) m, in the body's frame
+    sphere_radius: np.ndarray  # (n_spheres,) m
+    capsule_body: np.ndarray  # (n_capsules,) int
+    capsule_a: np.ndarray  # (n_capsules, 3) m, in the body's frame
+    capsule_b: np.ndarray  # (n_capsules, 3) m
+    capsule_radius: np.ndarray  # (n_capsules,) m
+    primitive_links: tuple[str, ...]  # (n_spheres + n_capsules,): the link each row belongs to
+    obstacles: Obstacles
+    obstacle_names: tuple[str, ...]  # (n_obstacles,): columns, e.g. "obstacle[2] (box)"
+    margin: float  # m: the clearance every primitive keeps from every obstacle
+
+    @property
+    def n_primitives(self) -> int:
+        return self.sphere_body.size + self.capsule_body.size
+
+
+def _body_frames(poses: np.ndarray) -> np.ndarray:
+    """Body poses (..., n_dof + 1, 4, 4) with the root's identity first, from `link_poses`' (..., n_dof, 4, 4)."""
+    root = np.broadcast_to(np.eye(4), (*poses.shape[:-3], 1, 4, 4))
+    return np.concatenate([root, poses], axis=-3)
+
+
+def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (n, 3) fixed on bodies (n,), in the base frame at every sample: shape (..., n, 3)."""
+    rotation, origin = frames[..., body, :3, :3], frames[..., body, :3, 3]
+    return np.einsum("...nab,nb->...na", rotation, points) + origin
+
+
+def scene_primitives(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[Spheres, Capsules]:
+    """Pose the robot's primitives at joint positions q (..., n_dof): spheres and capsules in the base frame."""
+    frames = _body_frames(link_poses(model, q))
+    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
+    capsules = Capsules(
+        _placed(frames, scene.capsule_body, scene.capsule_a),
+        _placed(frames, scene.capsule_body, scene.capsule_b),
+        scene.capsule_radius,
+    )
+    return spheres, capsules
+
+
+def scene_distances(model: RobotModel, scene: Scene, q: np.ndarray) -> np.ndarray:
+    """Return the signed distance of every robot primitive to every obstacle at joint positions q.
+
+    q: shape (..., n_dof), rad or m. Returns shape (..., n_primitives, n_obstacles), m (exact, `primitive_distances`).
+    """
+    return primitive_distances(*scene_primitives(model, scene, q), scene.obstacles).distance
+
+
+def point_jacobians(model: RobotModel, frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Return ∂p/∂q of points fixed on bodies, in the base frame: shape (..., n, 3, n_dof) (exact, geometric Jacobian).
+
+    A point p on body b moves with every joint j ≤ b of the chain: ω_j × (p − o_j) for a revolute joint of unit
+    axis ω_j through o_j (both in the base frame), ω_j for a prismatic one (Lynch & Park, Modern Robotics, §5.1).
+    ``frames``: body poses (..., n_dof + 1, 4, 4) (`link_poses` with the root first); ``points``: the points in
+    the base frame (..., n, 3).
+    """
+    n_dof = model.n_dof
+    joints = frames[..., 1:, :, :]  # joint j's axis is fixed in body j's frame, through its origin
+    omega = np.einsum("...jab,jb->...ja", joints[..., :3, :3], model.axes)  # (..., n_dof, 3)
+    origin = joints[..., :3, 3]
+    prismatic = np.array([kind == "prismatic" for kind in model.joint_types])
+    lever = points[..., :, None, :] - origin[..., None, :, :]  # (..., n, n_dof, 3)
+    velocity = np.where(prismatic[:, None], omega[..., None, :, :], np.cross(omega[..., None, :, :], lever))
+    upstream = np.arange(1, n_dof + 1)[None, :] <= body[:, None]  # (n, n_dof): joint j moves body b iff j ≤ b
+    return np.moveaxis(velocity * upstream[:, :, None], -1, -2)
+
+
+def scene_distance_jacobians(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the signed distances (..., n_primitives, n_obstacles), m, and their derivatives with respect to q.
+
+    The derivative is the closest points' (the envelope theorem, `primitive_distances`): ∂d/∂q = n · ∂p/∂q for a
+    sphere's centre p, (1 − s) n · ∂a/∂q + s n · ∂b/∂q for a capsule. Shape (..., n_primitives, n_obstacles, n_dof).
+    """
+    frames = _body_frames(link_poses(model, q))
+    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
+    a = _placed(frames, scene.capsule_body, scene.capsule_a)
+    b = _placed(frames, scene.capsule_body, scene.capsule_b)
+    d = primitive_distances(spheres, Capsules(a, b, scene.capsule_radius), scene.obstacles)
+    J_sphere = point_jacobians(model, frames, scene.sphere_body, spheres.center)  # (..., n_s, 3, n_dof)
+    J_a = point_jacobians(model, frames, scene.capsule_body, a)
+    J_b = point_jacobians(model, frames, scene.capsule_body, b)
+    sphere = np.einsum("...poa,...paj->...poj", d.sphere_gradient, J_sphere)
+    capsule = np.einsum("...poa,...paj->...poj", d.capsule_gradient_a, J_a) + np.einsum(
+        "...poa,...paj->...poj", d.capsule_gradient_b, J_b
+    )
+    return d.distance, np.concatenate([sphere, capsule], axis=-3)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosestApproach:
+    """Where a motion comes closest to the obstacles: the smallest signed distance of any primitive to any obstacle."""
+
+    distance: float  # m, signed (negative: penetration depth)
+    link: str
+    obstacle: str
+    sample: int  # index into the samples given
+
+
+def closest_approach(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestApproach:
+    """The smallest signed distance over samples q (n_t, n_dof), with the link, the obstacle and the sample."""
+    d = scene_distances(model, scene, np.atleast_2d(q))  # (n_t, n_p, n_o)
+    t, p, o = np.unravel_index(int(np.argmin(d)), d.shape)
+    return ClosestApproach(float(d[t, p, o]), scene.primitive_links[p], scene.obstacle_names[o], int(t))
