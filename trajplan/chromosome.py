@@ -12,6 +12,11 @@ Gene order, for ``n_path = n_dof·(path_knots − 2)`` path genes then ``motion_
 
 Path genes are knot-major (all joints of knot 1, then of knot 2…), so that a reshape to
 ``(path_knots − 2, n_dof)`` gives the ordinates in the shape the path spline takes them.
+
+Via points (README §Via points) are path knots held fixed, with λ free: the thesis's representation. With m via
+points each of the m + 1 segments between start, via points and goal gets the task's ``path_knots − 2`` free
+knots, so the path has ``(m + 1)(path_knots − 1) + 1`` knots, the via points at knots ``(k + 1)(path_knots − 1)``;
+the fixed knots are not genes.
 """
 
 from __future__ import annotations
@@ -41,10 +46,22 @@ class ChromosomeLayout:
     goal: np.ndarray  # (n_dof,) q_goal, the last path ordinate
     gene_lower: np.ndarray  # (n_genes,) finite
     gene_upper: np.ndarray  # (n_genes,) finite, > gene_lower
+    fixed_knots: np.ndarray  # (n_via,) int: the interior knots held at the via points
+    fixed_ordinates: np.ndarray  # (n_via, n_dof) rad or m
 
     @property
     def n_path_genes(self) -> int:
-        return self.n_dof * (self.path_knots - 2)
+        return self.n_dof * (self.path_knots - 2 - self.fixed_knots.size)
+
+    @property
+    def free_knots(self) -> np.ndarray:
+        """The interior path knots that are genes, ascending (1 … path_knots − 2 but the fixed ones)."""
+        return np.setdiff1d(np.arange(1, self.path_knots - 1), self.fixed_knots)
+
+    @property
+    def via_lam(self) -> np.ndarray:
+        """λ of each via point on the path: its knot's abscissa, shape (n_via,)."""
+        return self.fixed_knots / (self.path_knots - 1)
 
     @property
     def n_motion_genes(self) -> int:
@@ -62,6 +79,7 @@ def chromosome_layout(
     upper: np.ndarray,
     path_knots: int,
     motion_knots: int,
+    via: np.ndarray | None = None,
 ) -> ChromosomeLayout:
     """Lay out the genes of a task's profiles and bound them (Bendali 2012, §3.3.3; README §5).
 
@@ -72,7 +90,10 @@ def chromosome_layout(
     lower, upper : array, shape (n_dof,)
         Position limits, rad or m; ``-inf`` / ``+inf`` where a joint has none.
     path_knots, motion_knots : int
-        Control points of the path and motion splines, ends included (≥ 2).
+        Control points of the path and motion splines, ends included (≥ 2); with via points, ``path_knots`` per
+        segment between them (module docstring).
+    via : array, shape (n_via, n_dof), optional
+        Via points, rad or m, in the order passed: held fixed at knots of the path.
 
     Returns
     -------
@@ -88,16 +109,21 @@ def chromosome_layout(
     upper = np.asarray(upper, dtype=float)
     if path_knots < 2 or motion_knots < 2:
         raise ValueError(f"expected at least 2 knots per spline, got path {path_knots}, motion {motion_knots}")
-    travel = np.abs(goal - start)
+    fixed = np.zeros((0, start.size)) if via is None else np.asarray(via, dtype=float).reshape(-1, start.size)
+    fixed_knots = (np.arange(fixed.shape[0]) + 1) * (path_knots - 1)
+    path_knots = (fixed.shape[0] + 1) * (path_knots - 1) + 1
+    passed = np.concatenate([start[None], fixed, goal[None]])  # the configurations every path goes through
+    low, high = passed.min(axis=0), passed.max(axis=0)
+    travel = high - low
     margin = np.maximum(np.maximum(travel, 0.5 * travel.max(initial=0.0)), MIN_MARGIN)
-    joint_lower = np.where(np.isfinite(lower), lower, np.minimum(start, goal) - margin)
-    joint_upper = np.where(np.isfinite(upper), upper, np.maximum(start, goal) + margin)
-    n_interior = path_knots - 2
+    joint_lower = np.where(np.isfinite(lower), lower, low - margin)
+    joint_upper = np.where(np.isfinite(upper), upper, high + margin)
+    n_interior = path_knots - 2 - fixed.shape[0]
     n_motion = motion_knots - 2
     # Knot-major gene order: tiling the per-joint bounds repeats them once per interior knot.
     gene_lower = np.concatenate([np.tile(joint_lower, n_interior), np.zeros(n_motion)])
     gene_upper = np.concatenate([np.tile(joint_upper, n_interior), np.ones(n_motion)])
-    for array in (start, goal, gene_lower, gene_upper):
+    for array in (start, goal, gene_lower, gene_upper, fixed, fixed_knots):
         array.setflags(write=False)
     return ChromosomeLayout(
         n_dof=start.shape[0],
@@ -107,6 +133,8 @@ def chromosome_layout(
         goal=goal,
         gene_lower=gene_lower,
         gene_upper=gene_upper,
+        fixed_knots=fixed_knots,
+        fixed_ordinates=fixed,
     )
 
 
@@ -131,11 +159,11 @@ def decode(layout: ChromosomeLayout, genes: np.ndarray) -> tuple[np.ndarray, np.
     genes = np.asarray(genes, dtype=float)
     batch = genes.shape[:-1]
     n_path = layout.n_path_genes
-    interior = genes[..., :n_path].reshape(*batch, layout.path_knots - 2, layout.n_dof)
-    ends_shape = (*batch, 1, layout.n_dof)
-    path_ordinates = np.concatenate(
-        [np.broadcast_to(layout.start, ends_shape), interior, np.broadcast_to(layout.goal, ends_shape)], axis=-2
-    )
+    path_ordinates = np.empty((*batch, layout.path_knots, layout.n_dof))
+    path_ordinates[..., 0, :] = layout.start
+    path_ordinates[..., -1, :] = layout.goal
+    path_ordinates[..., layout.fixed_knots, :] = layout.fixed_ordinates
+    path_ordinates[..., layout.free_knots, :] = genes[..., :n_path].reshape(*batch, -1, layout.n_dof)
     motion = np.sort(genes[..., n_path:], axis=-1)
     motion_ordinates = np.concatenate([np.zeros((*batch, 1)), motion, np.ones((*batch, 1))], axis=-1)
     return path_ordinates, motion_ordinates
@@ -159,7 +187,7 @@ def encode(layout: ChromosomeLayout, path_ordinates: np.ndarray, motion_ordinate
     path_ordinates = np.asarray(path_ordinates, dtype=float)
     motion_ordinates = np.asarray(motion_ordinates, dtype=float)
     batch = path_ordinates.shape[:-2]
-    path_genes = path_ordinates[..., 1:-1, :].reshape(*batch, layout.n_path_genes)
+    path_genes = path_ordinates[..., layout.free_knots, :].reshape(*batch, layout.n_path_genes)
     return np.concatenate([path_genes, motion_ordinates[..., 1:-1]], axis=-1)
 
 
@@ -167,8 +195,8 @@ def seed_individuals(layout: ChromosomeLayout) -> np.ndarray:
     """Return the seed chromosomes: the straight-line path with two symmetric motions (README §5).
 
     The path's interior ordinates lie on the segment from ``q_start`` to ``q_goal`` at
-    ``λ_k = k/(path_knots − 1)``. The first seed's motion is ``λ = 3ξ² − 2ξ³`` at
-    ``ξ_k = k/(motion_knots − 1)``: a cubic with λ'(0) = λ'(1) = 0, which the clamped motion spline
+    ``λ_k = k/(path_knots − 1)`` (with via points, on the polyline through them). The first seed's motion is
+    ``λ = 3ξ² − 2ξ³`` at ``ξ_k = k/(motion_knots − 1)``: a cubic with λ'(0) = λ'(1) = 0, which the clamped motion spline
     reproduces exactly, so that profile is the classic rest-to-rest cubic. The second seed's motion
     ordinates are ``λ_k = ξ_k`` (as uniform as the clamped ends allow). Genes are clipped to their bounds.
 
@@ -177,8 +205,11 @@ def seed_individuals(layout: ChromosomeLayout) -> np.ndarray:
     array, shape (n_seeds, n_genes)
         Two rows, or one when both seeds are the same (at most one motion gene).
     """
-    lam = np.linspace(0.0, 1.0, layout.path_knots)[:, None]
-    path = layout.start + lam * (layout.goal - layout.start)  # (path_knots, n_dof)
+    # through the via points: linear on each segment between the fixed knots
+    anchors = np.concatenate([[0], layout.fixed_knots, [layout.path_knots - 1]])
+    passed = np.concatenate([layout.start[None], layout.fixed_ordinates.reshape(-1, layout.n_dof), layout.goal[None]])
+    knots = np.arange(layout.path_knots)
+    path = np.stack([np.interp(knots, anchors, passed[:, i]) for i in range(layout.n_dof)], axis=-1)
     xi = np.linspace(0.0, 1.0, layout.motion_knots)
     motions = np.stack([3.0 * xi**2 - 2.0 * xi**3, xi])
     genes = np.clip(

@@ -241,6 +241,17 @@ def _print_summary(solution: Solution, folder: Path) -> None:
         ("evaluations", f"{history.evaluations} in {history.generations} generations"),
         ("search alone", f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"),
     ]
+    for k, t in enumerate(solution.via_times):
+        rows.append((f"via[{k}] passed at [s]", f"{t:.6g}"))
+    if solution.clearance is not None:
+        closest = solution.clearance
+        rows.append(
+            (
+                "closest approach [m]",
+                f"{closest.distance:.4g}: link '{closest.link}' to {closest.obstacle} at "
+                f"t = {solution.trajectory.t[closest.sample]:.4g} s",
+            )
+        )
     if history.stages:
         path = " → ".join(f"{stage.knots}: {stage.J:.6g}" for stage in history.stages)
         rows.append(("refinement (knots: J)", f"{path} ({sum(s.seconds for s in history.stages):.2f} s)"))
@@ -339,6 +350,13 @@ def _print_limit_sources(problem: Problem) -> None:
         typer.echo(f"limits file: joints not in the chain, ignored: {', '.join(problem.ignored_limit_joints)}")
     rest = "q̇ = q̈ = 0" if problem.ends == "acceleration" else "q̇ = 0"
     typer.echo(f"ends: {problem.ends} ({rest} at t = 0 and t = T)")
+    if problem.via is not None:
+        typer.echo(f"via points: {problem.via.n_via}, passed in order at times the optimiser chooses")
+    if problem.scene is not None:
+        scene = problem.scene
+        typer.echo(f"obstacles: {', '.join(scene.obstacle_names)}; margin {scene.margin:.4g} m")
+        for link, geometry in problem.link_geometry:
+            typer.echo(f"  link {link}: {geometry}")
 
 
 @app.command()
@@ -390,6 +408,18 @@ def verify(
             table.add_row(kind, *(f"{u:.6f}" for u in getattr(check.usage, kind)))
         _console().print(table)
         typer.echo(f"T = {check.T:.6g} s, J = {check.J:.6g} (stored {check.stored_J:.6g})")
+        if check.clearance is not None:
+            closest = check.clearance
+            typer.echo(
+                f"closest approach: {closest.distance:.6g} m (margin {check.margin:.4g} m), link '{closest.link}' "
+                f"to {closest.obstacle} at t = {check.trajectory.t[closest.sample]:.6g} s"
+            )
+        if check.via_miss.size:
+            typer.echo(
+                f"via points: {check.via_miss.size}, each within its tolerance"
+                if bool((check.via_miss <= 1e-9).all())
+                else "via points: see the errors below"
+            )
         if not check.manifest:
             typer.echo(f"note: no manifest.json beside {result.name}: the folder's other files were not checked")
         if not check.ok:

@@ -446,7 +446,8 @@ def _body_frames(poses: np.ndarray) -> np.ndarray:
 
 def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (n, 3) fixed on bodies (n,), in the base frame at every sample: shape (..., n, 3)."""
-    rotation, origin = frames[..., body, :3, :3], frames[..., body, :3, 3]
+    placed = frames[..., body, :, :]  # (..., n, 4, 4); indexed apart, so that no advanced index moves the batch axes
+    rotation, origin = placed[..., :3, :3], placed[..., :3, 3]
     return np.einsum("...nab,nb->...na", rotation, points) + origin
 
 

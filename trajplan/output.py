@@ -23,6 +23,10 @@ Layout (also in the README):
   attributes; datasets ``best mean feasible`` per generation; ``stages/`` with one dataset per field of a
   refinement stage (``knots samples T J iterations status seconds``), one row per stage.
 - ``reference/``: attributes ``source T J`` of a published result, when the task gives one.
+- ``via/``, when the task has via points: ``q`` and ``tolerance`` (n_via, n_dof) as resolved from the task, ``xi``
+  and ``t`` (n_via,), where the profile passes each (``t = xi T``, s).
+- ``clearance/``, when the task has obstacles: attributes ``distance margin`` (m), ``link``, ``obstacle``, ``t``
+  (s): the smallest signed distance of any robot primitive to any obstacle on the dense grid, and where.
 - ``integrity/``: attribute ``sha256``, a JSON table of item → SHA-256 of its bytes, for every item not in
   `RECOMPUTED` (items are named ``/group/dataset`` and ``/group/@attribute``).
 """
@@ -36,6 +40,7 @@ import functools
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import stat
@@ -51,6 +56,7 @@ import numpy as np
 
 from trajplan import __version__
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
+from trajplan.collision import ClosestApproach
 from trajplan.errors import InputError, OutputError
 from trajplan.plotting import DEFAULT_DPI, figures, save_figure
 from trajplan.profile import ENDS, CompositeProfile, Profile, SplineProfile
@@ -488,6 +494,7 @@ RECOMPUTED = frozenset(
         "/reference/@source",
         "/reference/@T",
         "/reference/@J",
+        *(f"/clearance/@{name}" for name in ("distance", "link", "obstacle", "sample")),
     }
 )
 
@@ -646,6 +653,24 @@ def _write(f: h5py.File, s: Solution) -> None:
         f.create_group("reference").attrs.update(
             {k: v for k, v in (("source", ref.source), ("T", ref.T), ("J", ref.J)) if v is not None}
         )
+    if s.problem is not None and s.problem.via is not None:
+        via = f.create_group("via")
+        via.create_dataset("q", data=s.problem.via.q)
+        via.create_dataset("tolerance", data=s.problem.via.tolerance)
+        via.create_dataset("xi", data=s.via_xi)
+        via.create_dataset("t", data=s.via_times).attrs["unit"] = "s"
+    if s.clearance is not None:
+        closest, margin = s.clearance, s.problem.scene.margin if s.problem is not None else math.nan
+        f.create_group("clearance").attrs.update(
+            {
+                "distance": closest.distance,
+                "margin": margin,
+                "link": closest.link,
+                "obstacle": closest.obstacle,
+                "sample": closest.sample,
+                "t": float(s.trajectory.t[closest.sample]),
+            }
+        )
 
 
 def read_solution(path: Path) -> Solution:
@@ -779,4 +804,18 @@ def _read(f: h5py.File) -> Solution:
         history=history,
         settings=settings,
         reference=reference,
+        via_xi=dataset("via/xi") if "via" in f else np.zeros(0),
+        clearance=_read_clearance(f),
+    )
+
+
+def _read_clearance(f: h5py.File) -> ClosestApproach | None:
+    if "clearance" not in f:
+        return None
+    stored = f["clearance"].attrs
+    return ClosestApproach(
+        distance=float(stored["distance"]),
+        link=_text(stored["link"]),
+        obstacle=_text(stored["obstacle"]),
+        sample=int(stored["sample"]),
     )

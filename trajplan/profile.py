@@ -188,6 +188,26 @@ def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velo
     return Derivatives(*(ordinates @ basis[nu].T for nu in range(4)))
 
 
+def motion_times(ordinates: np.ndarray, lam: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+    """Return the first ξ at which one motion λ(ξ) reaches each of the values ``lam`` (README §Via points).
+
+    ordinates: shape (motion_knots,), λ nondecreasing from 0 to 1; lam: shape (m,), in [0, 1]. A via point held at
+    path abscissa λ_k is passed at ξ_k = min {ξ : λ(ξ) ≥ λ_k}: located on a 4097-sample grid, then bisected to
+    ~1e-16 on the spline itself (λ is piecewise cubic, so this is exact to rounding). Returns shape (m,).
+    """
+    family = rest_spline(ordinates.shape[0], ends)
+    grid = np.linspace(0.0, 1.0, 4097)
+    values = family_basis(family, grid)[0] @ ordinates
+    lam = np.asarray(lam, dtype=float)
+    upper = np.minimum(np.searchsorted(values, lam, side="left"), grid.size - 1)  # first sample with λ ≥ lam
+    low, high = grid[np.maximum(upper - 1, 0)], grid[upper]
+    for _ in range(60):  # bisection: λ(low) < lam ≤ λ(high), halving an interval of 1/4096
+        middle = 0.5 * (low + high)
+        above = family_basis(family, middle)[0] @ ordinates >= lam
+        low, high = np.where(above, low, middle), np.where(above, middle, high)
+    return high
+
+
 def compose(path: Derivatives, motion: Derivatives) -> Derivatives:
     """Return Q, Q', Q'', Q''' of Q(ξ) = P(λ(ξ)) by the chain rule (Bendali 2012, eq. 3.2; method §2).
 

@@ -37,12 +37,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trajplan.collision import scene_distance_jacobians
 from trajplan.dynamics import torque_terms
 from trajplan.local import LocalResult, Model, ModelValues, minimize_constrained
 from trajplan.problem import STILL, Problem
 from trajplan.profile import (
     Ends,
+    family_basis,
     fit_spline,
+    motion_times,
     profile_derivatives,
     quadrature_weights,
     resample_spline,
@@ -64,6 +67,9 @@ CARRY = 0.05  # first-stage optima within this of the best (relative J) also go 
 TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
+CLEARANCE_SCALE = 1.0  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 0.2 m of it
+CLEARANCE_SLACK = 2e-6  # of CLEARANCE_SCALE: kept above the margin, twice SLSQP's accuracy, as POSITION_MARGIN
+VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +80,7 @@ class Refinement:
     T: float  # s, the optimiser's (the caller recomputes the exact best T on its dense grid)
     J: float
     stages: tuple[RefinementStage, ...]
+    via_xi: np.ndarray  # (n_via,): ξ at which each via point is passed
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,9 +166,10 @@ def torque_jacobians(
 
 @dataclass(frozen=True, eq=False)
 class StageState:
-    """One point x = (interior ordinates, T) of a stage's NLP: the profile, its torques and their derivatives.
+    """One point x = (interior ordinates, T, via ξ) of a stage's NLP: the profile, its torques and derivatives.
 
-    Derivatives with respect to x are on a last axis of n_var = (n_knots - 2) n_dof + 1.
+    Derivatives with respect to x are on a last axis of n_var = (n_knots - 2) n_dof + 1: the via points' ξ, which
+    only the via rows depend on, are left out there (`stage_model` pads the other families with zero columns).
     """
 
     problem: Problem
@@ -170,6 +178,7 @@ class StageState:
     T: float  # s
     tau_bar: np.ndarray  # (n_xi, n_dof) τ/τmax
     dtau_bar: np.ndarray  # (n_xi, n_dof, n_var)
+    via_xi: np.ndarray  # (n_via,): the via points' ξ, variables after T
 
     def linear(self, K: np.ndarray, power: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return X = (K @ C) u^power / scale, shape (m, n_dof), and dX/dx, for a matrix K (m, n_knots).
@@ -279,10 +288,85 @@ def position_rows(state: StageState) -> Rows:
     return np.concatenate(rows), np.concatenate(jacobians), q.shape[0]
 
 
-CONSTRAINTS: tuple[Constraint, ...] = (position_rows, velocity_rows, acceleration_rows, jerk_rows, torque_rows)
+def clearance_rows(state: StageState) -> Rows:
+    """Signed distance ≥ margin between every robot primitive and every obstacle at every sample (README §Obstacles).
+
+    The distances and their derivatives are exact (`trajplan.collision.scene_distance_jacobians`); between samples
+    the dense re-check decides (`trajplan.solver.refine_search`). One block per (primitive, obstacle) pair.
+    """
+    scene = state.problem.scene
+    n_ordinates = state.C[1:-1].size
+    if scene is None or scene.n_primitives == 0 or scene.obstacles.n_obstacles == 0:
+        return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
+    B0 = state.grid.basis[0]
+    d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
+    g = (np.moveaxis(d, 0, -1) - scene.margin) / CLEARANCE_SCALE - CLEARANCE_SLACK  # (p, o, s)
+    dC = np.einsum("spoj,sk->poskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
+    return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
 
 
-def stage_state(problem: Problem, grid: StageGrid, C: np.ndarray, T: float) -> StageState:
+CONSTRAINTS: tuple[Constraint, ...] = (
+    position_rows,
+    velocity_rows,
+    acceleration_rows,
+    jerk_rows,
+    torque_rows,
+    clearance_rows,
+)
+
+
+def via_residuals(state: StageState) -> tuple[np.ndarray, np.ndarray]:
+    """Q(ξ_k) - q_k of every via point (n_via, n_dof), rad or m, and its derivative (n_via, n_dof, n_var)."""
+    n_knots, n_dof = state.C.shape
+    n_via = state.via_xi.size
+    basis = family_basis(rest_spline(n_knots, state.grid.ends), state.via_xi)  # (4, n_via, n_knots)
+    residual = basis[0] @ state.C - state.problem.via.q
+    dC = np.einsum("vk,ij->vikj", basis[0][:, 1:-1], np.eye(n_dof)).reshape(n_via, n_dof, -1)
+    dxi = np.einsum("vi,vw->viw", basis[1] @ state.C, np.eye(n_via))  # ∂/∂ξ_k: Q'(ξ_k), on its own row only
+    return residual, np.concatenate([dC, np.zeros((n_via, n_dof, 1)), dxi], axis=-1)
+
+
+def via_rows(state: StageState) -> tuple[Rows, tuple[np.ndarray, np.ndarray]]:
+    """The via points' constraints (README §Via points): inequality rows and equality rows, each with its Jacobian.
+
+    A joint with a tolerance gives |Q_i(ξ_k) - q_ki| ≤ tol_ki (two rows); an exact one (tol = 0) Q_i(ξ_k) = q_ki.
+    The times keep their order: ξ_k+1 - ξ_k ≥ VIA_GAP.
+    """
+    n_var = state.C[1:-1].size + 1 + state.via_xi.size
+    if state.via_xi.size == 0:
+        return (np.zeros(0), np.zeros((0, n_var)), 1), (np.zeros(0), np.zeros((0, n_var)))
+    residual, jacobian = via_residuals(state)
+    tolerance = state.problem.via.tolerance
+    loose = tolerance > 0
+    g = np.concatenate([(tolerance - residual)[loose], (tolerance + residual)[loose]])
+    dg = np.concatenate([-jacobian[loose], jacobian[loose]])
+    n_via = state.via_xi.size
+    order = np.zeros((n_via - 1, n_var))
+    order[:, -n_via:] = np.eye(n_via)[1:] - np.eye(n_via)[:-1]
+    g = np.concatenate([g, np.diff(state.via_xi) - VIA_GAP])
+    dg = np.concatenate([dg, order])
+    return (g, dg, 1), (residual[~loose], jacobian[~loose])
+
+
+def meet_via_points(problem: Problem, C: np.ndarray, via_xi: np.ndarray, ends: Ends) -> np.ndarray:
+    """Move the interior ordinates by the least amount that puts every via point within its tolerance exactly.
+
+    SLSQP meets its equalities to ~1e-6; the correction, ΔC = Bᵀ(BBᵀ)⁻¹ e per joint with B the basis at the via
+    points' ξ and e the excess over the tolerance, is of that size, and makes them hold to rounding.
+    """
+    if via_xi.size == 0:
+        return C
+    basis = family_basis(rest_spline(C.shape[0], ends), via_xi)[0]  # (n_via, n_knots)
+    residual = basis @ C - problem.via.q
+    excess = residual - np.clip(residual, -problem.via.tolerance, problem.via.tolerance)
+    met = np.array(C, dtype=float)
+    met[1:-1] -= np.linalg.pinv(basis[:, 1:-1]) @ excess  # the least-norm correction, B⁺ = Bᵀ(BBᵀ)⁻¹
+    return met
+
+
+def stage_state(
+    problem: Problem, grid: StageGrid, C: np.ndarray, T: float, via_xi: np.ndarray | None = None
+) -> StageState:
     """Evaluate the profile of ordinates C (n_knots, n_dof) run in T on a stage's grid, with its derivatives."""
     B0, B1, B2 = grid.basis
     u = 1.0 / T
@@ -299,6 +383,7 @@ def stage_state(problem: Problem, grid: StageGrid, C: np.ndarray, T: float) -> S
         T=T,
         tau_bar=tau / effort,
         dtau_bar=np.concatenate([dC, dT[..., None]], axis=-1),
+        via_xi=np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float),
     )
 
 
@@ -333,23 +418,29 @@ def _group_ids(sizes: list[tuple[int, int]]) -> np.ndarray:
     return np.concatenate(ids)
 
 
-def stage_model(problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.ndarray, scale: float) -> Model:
-    """The NLP of one stage as a `trajplan.local.Model`: x = (interior ordinates, knot by knot; T), J / scale."""
+def stage_model(
+    problem: Problem, grid: StageGrid, start: np.ndarray, goal: np.ndarray, scale: float, n_via: int = 0
+) -> Model:
+    """The NLP of one stage as a `trajplan.local.Model`: x = (interior ordinates, knot by knot; T; via ξ), J / scale."""
     n_knots, n_dof = grid.basis.shape[2], start.size
+    n_ordinates = (n_knots - 2) * n_dof
 
     def model(x: np.ndarray) -> ModelValues:
-        C = np.concatenate([start[None], x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-        state = stage_state(problem, grid, C, float(x[-1]))
+        C = np.concatenate([start[None], x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
+        state = stage_state(problem, grid, C, float(x[n_ordinates]), x[n_ordinates + 1 :])
         J, gradient = stage_criterion(state)
         rows = [family(state) for family in CONSTRAINTS]
+        rows = [(g, np.pad(dg, ((0, 0), (0, n_via))), block) for g, dg, block in rows]
+        via, (equality, equality_jacobian) = via_rows(state)
+        rows.append(via)
         return ModelValues(
             groups=_group_ids([(g.size, block) for g, _, block in rows]),
             value=J / scale,
-            gradient=gradient / scale,
+            gradient=np.pad(gradient, (0, n_via)) / scale,
             inequality=np.concatenate([g for g, _, _ in rows]),
             inequality_jacobian=np.concatenate([dg for _, dg, _ in rows]),
-            equality=np.zeros(0),
-            equality_jacobian=np.zeros((0, x.size)),
+            equality=equality.ravel(),
+            equality_jacobian=equality_jacobian.reshape(-1, x.size),
         )
 
     return model
@@ -361,26 +452,32 @@ def optimise_stage(
     T: float,
     min_samples: int,
     max_iterations: int = 150,
-) -> tuple[np.ndarray, float, float, LocalResult, int]:
-    """Optimise the interior ordinates (n_knots, n_dof) and T of one spline profile together (README §Refinement).
+    via_xi: np.ndarray | None = None,
+) -> tuple[np.ndarray, float, float, LocalResult, int, np.ndarray]:
+    """Optimise the interior ordinates (n_knots, n_dof), T and the via points' ξ of one spline profile together.
 
-    Returns the ordinates, T, J, the optimiser's result and the grid's number of samples.
+    Returns the ordinates, T, J, the optimiser's result, the grid's number of samples and the via points' ξ
+    (README §Refinement, §Via points).
     """
     n_knots, n_dof = ordinates.shape
+    via_xi = np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float)
+    n_via, n_ordinates = via_xi.size, (n_knots - 2) * n_dof
     grid = stage_grid(n_knots, min_samples, problem.ends)
     start, goal = ordinates[0], ordinates[-1]
     limits = problem.limits
-    x0 = np.concatenate([ordinates[1:-1].ravel(), [T]])
+    x0 = np.concatenate([ordinates[1:-1].ravel(), [T], via_xi])
     # J relative to its start value: SLSQP's ftol is then relative.
     scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
-    model = stage_model(problem, grid, start, goal, scale)
-    lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T]])
-    upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf]])
+    model = stage_model(problem, grid, start, goal, scale, n_via)
+    lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
+    upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
     result = minimize_constrained(
         model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
     )
-    C = np.concatenate([start[None], result.x[:-1].reshape(n_knots - 2, n_dof), goal[None]])
-    return C, float(result.x[-1]), float(result.value * scale), result, grid.xi.size
+    C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
+    via_xi = result.x[n_ordinates + 1 :]
+    C = meet_via_points(problem, C, via_xi, problem.ends)
+    return C, float(result.x[n_ordinates]), float(result.value * scale), result, grid.xi.size, via_xi
 
 
 def refine_profile(
@@ -396,9 +493,9 @@ def refine_profile(
     Parameters
     ----------
     problem : Problem
-    seeds : list of (ordinates (FIRST_KNOTS, n_dof), T)
+    seeds : list of (ordinates (FIRST_KNOTS, n_dof), T, via ξ (n_via,))
         Starting profiles, e.g. the search's best distinct individuals fitted to splines
-        (`trajplan.profile.fit_spline`), with their best T.
+        (`trajplan.profile.fit_spline`), with their best T and the ξ at which they pass the via points.
     max_knots : int
         The finest spline, in knots per joint, ends included.
     tolerance : float
@@ -415,15 +512,15 @@ def refine_profile(
     """
     stages: list[RefinementStage] = []
 
-    def run(ordinates: np.ndarray, T: float) -> tuple[np.ndarray, float, float] | None:
+    def run(ordinates: np.ndarray, T: float, via_xi: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray] | None:
         started = time.perf_counter()
-        C, T_opt, J, result, n_xi = optimise_stage(problem, ordinates, T, min_samples)
+        C, T_opt, J, result, n_xi, via_xi = optimise_stage(problem, ordinates, T, min_samples, via_xi=via_xi)
         stages.append(
             RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
-        return None if result.status == "infeasible" else (C, T_opt, J)
+        return None if result.status == "infeasible" else (C, T_opt, J, via_xi)
 
-    first = sorted((r for r in (run(C, T) for C, T in seeds) if r is not None), key=lambda r: r[2])
+    first = sorted((r for r in (run(*seed) for seed in seeds) if r is not None), key=lambda r: r[2])
     if not first:
         return None
     # A basin's ranking can change with the knots (example 4: the straight line's is 1 % worse at 9 knots and 4 %
@@ -431,31 +528,36 @@ def refine_profile(
     carried = [r for r in first if r[2] <= (1 + CARRY) * first[0][2]]
     carried = [r for k, r in enumerate(carried) if all(np.max(np.abs(r[0] - q[0])) > DISTINCT for q in carried[:k])]
     finals = []
-    for C, T, J in carried:
+    for C, T, J, via_xi in carried:
         while 2 * C.shape[0] - 1 <= max_knots:
-            finer = run(resample_spline(C, 2 * C.shape[0] - 1, problem.ends), T)
+            finer = run(resample_spline(C, 2 * C.shape[0] - 1, problem.ends), T, via_xi)
             if finer is None or finer[2] >= J:
                 break
             gain = (J - finer[2]) / J
-            C, T, J = finer
+            C, T, J, via_xi = finer
             if gain < tolerance:
                 break
-        finals.append((C, T, J))
-    C, T, J = min(finals, key=lambda r: r[2])
-    C, T, J = rest_idle_joints(problem, C, T, J, min_samples)
-    return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages))
+        finals.append((C, T, J, via_xi))
+    C, T, J, via_xi = min(finals, key=lambda r: r[2])
+    C, T, J = rest_idle_joints(problem, C, T, J, min_samples, via_xi)
+    return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages), via_xi=via_xi)
 
 
 def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
-    """The ordinates (n_knots, n_dof) with every joint whose goal is its start held there (README §Refinement, ties)."""
+    """The ordinates (n_knots, n_dof) with every joint whose goal is its start held there (README §Refinement, ties).
+
+    A joint that a via point moves away from its start is not idle.
+    """
     idle = np.abs(problem.goal - problem.start) <= STILL
+    if problem.via is not None:
+        idle &= np.all(np.abs(problem.via.q - problem.start) <= STILL, axis=0)
     held = np.array(ordinates, dtype=float)
     held[:, idle] = problem.start[idle]
     return held
 
 
 def rest_idle_joints(
-    problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int
+    problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int, via_xi: np.ndarray | None = None
 ) -> tuple[np.ndarray, float, float]:
     """Put the joints that need not move back at rest when every limit still holds and J grows by at most TIE.
 
@@ -468,8 +570,8 @@ def rest_idle_joints(
         return C, T, J
     grid = stage_grid(C.shape[0], min_samples, problem.ends)
     for duration in (T, T * (1 + TIE)):
-        state = stage_state(problem, grid, held, duration)
-        rows = np.concatenate([family(state)[0] for family in CONSTRAINTS])
+        state = stage_state(problem, grid, held, duration, via_xi)
+        rows = np.concatenate([family(state)[0] for family in CONSTRAINTS] + [via_rows(state)[0][0]])
         J_held = stage_criterion(state)[0]
         if rows.min() >= -FEASIBLE and J_held <= J * (1 + TIE):
             return held, duration, J_held
@@ -477,8 +579,13 @@ def rest_idle_joints(
 
 
 def spline_seeds(
-    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, T: np.ndarray, n_starts: int, ends: Ends = "velocity"
-) -> list[tuple[np.ndarray, float]]:
+    path_ordinates: np.ndarray,
+    motion_ordinates: np.ndarray,
+    T: np.ndarray,
+    n_starts: int,
+    ends: Ends = "velocity",
+    via_lam: np.ndarray | None = None,
+) -> list[tuple[np.ndarray, float, np.ndarray]]:
     """Turn the search's best profiles P(λ(ξ)) into spline profiles, one per basin (README §Refinement).
 
     Parameters
@@ -493,10 +600,13 @@ def spline_seeds(
         are the other basins).
     ends : "velocity" or "acceleration"
         The end conditions of both the search's profiles and the splines (`trajplan.profile.rest_spline`).
+    via_lam : array, shape (n_via,), optional
+        The path abscissae λ of the via points (`trajplan.chromosome.ChromosomeLayout.via_lam`).
 
     Returns
     -------
-    list of (ordinates (FIRST_KNOTS, n_dof), T)
+    list of (ordinates (FIRST_KNOTS, n_dof), T, via ξ (n_via,))
+        The via points' ξ are where each profile's motion reaches their λ (`trajplan.profile.motion_times`).
     """
     xi = xi_grid(8 * (FIRST_KNOTS - 1) + 1)
     Q, _ = profile_derivatives(path_ordinates, motion_ordinates, xi, ends)
@@ -506,4 +616,8 @@ def spline_seeds(
             kept.append(p)
             if len(kept) == n_starts:
                 break
-    return [(fit_spline(Q.value[p], xi, FIRST_KNOTS, ends), float(T[p])) for p in kept]
+    via_lam = np.zeros(0) if via_lam is None else via_lam
+    return [
+        (fit_spline(Q.value[p], xi, FIRST_KNOTS, ends), float(T[p]), motion_times(motion_ordinates[p], via_lam, ends))
+        for p in kept
+    ]

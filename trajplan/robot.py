@@ -142,6 +142,8 @@ class CollisionGeometry:
     link_frames: np.ndarray  # (n_links, 4, 4): each link's frame in its body's frame
     mesh_links: tuple[str, ...]  # links with a <collision> <mesh> (skipped, never loaded)
     uncovered_links: tuple[str, ...]  # links with no primitive: only meshes, or no <collision> at all
+    # uncovered links with no <visual> and no <inertial> either: frames (a tool flange, a TCP), not bodies
+    frame_links: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name, dtype in (
@@ -718,7 +720,7 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
 
     The sizes were checked on the raw XML (`_check_collisions`): one finite number > 0 each.
     """
-    body, kind, poses, size, link_of, meshes, uncovered = [], [], [], [], [], [], []
+    body, kind, poses, size, link_of, meshes, uncovered, frames = [], [], [], [], [], [], [], []
     for name, link in links.items():
         n_found = 0
         for collision in link.collisions:
@@ -743,6 +745,8 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
             n_found += 1
         if n_found == 0:
             uncovered.append(name)
+            if not link.collisions and not link.visuals and link.inertial is None:
+                frames.append(name)
     return CollisionGeometry(
         body=np.array(body, dtype=int),
         kind=tuple(kind),
@@ -754,6 +758,7 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
         link_frames=np.array([pose[name] for name in links], dtype=float).reshape(-1, 4, 4),
         mesh_links=tuple(dict.fromkeys(meshes)),
         uncovered_links=tuple(uncovered),
+        frame_links=tuple(frames),
     )
 
 

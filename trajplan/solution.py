@@ -13,6 +13,7 @@ from trajplan.dynamics import inverse_dynamics
 from trajplan.profile import Profile, sample_profile, time_scale
 
 if TYPE_CHECKING:
+    from trajplan.collision import ClosestApproach
     from trajplan.problem import Problem
     from trajplan.robot import RobotModel
     from trajplan.task import PlotFormat, Reference
@@ -137,6 +138,13 @@ class Solution:
     # The task bound to the robot the solve used (payload and dynamics overrides applied), for `sample`'s torques;
     # None when the solution was read from a file: it is then rebuilt from the stored task text and robot path.
     problem: Problem | None = field(default=None, repr=False)
+    via_xi: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_via,): ξ at which each via point is passed
+    clearance: ClosestApproach | None = None  # the closest approach to the obstacles on the dense grid; None: none
+
+    @property
+    def via_times(self) -> np.ndarray:
+        """The times at which the via points are passed, s, shape (n_via,)."""
+        return self.via_xi * self.T
 
     def sample(self, t: np.ndarray | float) -> Trajectory:
         """Evaluate q, q̇, q̈, q⃛ and τ at times ``t`` from the profile's splines and inverse dynamics.

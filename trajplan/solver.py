@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import hashlib
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +29,7 @@ from trajplan.admissible import (
     torque_band,
 )
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
+from trajplan.collision import closest_approach, primitive_distances, scene_primitives
 from trajplan.criterion import best_duration, criterion_coefficients
 from trajplan.dynamics import inverse_dynamics, torque_terms
 from trajplan.errors import InfeasibleTaskError
@@ -41,6 +43,7 @@ from trajplan.profile import (
     breakpoint_jerk,
     knot_crossing_samples,
     motion_slope_minimum,
+    motion_times,
     path_range,
     profile_derivatives,
     quadrature_weights,
@@ -57,6 +60,10 @@ from trajplan.solution import History, RefinementStage, Solution, SolveSettings,
 from trajplan.task import Task, parse_task
 
 DENSE_FACTOR = 10  # the final re-check grid is this many times denser than the optimizer's (README §4)
+# m: the search keeps this much more than the margin. Its bound between samples (`clearance_deficit`) takes a chord
+# for the arc a point travels; the GA's best profiles graze that bound, and would break the margin on the dense grid
+# by the difference (~κ h³).
+SEARCH_PAD = 1e-4
 BINDING_TOLERANCE = 1e-6  # a limit whose normalised use is within this of 1 is reported as binding
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameter numbers
 TRIM_THRESHOLD = 128 * 2**20  # bytes of free heap kept before any is returned to the system
@@ -76,11 +83,12 @@ class Evaluation:
 
 
 def evaluate_profiles(
-    problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, n_xi: int
+    problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, n_xi: int, pad: float = 0.0
 ) -> Evaluation:
     """Evaluate thesis profiles P(λ(ξ)) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §3, §4).
 
-    path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots).
+    path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots). ``pad``: m
+    added to the obstacles' margin at these samples (the search's SEARCH_PAD).
     """
     ends = problem.ends
     Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi_grid(n_xi), ends)
@@ -96,7 +104,14 @@ def evaluate_profiles(
         jerk_samples = np.concatenate([X.third, breakpoint_jerk(path_ordinates, motion_ordinates, ends)], axis=1)
     # Position and λ' ≥ 0 do not depend on T: checked exactly on the splines, not only at the samples.
     return _evaluate_samples(
-        problem, Q, X, jerk_samples, lam.first, path_range(path_ordinates), motion_slope_minimum(motion_ordinates, ends)
+        problem,
+        Q,
+        X,
+        jerk_samples,
+        lam.first,
+        path_range(path_ordinates),
+        motion_slope_minimum(motion_ordinates, ends),
+        pad,
     )
 
 
@@ -127,6 +142,7 @@ def _evaluate_samples(
     lam1: np.ndarray,
     position_range: tuple[np.ndarray, np.ndarray],
     lam1_min: np.ndarray,
+    pad: float = 0.0,
 ) -> Evaluation:
     """The admissible set and exact best T of profiles from their samples (README §3, §4).
 
@@ -154,12 +170,67 @@ def _evaluate_samples(
         path_range=position_range,
         lam1_min=lam1_min,
     )
+    if problem.scene is not None:  # the obstacles: a property of the path alone, which no T can mend
+        deficit = np.maximum(
+            clearance_deficit(problem, Q.value, pad, between=True), clearance_deficit(problem, X.value[:, n_xi:], pad)
+        )
+        admissible = with_clearance(admissible, deficit)
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
     best = best_duration(coefficients, admissible, problem.alpha, problem.beta)
     return Evaluation(Q=Q, admissible=admissible, duration=best.duration, value=best.value)
+
+
+def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:
+    """How far each profile comes inside the margin of an obstacle, m: max(0, margin + pad - d) over its samples.
+
+    q: shape (n_pop, n_samples, n_dof). Returns shape (n_pop,); 0 where every primitive keeps the margin (and the
+    pad) from every obstacle at every sample (README §Obstacles).
+
+    With ``between``, the samples are in order along the motion and the distance between two of them counts too,
+    by a bound: a primitive whose points move by at most δ from one sample to the next (the larger of its ends'
+    or its centre's displacements) is, anywhere in between, within δ of both poses, so its distance is at least
+    (d₁ + d₂ - δ)/2 (the distance is 1-Lipschitz under a motion of the shape). The search's grid is coarse
+    (an arm's tip moves ~0.1 m between two of its 101 samples): without this, its profiles slip through obstacles
+    between samples.
+    """
+    scene, model = problem.scene, problem.robot
+    spheres, capsules = scene_primitives(model, scene, q)
+    distance = primitive_distances(spheres, capsules, scene.obstacles).distance  # (n_pop, n_samples, n_p, n_o)
+    low = distance.min(axis=(-3, -2, -1), initial=np.inf)
+    if between and q.shape[-2] > 1:
+        step = np.concatenate(
+            [
+                np.linalg.norm(np.diff(spheres.center, axis=-3), axis=-1),
+                np.maximum(
+                    np.linalg.norm(np.diff(capsules.a, axis=-3), axis=-1),
+                    np.linalg.norm(np.diff(capsules.b, axis=-3), axis=-1),
+                ),
+            ],
+            axis=-1,
+        )  # (n_pop, n_samples - 1, n_p)
+        bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
+        low = np.minimum(low, bound.min(axis=(-3, -2, -1), initial=np.inf))
+    return np.maximum(scene.margin + pad - low, 0.0)
+
+
+def with_clearance(admissible: AdmissibleSet, deficit: np.ndarray) -> AdmissibleSet:
+    """The admissible set without the profiles that break the margin: none of their T is admissible.
+
+    Their violation grows by the deficit in m (of the order of the normalised limits' for the usual 0.01-0.1 m), so
+    the search ranks them like any other infeasible profile (README §5).
+    """
+    broken = deficit > 0
+    if not broken.any():
+        return admissible
+    return AdmissibleSet(
+        lower=np.where(broken[:, None], np.nan, admissible.lower),
+        upper=np.where(broken[:, None], np.nan, admissible.upper),
+        t_star=admissible.t_star,
+        violation=admissible.violation + deficit,
+    )
 
 
 def _with_samples(Q: Derivatives, extra: Derivatives) -> Derivatives:
@@ -297,11 +368,12 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         problem.limits.upper,
         settings.path_knots,
         settings.motion_knots,
+        via=None if problem.via is None else problem.via.q,
     )
 
     def evaluate(genes: np.ndarray) -> Fitness:
         path, motion = decode(layout, genes)
-        evaluation = evaluate_profiles(problem, path, motion, settings.samples)
+        evaluation = evaluate_profiles(problem, path, motion, settings.samples, SEARCH_PAD)
         return Fitness(value=evaluation.value, violation=evaluation.admissible.violation)
 
     result = evolve(
@@ -320,19 +392,30 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         initial=seed_individuals(layout),
         on_generation=progress,
     )
-    if result.best_violation > 0:
-        raise InfeasibleTaskError(diagnose_infeasibility(problem, result.best_violation))
     n_dense = dense_samples(settings.samples)
-    path, motion = decode(layout, dense_recheck(problem, layout, result.population_genes, result.population_fitness))
-    profile: Profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
-    evaluation = evaluate_profiles(problem, path, motion, n_dense)
-    search_T, search_J = float(evaluation.duration[0]), float(evaluation.value[0])
+    best: tuple[Profile, Evaluation, np.ndarray] | None = None  # (profile, its dense evaluation, via ξ)
+    failure = diagnose_infeasibility(problem, result.best_violation)
+    if result.best_violation == 0:
+        genes = dense_recheck(problem, layout, result.population_genes, result.population_fitness)
+        failure = "every feasible profile found breaks a limit between the optimizer's samples; raise optimizer.samples"
+        if genes is not None:
+            path, motion = decode(layout, genes)
+            profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
+            via_xi = motion_times(motion[0], layout.via_lam, problem.ends)
+            best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
+    search_T = float(best[1].duration[0]) if best is not None else math.nan
+    search_J = float(best[1].value[0]) if best is not None else math.nan
     search_time = time.perf_counter() - started
     stages: tuple[RefinementStage, ...] = ()
-    if settings.refine:
+    # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
+    # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
+    if settings.refine and (best is not None or problem.scene is not None or problem.via is not None):
         refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness)
-        if refined is not None and refined[1].value[0] < evaluation.value[0]:  # never worse than the search
-            profile, evaluation = refined
+        if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
+            best = refined
+    if best is None:
+        raise InfeasibleTaskError(failure)
+    profile, evaluation, via_xi = best
     history = History(
         best=result.history_best,
         mean=result.history_mean,
@@ -345,7 +428,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
         search_time=search_time,
         stages=stages,
     )
-    return _solution(problem, profile, evaluation, history)
+    return _solution(problem, profile, evaluation, history, via_xi)
 
 
 REFINE_STARTS = (
@@ -355,24 +438,30 @@ REFINE_STARTS = (
 
 def refine_search(
     problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
-) -> tuple[tuple[SplineProfile, Evaluation] | None, tuple[RefinementStage, ...]]:
+) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...]]:
     """Refine the final population's best distinct profiles and the straight line (README §Refinement).
 
-    Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the
-    stages. A refined profile that breaks a limit between the stage's samples where T cannot help (a position
-    overshoot) is re-optimised once on the dense grid itself; the profile is None when that fails too, and the
-    search's stands.
+    Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the ξ
+    of its via points, and the stages. A refined profile that breaks a limit between the stage's samples where T
+    cannot help (a position overshoot, a clearance) is re-optimised once on the dense grid itself; the profile is
+    None when that fails too, and the search's stands.
     """
     settings = problem.task.optimizer
     order = rank_order(fitness)
-    order = order[fitness.violation[order] == 0]
+    constrained = problem.scene is not None or problem.via is not None
+    if not constrained:
+        order = order[fitness.violation[order] == 0]
     # The search's best, then the thesis's seed (the straight line, rest-to-rest cubic: a population converges to
     # one basin, and on example 4 the straight line's is the better one), then the rest of the population.
     candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], genes[order[1:]]])
     path, motion = decode(layout, candidates)
     T = evaluate_profiles(problem, path, motion, settings.samples).duration
+    if constrained and not np.isfinite(T).any():
+        # No feasible profile: the least infeasible ones go on, with the best T they would have without the
+        # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
+        T = evaluate_profiles(dataclasses.replace(problem, scene=None), path, motion, settings.samples).duration
     feasible = np.isfinite(T)
-    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS, problem.ends)
+    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS, problem.ends, layout.via_lam)
     refinement = refine_profile(
         problem,
         seeds,
@@ -383,19 +472,23 @@ def refine_search(
     if refinement is None:
         return None, ()
     n_dense = dense_samples(settings.samples)
-    stages, ordinates = refinement.stages, refinement.ordinates
+    stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
     dense = evaluate_splines(problem, ordinates[None], n_dense)
     if dense.admissible.violation[0] > 0:
         tightened = refine_profile(
-            problem, [(ordinates, refinement.T)], max_knots=ordinates.shape[0], tolerance=0.0, min_samples=n_dense
+            problem,
+            [(ordinates, refinement.T, via_xi)],
+            max_knots=ordinates.shape[0],
+            tolerance=0.0,
+            min_samples=n_dense,
         )
         if tightened is None:
             return None, stages
-        stages, ordinates = stages + tightened.stages, tightened.ordinates
+        stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
         dense = evaluate_splines(problem, ordinates[None], n_dense)
         if dense.admissible.violation[0] > 0:
             return None, stages
-    return (SplineProfile(ordinates=ordinates, ends=problem.ends), dense), stages
+    return (SplineProfile(ordinates=ordinates, ends=problem.ends), dense, via_xi), stages
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")
@@ -416,7 +509,9 @@ def admissible_interval(evaluation: Evaluation) -> tuple[float, float]:
     return float(lower[k]), float(upper[k])
 
 
-def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, history: History) -> Solution:
+def _solution(
+    problem: Problem, profile: Profile, evaluation: Evaluation, history: History, via_xi: np.ndarray
+) -> Solution:
     """The Solution of the profile evaluated (row 0 of ``evaluation``) on the dense grid."""
     task, robot, settings = problem.task, problem.robot, problem.task.optimizer
     n_dense = dense_samples(settings.samples)
@@ -457,13 +552,17 @@ def _solution(problem: Problem, profile: Profile, evaluation: Evaluation, histor
         ),
         reference=task.reference,
         problem=problem,
+        via_xi=np.asarray(via_xi, dtype=float),
+        clearance=None if problem.scene is None else closest_approach(robot, problem.scene, trajectory.q),
     )
 
 
 RECHECK_CANDIDATES = 32  # best individuals of the final population re-checked on the dense grid
 
 
-def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray:
+def dense_recheck(
+    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
+) -> np.ndarray | None:
     """Re-evaluate the best feasible individuals on the dense grid and return the genes (1, n_genes) of the best there.
 
     Parameters
@@ -475,10 +574,7 @@ def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray,
     fitness : Fitness
         Its fitness on the optimizer's grid: the RECHECK_CANDIDATES best feasible individuals are re-checked.
 
-    Raises
-    ------
-    InfeasibleTaskError
-        None of them is feasible between the optimizer's samples (README §4).
+    Returns None when none of them is feasible between the optimizer's samples (README §4).
     """
     order = rank_order(fitness)
     order = order[fitness.violation[order] == 0][:RECHECK_CANDIDATES]
@@ -487,9 +583,7 @@ def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray,
     evaluation = evaluate_profiles(problem, path, motion, n_dense)
     value = np.where(evaluation.admissible.violation == 0, evaluation.value, np.inf)
     if not np.isfinite(value).any():
-        raise InfeasibleTaskError(
-            "every feasible profile found breaks a limit between the optimizer's samples; raise optimizer.samples"
-        )
+        return None
     p = order[int(np.argmin(value))]  # first minimum: the GA's order breaks ties
     return genes[p : p + 1]
 

@@ -106,6 +106,8 @@ _TOP_KEYS = (
     "optimizer",
     "output",
     "reference",
+    "obstacle",
+    "collision",
 )
 _OPTIMIZER_KEYS = (
     "knots",
@@ -328,6 +330,53 @@ class Reference:
     J: float | None = None  # criterion value (eq. 3.14)
 
 
+ObstacleShape = Literal["sphere", "box", "capsule"]
+DEFAULT_MARGIN = 0.01  # m: the clearance every robot body keeps from every obstacle ([collision] margin)
+MAX_VIA_POINTS = 64  # via points per task (each adds a fixed knot per path segment and a variable to the refinement)
+MAX_OBSTACLES = 1000  # obstacles per task (the distance matrix is primitives × obstacles at every sample)
+MAX_LINK_SPHERES = 1000  # spheres of one [[collision.link]]
+
+
+@dataclass(frozen=True, eq=False)
+class ViaPoint:
+    """A configuration the path passes through, in motion, at a time the optimiser chooses (``[[motion.via]]``)."""
+
+    field: str  # "motion.via[k]", k from 0 in file order
+    q: JointValues  # rad or m
+    tolerance: JointValues | None  # rad or m per joint, ≥ 0; None: exact
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A fixed obstacle in the robot's base frame (``[[obstacle]]``); the keys its shape does not use are None."""
+
+    field: str  # "obstacle[k]"
+    shape: ObstacleShape
+    center: np.ndarray | None = None  # (3,) m: sphere, box
+    radius: float | None = None  # m: sphere, capsule
+    size: np.ndarray | None = None  # (3,) m, edge lengths: box
+    rpy: np.ndarray | None = None  # (3,) rad, roll-pitch-yaw of the box's axes (URDF's convention): box
+    a: np.ndarray | None = None  # (3,) m, the axis's ends: capsule
+    b: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class LinkSpheres:
+    """Spheres that stand for one link's geometry (``[[collision.link]]``), replacing its URDF primitives."""
+
+    field: str  # "collision.link[k]"
+    name: str
+    spheres: np.ndarray  # (n, 4): x, y, z in the link's frame (m) and the radius (m, > 0)
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionSettings:
+    """``[collision]``: the clearance kept from the obstacles and the links' geometry given in the task."""
+
+    margin: float = DEFAULT_MARGIN  # m, ≥ 0
+    links: tuple[LinkSpheres, ...] = ()
+
+
 @dataclass(frozen=True, eq=False)
 class Task:
     """One point-to-point planning problem, validated (method §1). Arrays are read-only."""
@@ -350,6 +399,9 @@ class Task:
     optimizer: OptimizerSettings
     output: OutputSettings
     reference: Reference | None
+    via: tuple[ViaPoint, ...] = ()  # in the order they are passed
+    obstacles: tuple[Obstacle, ...] = ()
+    collision: CollisionSettings = CollisionSettings()
 
 
 # --------------------------------------------------------------------------------------------------- public functions
@@ -427,7 +479,7 @@ def parse_task(text: str, path: Path) -> Task:
     gravity = _vector(doc, "gravity", 3, DEFAULT_GRAVITY, path, "gravity")
 
     motion = _table(doc, "motion", path, required=True)
-    _check_keys(motion, ("start", "goal", "ends"), "motion", path)
+    _check_keys(motion, ("start", "goal", "ends", "via"), "motion", path)
     start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
     if start.names is None and goal.names is None and len(start.values) != len(goal.values):
         raise TaskError(
@@ -458,6 +510,9 @@ def parse_task(text: str, path: Path) -> Task:
         optimizer=_optimizer(_table(doc, "optimizer", path), path, frozenset()),
         output=_output(_table(doc, "output", path), name, folder, path),
         reference=_reference(doc, path),
+        via=_via_points(motion, path),
+        obstacles=_obstacles(doc, path),
+        collision=_collision(_table(doc, "collision", path), path),
     )
 
 
@@ -1014,6 +1069,111 @@ def _dynamics(table: Mapping[str, Any], path: Path) -> DynamicsOverrides:
             if key in table
         }
     )
+
+
+def _array_of_tables(doc: Mapping[str, Any], key: str, field_: str, path: Path, maximum: int) -> list[dict[str, Any]]:
+    """An array of tables (``[[motion.via]]``), at most ``maximum`` of them; [] when absent."""
+    raw = doc.get(key, [])
+    if not isinstance(raw, list) or not all(isinstance(entry, dict) for entry in raw):
+        raise TaskError(path, field_, f"an array of tables ([[{field_}]])", _shown(raw))
+    if len(raw) > maximum:
+        raise TaskError(path, field_, f"at most {maximum} entries", len(raw))
+    return raw
+
+
+def _via_points(motion: Mapping[str, Any], path: Path) -> tuple[ViaPoint, ...]:
+    """``[[motion.via]]``: ``q`` (joint values, required) and ``tolerance`` (≥ 0 per joint or one for all)."""
+    points = []
+    for k, entry in enumerate(_array_of_tables(motion, "via", "motion.via", path, MAX_VIA_POINTS)):
+        field_ = f"motion.via[{k}]"
+        _check_keys(entry, ("q", "tolerance"), field_, path)
+        if "q" not in entry:
+            raise TaskError(path, f"{field_}.q", "joint values (required)")
+        q = _joint_values(entry["q"], f"{field_}.q", path, math.isfinite, f"a finite value: {_EXPRESSION}")
+        tolerance = None
+        if "tolerance" in entry:
+            tolerance = _joint_values(
+                entry["tolerance"],
+                f"{field_}.tolerance",
+                path,
+                lambda v: 0 <= v < math.inf,
+                "a finite number ≥ 0 (rad or m)",
+                every_joint=True,
+            )
+        points.append(ViaPoint(field=field_, q=q, tolerance=tolerance))
+    return tuple(points)
+
+
+_OBSTACLE_KEYS: dict[str, tuple[str, ...]] = {
+    "sphere": ("center", "radius"),
+    "box": ("center", "size", "rpy"),
+    "capsule": ("a", "b", "radius"),
+}
+
+
+def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
+    """``[[obstacle]]``: a sphere (center, radius), a box (center, size, rpy) or a capsule (a, b, radius), in m."""
+    obstacles = []
+    for k, entry in enumerate(_array_of_tables(doc, "obstacle", "obstacle", path, MAX_OBSTACLES)):
+        field_ = f"obstacle[{k}]"
+        shape = entry.get("shape")
+        if shape not in _OBSTACLE_KEYS:
+            raise TaskError(path, f"{field_}.shape", '"sphere", "box" or "capsule"', _shown(shape))
+        keys = _OBSTACLE_KEYS[shape]
+        _check_keys(entry, ("shape", *keys), field_, path)
+        for key in keys:
+            if key not in entry and key != "rpy":
+                raise TaskError(path, f"{field_}.{key}", f"a value (required for a {shape})")
+        read: dict[str, Any] = {}
+        for key in ("center", "a", "b", "rpy", "size"):
+            if key in keys and (key in entry or key == "rpy"):
+                read[key] = _vector(entry, key, 3, (0.0, 0.0, 0.0), path, f"{field_}.{key}")
+        if "size" in read and not np.all(read["size"] > 0):
+            raise TaskError(path, f"{field_}.size", "3 edge lengths > 0 (m)", _shown(list(read["size"])))
+        if "radius" in keys:
+            read["radius"] = _number(
+                entry["radius"], f"{field_}.radius", path, lambda v: 0 < v < math.inf, "a finite number > 0 (m)"
+            )
+        obstacles.append(Obstacle(field=field_, shape=shape, **read))
+    return tuple(obstacles)
+
+
+def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
+    """``[collision]``: ``margin`` (m, ≥ 0) and ``[[collision.link]]`` spheres (name, spheres = [[x, y, z, r], …])."""
+    _check_keys(table, ("margin", "link"), "collision", path)
+    margin = DEFAULT_MARGIN
+    if "margin" in table:
+        margin = _number(
+            table["margin"], "collision.margin", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0 (m)"
+        )
+    links, named = [], set()
+    for k, entry in enumerate(_array_of_tables(table, "link", "collision.link", path, MAX_OBSTACLES)):
+        field_ = f"collision.link[{k}]"
+        _check_keys(entry, ("name", "spheres"), field_, path)
+        name = _string(entry, "name", None, path, field_)
+        if not name:
+            raise TaskError(path, f"{field_}.name", "the name of a link of the robot (required)", _shown(name))
+        if name in named:
+            raise TaskError(path, f"{field_}.name", "each link once", _shown(name))
+        named.add(name)
+        raw = entry.get("spheres")
+        if not isinstance(raw, list) or not raw or len(raw) > MAX_LINK_SPHERES:
+            raise TaskError(
+                path,
+                f"{field_}.spheres",
+                f"a list of 1 to {MAX_LINK_SPHERES} spheres [x, y, z, r] (m, in the link's frame)",
+                _shown(raw),
+            )
+        spheres = np.array(
+            [_vector({"s": s}, "s", 4, (), path, f"{field_}.spheres[{m}]") for m, s in enumerate(raw)], dtype=float
+        )
+        bad = np.flatnonzero(spheres[:, 3] <= 0)
+        if bad.size:
+            m = int(bad[0])
+            raise TaskError(path, f"{field_}.spheres[{m}][3]", "a radius > 0 (m)", float(spheres[m, 3]))
+        spheres.setflags(write=False)
+        links.append(LinkSpheres(field=field_, name=name, spheres=spheres))
+    return CollisionSettings(margin=margin, links=tuple(links))
 
 
 def _payload(doc: Mapping[str, Any], path: Path) -> Payload | None:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from trajplan.admissible import LIMIT_KINDS, JointLimits, LimitUsage
+from trajplan.collision import ClosestApproach, closest_approach
 from trajplan.errors import InputError
 from trajplan.output import integrity_problems, manifest_problems, read_solution
 from trajplan.problem import Problem
@@ -66,6 +67,9 @@ class Verification:
     broken: tuple[str, ...]  # limits exceeded, e.g. "effort of joint 'j2' (1.02)"
     problems: tuple[str, ...]  # everything that fails: the broken limits, then each item that disagrees, by name
     manifest: bool = False  # the result folder's files were checked against its manifest.json
+    clearance: ClosestApproach | None = None  # the closest approach to the obstacles on the dense grid, recomputed
+    margin: float = 0.0  # m, the task's [collision] margin
+    via_miss: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))  # (n_via,) beyond tolerance, ≤ 0
 
     @property
     def ok(self) -> bool:
@@ -176,6 +180,9 @@ def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Veri
         problems += _close(f"/solution/usage/{kind}", getattr(solution.usage, kind), getattr(usage, kind))
     problems += _reference_problems(solution, problem)
     problems += _end_problems(solution, problem)
+    clearance, clearance_problems = _clearance_problems(solution, problem, trajectory)
+    via_miss, via_problems = _via_problems(solution, problem)
+    problems += clearance_problems + via_problems
     return Verification(
         trajectory=trajectory,
         usage=usage,
@@ -184,7 +191,60 @@ def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Veri
         stored_J=solution.J,
         broken=broken,
         problems=tuple(dict.fromkeys(problems)),
+        clearance=clearance,
+        margin=problem.scene.margin if problem.scene is not None else 0.0,
+        via_miss=via_miss,
     )
+
+
+def _clearance_problems(
+    solution: Solution, problem: Problem, trajectory: Trajectory
+) -> tuple[ClosestApproach | None, list[str]]:
+    """The obstacles, on the rebuilt dense grid (README §Obstacles): every robot primitive keeps the margin from every
+    obstacle, to VERIFY_TOLERANCE m; the stored closest approach is the recomputed one."""
+    if problem.scene is None:
+        return None, ([] if solution.clearance is None else ["/clearance: stored, but the task has no obstacle"])
+    closest = closest_approach(problem.robot, problem.scene, trajectory.q)
+    problems = []
+    if closest.distance < problem.scene.margin - VERIFY_TOLERANCE:
+        problems.append(
+            f"obstacles: link '{closest.link}' comes within {closest.distance:.6g} m of {closest.obstacle} at "
+            f"t = {trajectory.t[closest.sample]:.6g} s (margin {problem.scene.margin:.6g} m)"
+        )
+    stored = solution.clearance
+    if stored is None:
+        problems.append("/clearance: missing, but the task has obstacles")
+    else:
+        problems += _close("/clearance/@distance", stored.distance, closest.distance)
+        problems += _equal("/clearance/@link", stored.link, closest.link)
+        problems += _equal("/clearance/@obstacle", stored.obstacle, closest.obstacle)
+        problems += _equal("/clearance/@sample", stored.sample, closest.sample)
+    return closest, problems
+
+
+def _via_problems(solution: Solution, problem: Problem) -> tuple[np.ndarray, list[str]]:
+    """The via points (README §Via points): passed in order, each within its tolerance (to END_TOLERANCE) at the
+    stored ξ, on the profile itself. Returns how far each is passed beyond its tolerance (≤ 0 when kept)."""
+    if problem.via is None:
+        extra = ["/via: stored, but the task has no via point"] if solution.via_xi.size else []
+        return np.zeros(0), extra
+    xi = np.asarray(solution.via_xi, dtype=float)
+    if xi.shape != (problem.via.n_via,) or not np.all(np.isfinite(xi)) or np.any((xi < 0) | (xi > 1)):
+        return np.zeros(0), [f"/via/xi: expected {problem.via.n_via} values in [0, 1], got {_shown(xi)}"]
+    problems = []
+    if np.any(np.diff(xi) <= 0):
+        problems.append(f"/via/xi: the via points are not passed in order ({_shown(xi)})")
+    at = sample_profile(solution.profile, xi).value
+    excess = np.abs(at - problem.via.q) - problem.via.tolerance  # (n_via, n_dof)
+    worst = excess.max(axis=1)
+    for k in np.flatnonzero(worst > END_TOLERANCE):
+        i = int(np.argmax(excess[k]))
+        tolerance = problem.via.tolerance[k, i]
+        problems.append(
+            f"motion.via[{k}]: joint '{problem.robot.joint_names[i]}' passes {excess[k, i] + tolerance:.6g} "
+            f"from it at t = {xi[k] * solution.T:.6g} s (tolerance {tolerance:.6g})"
+        )
+    return worst, problems
 
 
 def _end_problems(solution: Solution, problem: Problem) -> list[str]:

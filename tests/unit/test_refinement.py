@@ -19,6 +19,8 @@ from trajplan.task import load_task, with_overrides
 ROOT = Path(__file__).resolve().parents[2]
 ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
 
+NO_VIA = np.zeros(0)  # seeds of a task without via points pass none
+
 
 def test_torque_jacobians_match_pinocchio_rnea_derivatives() -> None:
     # τ = RNEA(Q, Q' u, Q'' u²): ∂τ/∂Q = ∂RNEA/∂q, ∂τ/∂Q' = u ∂RNEA/∂v, ∂τ/∂Q'' = u² ∂RNEA/∂a, and
@@ -95,7 +97,7 @@ CLOSED_FORMS = [
 @pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
 def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits: str, expected: float) -> None:
     problem = _problem(tmp_path, limits)
-    result = refine_profile(problem, [(_smooth_seed(problem), 2.0)], max_knots=17, tolerance=1e-4, min_samples=41)
+    result = refine_profile(problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41)
     assert expected <= result.T * (1 + 1e-6)  # nothing beats the closed form (up to the SQP's feasibility)
     assert expected * 1.005 >= result.T
     assert [s.knots for s in result.stages] == [9, 17]
@@ -108,8 +110,8 @@ def test_seeds_are_distinct_basins() -> None:
     path[3, 1:-1, 0] += 0.3
     motion = np.repeat(np.linspace(0.0, 1.0, 5)[None], 4, axis=0)
     seeds = spline_seeds(path, motion, np.array([1.0, 1.1, 1.2, 1.3]), n_starts=3)
-    assert [T for _, T in seeds] == [1.0, 1.3]
-    assert all(C.shape == (9, 1) for C, _ in seeds)
+    assert [T for _, T, _ in seeds] == [1.0, 1.3]
+    assert all(C.shape == (9, 1) and xi.shape == (0,) for C, _, xi in seeds)
 
 
 @pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
@@ -142,7 +144,7 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     smooth = _smooth_seed(problem)
     bent = smooth.copy()
     bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]
-    result = refine_profile(problem, [(smooth, 2.0), (bent, 1.5)], max_knots=17, tolerance=1e-4, min_samples=41)
+    result = refine_profile(problem, [(smooth, 2.0, NO_VIA), (bent, 1.5, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41)
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
 
