@@ -42,7 +42,7 @@ ALLOWED = {
         "refinement",
         "solution",
     },
-    "plotting": {"errors", "solution", "dynamics"},
+    "plotting": {"errors", "solution", "dynamics", "collision"},
     "output": {"__init__", "errors", "admissible", "profile", "task", "solution", "plotting"},
     "verification": {"errors", "admissible", "problem", "profile", "robot", "solution", "solver", "output"},
     "export": {"errors", "solution"},

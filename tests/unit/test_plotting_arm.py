@@ -9,22 +9,38 @@ from __future__ import annotations
 
 import io
 import xml.etree.ElementTree as ET
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
 from matplotlib.text import Text
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 # the text-overlap helpers of the other figures' tests (tests/unit is on the path: pytest's default import mode)
 from test_plotting import _boxes, _outside, _overlaps, _renderer, _texts
 
 import trajplan
+from trajplan.collision import Boxes, Capsules, Obstacles, Scene, Spheres
 from trajplan.dynamics import link_poses, tip_pose
-from trajplan.plotting import ArmLayer, ArmView, arm_view, figure_arm, figures, project, save_figure
+from trajplan.plotting import (
+    _BOX_FACES,
+    SECTION_POINTS,
+    ArmLayer,
+    ArmView,
+    arm_view,
+    box_corners,
+    figure_arm,
+    figures,
+    obstacle_layer,
+    project,
+    save_figure,
+)
 from trajplan.robot import InertiaWarning, RobotModel, load_robot
 from trajplan.solution import Solution
 
@@ -210,3 +226,260 @@ def test_fewer_than_two_poses_is_refused(planar: Solution) -> None:
         puma = load_robot(ROOT / "robots" / "puma560.urdf")
     with pytest.raises(ValueError, match="expected a robot with 3 joints, got 6"):
         figure_arm(planar, robot=puma)
+
+
+# ------------------------------------------------------------------------------ obstacles, via points, the bodies
+# The planar 3R moves in the plane z = 0 of its root frame (offset 0): a point's distance from the plane is its z.
+
+
+def _patch(fig: Figure, gid: str) -> Patch:
+    (patch,) = [patch for patch in fig.axes[0].patches if patch.get_gid() == gid]
+    return patch
+
+
+def _vertices(patch: Patch) -> np.ndarray:
+    """A polygon patch's vertices in data coordinates, without the closing repeat: shape (k, 2)."""
+    xy = patch.get_xy()
+    return xy[:-1] if np.array_equal(xy[0], xy[-1]) else xy
+
+
+def _rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF's rpy: R = Rz(yaw) Ry(pitch) Rx(roll), written out (not scipy's), shape (3, 3)."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of 2-D points (m, 2) from the segment a–b, brute force over 20001 points of it: shape (m,)."""
+    s = np.linspace(0.0, 1.0, 20001)[:, None]
+    segment = a + s * (b - a)
+    return np.linalg.norm(points[:, None, :] - segment[None], axis=-1).min(axis=1)
+
+
+def _area(polygon: np.ndarray) -> float:
+    x, y = polygon.T
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def test_a_sphere_is_drawn_as_its_section_with_the_plane_or_dashed_beside_it(planar: Solution) -> None:
+    spheres = Spheres(center=np.array([[0.6, 0.9, 0.05], [1.2, -0.6, 0.3]]), radius=np.array([0.2, 0.15]))
+    fig = figure_arm(planar, layers=[obstacle_layer(Obstacles(spheres=spheres), names=("ball", "far"))])
+    cut, beside = _patch(fig, "obstacle-0"), _patch(fig, "obstacle-1")
+    assert isinstance(cut, Circle) and isinstance(beside, Circle)
+    # 0.05 m from the plane: a circle of radius √(0.2² − 0.05²) about the centre's projection
+    np.testing.assert_allclose(cut.center, [0.6, 0.9], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cut.radius, np.sqrt(0.2**2 - 0.05**2), rtol=1e-15)
+    assert cut.get_linestyle() == "-" and cut.get_label() == "ball"
+    # 0.3 m from the plane with r = 0.15: the plane misses it, so its outline (radius r), dashed
+    np.testing.assert_allclose(beside.center, [1.2, -0.6], rtol=0, atol=1e-15)
+    assert beside.radius == 0.15 and beside.get_linestyle() == "--" and beside.get_label() == "far"
+    legend = [text.get_text() for text in fig.legends[0].get_texts()]
+    assert legend.count("obstacles") == 1
+    (handle,) = [h for h, t in zip(fig.legends[0].legend_handles, legend) if t == "obstacles"]
+    assert isinstance(handle, Patch)  # a grey patch, not a line
+
+
+def test_a_box_is_drawn_as_its_section_polygon(planar: Solution) -> None:
+    turned = _rpy(0.0, 0.0, 0.5)  # about z only: the section with z = 0 is the rectangle of the corners' x, y
+    tilted = _rpy(0.4, 0.3, 0.5)
+    boxes = Boxes(
+        center=np.array([[-0.6, 0.6, 0.05], [0.8, 0.9, -0.02], [1.0, -1.0, 0.5]]),
+        half_size=np.array([[0.15, 0.1, 0.2], [0.2, 0.12, 0.15], [0.1, 0.1, 0.1]]),
+        rotation=np.stack([turned, tilted, np.eye(3)]),
+    )
+    fig = figure_arm(planar, layers=[obstacle_layer(Obstacles(boxes=boxes))])
+    rectangle = _vertices(_patch(fig, "obstacle-0"))
+    corners = np.array([[x, y] for x in (-0.15, 0.15) for y in (-0.1, 0.1)]) @ turned[:2, :2].T + [-0.6, 0.6]
+    assert rectangle.shape == (4, 2)
+    # each drawn vertex is one of the rectangle's corners (as sets: the drawing order is the hull's)
+    distance = np.linalg.norm(rectangle[:, None] - corners[None], axis=-1)
+    np.testing.assert_allclose(distance.min(axis=1), 0.0, rtol=0, atol=1e-12)
+    assert len(set(distance.argmin(axis=1))) == 4
+    # the tilted box: every vertex on the box's surface, and the polygon holds exactly the plane's points inside the
+    # box (a 401 × 401 grid over it, away from the outline by more than its cell)
+    section = _patch(fig, "obstacle-1")
+    local = (np.column_stack([_vertices(section), np.zeros(len(_vertices(section)))]) - boxes.center[1]) @ tilted
+    ratio = np.abs(local) / boxes.half_size[1]
+    np.testing.assert_allclose(ratio.max(axis=1), 1.0, rtol=0, atol=1e-12)
+    grid = np.stack(np.meshgrid(np.linspace(0.4, 1.2, 401), np.linspace(0.5, 1.3, 401)), axis=-1).reshape(-1, 2)
+    inside_box = np.all(np.abs((np.column_stack([grid, np.zeros(len(grid))]) - boxes.center[1]) @ tilted)
+                        <= boxes.half_size[1], axis=1)  # fmt: skip
+    path = section.get_path().transformed(section.get_patch_transform())
+    inside_polygon = path.contains_points(grid)
+    near = np.abs(_segment_distance_polygon(grid, _vertices(section))) < 0.8 / 400 * 2
+    assert inside_box.sum() > 1000 and np.array_equal(inside_box[~near], inside_polygon[~near])
+    # beside the plane (0.4 m to 0.6 m above it): the projected outline, dashed, a 0.2 m square
+    beside = _patch(fig, "obstacle-2")
+    assert beside.get_linestyle() == "--"
+    np.testing.assert_allclose(np.sort(_vertices(beside), axis=0)[[0, -1]], [[0.9, -1.1], [1.1, -0.9]], atol=1e-12)
+
+
+def _segment_distance_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Distance of 2-D points (m, 2) from a closed polygon's outline (k, 2), shape (m,)."""
+    ends = np.roll(polygon, -1, axis=0)
+    d = [
+        np.linalg.norm(points - (a + np.clip(((points - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)[:, None] * (b - a)),
+                       axis=1)
+        for a, b in zip(polygon, ends)
+    ]  # fmt: skip
+    return np.min(d, axis=0)
+
+
+def test_a_capsule_is_drawn_as_its_stadium_or_its_circle(planar: Solution) -> None:
+    capsules = Capsules(
+        a=np.array([[0.2, -0.9, 0.04], [-1.0, -0.8, -0.3]]),  # the first parallel to the plane, 0.04 m off it
+        b=np.array([[0.7, -1.1, 0.04], [-1.0, -0.8, 0.3]]),  # the second across it, along z
+        radius=np.array([0.08, 0.1]),
+    )
+    fig = figure_arm(planar, layers=[obstacle_layer(Obstacles(capsules=capsules))])
+    stadium = _vertices(_patch(fig, "obstacle-0"))
+    rho = np.sqrt(0.08**2 - 0.04**2)  # the section: every point within √(r² − d²) of the projected axis
+    distance = _segment_distance(stadium, np.array([0.2, -0.9]), np.array([0.7, -1.1]))
+    # vertices of inscribed 48-gons: between ρ cos(π/48) and ρ from the axis (the brute-force segment: ~1e-9 m)
+    assert np.all(distance <= rho + 1e-8) and np.all(distance >= rho * np.cos(np.pi / SECTION_POINTS) - 1e-8)
+    length = np.hypot(0.5, 0.2)
+    np.testing.assert_allclose(_area(stadium), 2 * rho * length + np.pi * rho**2, rtol=5e-3)  # the 48-gons: -0.3 %
+    across = _vertices(_patch(fig, "obstacle-1"))
+    radius = np.linalg.norm(across - [-1.0, -0.8], axis=1)  # an upright capsule cut at its middle: its circle
+    assert np.all(radius <= 0.1 + 1e-12) and np.all(radius >= 0.1 * np.cos(np.pi / SECTION_POINTS) - 1e-12)
+
+
+def test_the_axes_take_in_the_obstacles_at_one_scale(planar: Solution, puma: Solution) -> None:
+    far = Obstacles(spheres=Spheres(center=np.array([[3.0, -2.5, 0.0]]), radius=np.array([0.5])))
+    fig = figure_arm(planar, layers=[obstacle_layer(far)])
+    ax = fig.axes[0]
+    _renderer(fig)  # the equal aspect on "datalim" sets the limits when it draws
+    (x_low, x_high), (y_low, _) = ax.get_xlim(), ax.get_ylim()
+    assert x_high >= 3.5 and y_low <= -3.0 and x_low <= -1.7  # the obstacle and the arm (it reaches x = -1.7 m)
+    assert ax.get_aspect() == 1.0
+    box = Obstacles(
+        boxes=Boxes(center=np.array([[1.5, 1.5, 1.5]]), half_size=np.array([[0.3, 0.2, 0.4]]), rotation=np.eye(3)[None])
+    )
+    fig = figure_arm(puma, n_frames=3, layers=[obstacle_layer(box)])
+    ax = fig.axes[0]
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    assert np.all(limits[:, 1] >= [1.8, 1.7, 1.9])  # the box's far corner
+    spans = np.ptp(limits, axis=1)
+    aspect = np.asarray(ax.get_box_aspect())
+    np.testing.assert_allclose(aspect / aspect[0], spans / spans[0], rtol=1e-12)
+
+
+def test_the_3d_view_draws_the_obstacles_as_surfaces(puma: Solution) -> None:
+    obstacles = Obstacles(
+        spheres=Spheres(center=np.array([[0.6, 0.6, 0.2]]), radius=np.array([0.15])),
+        boxes=Boxes(
+            center=np.array([[-0.5, 0.5, 0.0]]),
+            half_size=np.array([[0.1, 0.2, 0.3]]),
+            rotation=_rpy(0.3, 0.2, 0.5)[None],
+        ),  # fmt: skip
+        capsules=Capsules(a=np.array([[0.2, -0.9, 0.0]]), b=np.array([[0.7, -1.1, 0.1]]), radius=np.array([0.08])),
+    )
+    fig = figure_arm(puma, n_frames=3, layers=[obstacle_layer(obstacles)])
+    drawn = {c.get_gid(): c for c in fig.axes[0].collections if str(c.get_gid()).startswith("obstacle-")}
+    assert set(drawn) == {"obstacle-0", "obstacle-1", "obstacle-2"}
+    assert all(isinstance(c, Poly3DCollection) for c in drawn.values())
+    _renderer(fig)  # a 3-D collection has its 2-D paths once projected, as it draws
+    assert len(drawn["obstacle-1"].get_paths()) == 6  # the box's faces
+    # which are four of its corners each, all on one side of one of its axes, each side once
+    corners = box_corners(obstacles.boxes.center, obstacles.boxes.half_size, obstacles.boxes.rotation)[0]
+    local = (corners[_BOX_FACES] - obstacles.boxes.center[0]) @ obstacles.boxes.rotation[0]  # (6, 4, 3)
+    np.testing.assert_allclose(np.abs(local), np.broadcast_to([0.1, 0.2, 0.3], (6, 4, 3)), rtol=0, atol=1e-12)
+    fixed = [
+        (axis, float(np.sign(face[0, axis]))) for face in local for axis in range(3) if np.ptp(face[:, axis]) < 1e-12
+    ]
+    assert sorted(fixed) == [(0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0), (2, -1.0), (2, 1.0)]
+    # in turn around the face: consecutive corners one edge apart (2 of the 3 box coordinates shared)
+    steps = np.abs(np.diff(np.concatenate([local, local[:, :1]], axis=1), axis=1)) > 1e-12
+    assert np.all(steps.sum(axis=-1) == 1)
+    stream = io.BytesIO()
+    save_figure(fig, stream, "pdf")
+    assert stream.getvalue()[:4] == b"%PDF"
+
+
+def _stand_in(solution: Solution, scene: Scene | None, via_xi: np.ndarray | None) -> SimpleNamespace:
+    """A solution whose problem has a scene and via points (as the lead's `Problem` and `Solution` will)."""
+    values = {f.name: getattr(solution, f.name) for f in fields(solution)}
+    n_dof = solution.trajectory.q.shape[-1]
+    via = None if via_xi is None else SimpleNamespace(q=np.zeros((len(via_xi), n_dof)))
+    values["problem"] = SimpleNamespace(robot=solution.problem.robot, gravity=solution.problem.gravity,
+                                        scene=scene, via=via)  # fmt: skip
+    return SimpleNamespace(**values, via_xi=via_xi)
+
+
+def _planar_scene(obstacles: Obstacles) -> Scene:
+    """The planar 3R's links as capsules of radius 0.04 m along them, a sphere of 0.06 m at the tip."""
+    return Scene(
+        sphere_body=np.array([3]), sphere_center=np.array([[0.5, 0.0, 0.0]]), sphere_radius=np.array([0.06]),
+        capsule_body=np.array([1, 2, 3]), capsule_a=np.zeros((3, 3)),
+        capsule_b=np.column_stack([LENGTHS, np.zeros(3), np.zeros(3)]), capsule_radius=np.full(3, 0.04),
+        primitive_links=("link3", "link1", "link2", "link3"), obstacles=obstacles,
+        obstacle_names=tuple(f"obstacle[{k}]" for k in range(obstacles.n_obstacles)), margin=0.01,
+    )  # fmt: skip
+
+
+def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solution) -> None:
+    obstacles = Obstacles(spheres=Spheres(center=np.array([[0.6, 0.9, 0.0]]), radius=np.array([0.2])))
+    via_xi = np.array([0.3, 0.7])
+    extra = ArmLayer(draw=lambda ax, view: None, label="a caller's layer", legend={"color": "k"})
+    fig = figure_arm(_stand_in(planar, _planar_scene(obstacles), via_xi), layers=[extra])
+    legend = [text.get_text() for text in fig.legends[0].get_texts()]
+    assert legend[-4:] == ["obstacles", "collision bodies at start and goal", "via points", "a caller's layer"]
+    np.testing.assert_allclose(_patch(fig, "obstacle-0").radius, 0.2, rtol=1e-15)
+    assert _patch(fig, "obstacle-0").get_label() == "obstacle[0]"
+    # the via points: the tip at t_k = ξ_k T, from the joint positions interpolated on the stored grid
+    t, q = planar.trajectory.t, planar.trajectory.q
+    times = via_xi * planar.T
+    at = np.column_stack([np.interp(times, t, q[:, i]) for i in range(3)])
+    tips = np.array([_planar3r_points(row)[-1] for row in at])  # closed form
+    np.testing.assert_allclose(np.column_stack(_line(fig, "via-points").get_data()), tips, rtol=0, atol=1e-12)
+    # and within the interpolation's error (h²/8 · max|q̈| ≈ 1e-5 rad here) of the tip on the spline itself
+    exact = np.array([_planar3r_points(row)[-1] for row in planar.sample(times).q])
+    np.testing.assert_allclose(tips, exact, rtol=0, atol=1e-4)
+    for k in range(2):
+        np.testing.assert_allclose(np.column_stack(_line(fig, f"via-pose-{k}").get_data()), _planar3r_points(at[k]),
+                                   rtol=0, atol=1e-12)  # fmt: skip
+        (label,) = [text for text in fig.axes[0].texts if text.get_gid() == f"via-label-{k}"]
+        assert label.get_text() == f"via {k + 1} (t = {times[k]:.3g} s)"
+    # the robot's bodies at the start: link 1's capsule is the stadium of radius 0.04 about its segment
+    start = _patch(fig, "body-0-1")  # the sphere is shape 0, the capsules follow
+    link1 = _planar3r_points(q[0])[1:3]
+    distance = _segment_distance(_vertices(start), *link1)
+    assert np.all(distance <= 0.04 + 1e-8) and np.all(distance >= 0.04 * np.cos(np.pi / SECTION_POINTS) - 1e-8)
+    assert start.get_facecolor()[3] == 0.0  # an outline only
+    texts, boxes = _boxes(fig)
+    assert _overlaps(texts, boxes) == [] and _outside(fig, texts, boxes) == []
+
+
+def test_without_a_scene_or_via_times_nothing_more_is_drawn(planar: Solution) -> None:
+    for stand_in in (_stand_in(planar, None, None), _stand_in(planar, None, np.array([])),
+                     _stand_in(planar, _planar_scene(Obstacles()), None)):  # fmt: skip
+        fig = figure_arm(stand_in)
+        assert not fig.axes[0].patches and not [line for line in fig.axes[0].lines if "via" in str(line.get_gid())]
+        assert [text.get_text() for text in fig.legends[0].get_texts()][-1] == "tip path"
+    # a solve with neither attribute (before the task keys land): the same figure as ever
+    assert [text.get_text() for text in figure_arm(planar).legends[0].get_texts()][-1] == "tip path"
+
+
+def test_the_3d_view_marks_via_points_and_wires_the_bodies(puma: Solution) -> None:
+    n_dof = 6
+    obstacles = Obstacles(spheres=Spheres(center=np.array([[0.6, 0.6, 0.2]]), radius=np.array([0.15])))
+    scene = Scene(
+        sphere_body=np.array([n_dof]), sphere_center=np.zeros((1, 3)), sphere_radius=np.array([0.05]),
+        capsule_body=np.array([2]), capsule_a=np.zeros((1, 3)), capsule_b=np.array([[0.4, 0.0, 0.0]]),
+        capsule_radius=np.array([0.04]), primitive_links=("link6", "link2"), obstacles=obstacles,
+        obstacle_names=("obstacle[0]",), margin=0.01,
+    )  # fmt: skip
+    fig = figure_arm(_stand_in(puma, scene, np.array([0.5])), n_frames=3)
+    ax = fig.axes[0]
+    x, y, z = _line(fig, "via-points").get_data_3d()
+    t, q = puma.trajectory.t, puma.trajectory.q
+    at = np.array([np.interp(0.5 * puma.T, t, q[:, i]) for i in range(n_dof)])
+    robot = puma.problem.robot
+    np.testing.assert_allclose(np.column_stack([x, y, z])[0], tip_pose(robot, at)[:3, 3], rtol=0, atol=1e-12)
+    gids = {c.get_gid() for c in ax.collections}
+    assert {"obstacle-0", "body-0-0", "body-0-1", "body-1-0", "body-1-1"} <= gids
+    (label,) = [text for text in ax.texts if text.get_gid() == "via-label-0"]
+    assert label.get_text().strip() == f"via 1 (t = {0.5 * puma.T:.3g} s)"
