@@ -780,7 +780,7 @@ def capsule_section(view: ArmView, a: np.ndarray, b: np.ndarray, radius: float) 
     return outline, False
 
 
-def _sphere_mesh(center: np.ndarray, radius: float) -> np.ndarray:
+def _sphere_mesh(center: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
     """A coarse sphere's surface: x, y, z of shape (3, MESH[1], MESH[0]), m."""
     around = np.linspace(0.0, 2 * np.pi, MESH[0])
     polar = np.linspace(0.0, np.pi, MESH[1])[:, None]
@@ -788,7 +788,7 @@ def _sphere_mesh(center: np.ndarray, radius: float) -> np.ndarray:
     return center[:, None, None] + radius * unit
 
 
-def _capsule_mesh(a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
+def _capsule_mesh(a: np.ndarray, b: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
     """A coarse capsule's surface: a hemisphere at a, the cylinder, a hemisphere at b; (3, 2·⌈MESH[1]/2⌉, MESH[0])."""
     axis = b - a
     length = float(np.linalg.norm(axis))
@@ -820,62 +820,59 @@ class _ShapeStyle:
     gid: str  # prefix: each shape's gid is f"{gid}-{k}", k in `Obstacles` order (spheres, boxes, capsules)
 
 
+def _each_shape(shapes: Obstacles) -> list[tuple[str, tuple[np.ndarray, ...]]]:
+    """The shapes one by one in `Obstacles` order: ("sphere", (center, radius)), ("box", (corners,)) (8, 3), or
+    ("capsule", (a, b, radius))."""
+    each: list[tuple[str, tuple[np.ndarray, ...]]] = []
+    if shapes.spheres is not None:
+        s = shapes.spheres
+        each += [("sphere", pair) for pair in zip(s.center, np.broadcast_to(s.radius, len(s.center)))]
+    if shapes.boxes is not None:
+        corners = box_corners(shapes.boxes.center, shapes.boxes.half_size, shapes.boxes.rotation)
+        each += [("box", (box,)) for box in corners]
+    if shapes.capsules is not None:
+        c = shapes.capsules
+        each += [("capsule", triple) for triple in zip(c.a, c.b, np.broadcast_to(c.radius, len(c.a)))]
+    return each
+
+
 def _draw_shapes(ax: Axes, view: ArmView, shapes: Obstacles, style: _ShapeStyle, names: Sequence[str] = ()) -> None:
     """Draw spheres, boxes and capsules: in a planar view their sections (solid) or outlines (dashed), else meshes.
 
-    Each artist's gid is f"{style.gid}-{k}" and its label the k-th of ``names`` when there is one.
+    Each artist's gid is f"{style.gid}-{k}" and its label the k-th of ``names`` when there is one. An outline style
+    (``face`` "none") draws 3-D spheres and capsules as coarse wireframes, a filled one as translucent surfaces.
     """
     from matplotlib.colors import to_rgba
     from matplotlib.patches import Circle, Polygon
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    k = 0
-
-    def keywords(cut: bool) -> dict[str, object]:
-        alpha = style.alpha if cut else style.alpha / 3
-        return dict(facecolor=to_rgba(style.face, alpha) if style.face != "none" else "none", edgecolor=style.edge,
-                    linewidth=style.linewidth, linestyle="-" if cut else "--", zorder=style.zorder,
-                    gid=f"{style.gid}-{k}", label=names[k] if k < len(names) else "")  # fmt: skip
-
-    surface = dict(color=style.face if style.face != "none" else style.edge, alpha=style.alpha / 2, linewidth=0.0,
-                   shade=True, zorder=style.zorder)  # fmt: skip
-
-    def mesh(points: np.ndarray) -> None:  # a filled style as a surface, an outline style as a coarse wireframe
-        if style.face == "none":
-            ax.plot_wireframe(*points, color=style.edge, linewidth=0.4, alpha=style.alpha, gid=f"{style.gid}-{k}")
+    filled = style.face != "none"
+    color = style.face if filled else style.edge
+    for k, (kind, shape) in enumerate(_each_shape(shapes)):
+        gid = f"{style.gid}-{k}"
+        if view.planar:
+            if kind == "sphere":
+                middle, radius, cut = sphere_section(view, shape[0], float(shape[1]))
+            else:
+                polygon, cut = box_section(view, *shape) if kind == "box" else capsule_section(view, *shape)
+            alpha = style.alpha if cut else style.alpha / 3  # beside the plane: fainter, dashed
+            keywords = dict(facecolor=to_rgba(style.face, alpha) if filled else "none", edgecolor=style.edge,
+                            linewidth=style.linewidth, linestyle="-" if cut else "--", zorder=style.zorder, gid=gid,
+                            label=names[k] if k < len(names) else "")  # fmt: skip
+            patch = Circle(tuple(middle), radius, **keywords) if kind == "sphere" else Polygon(polygon, **keywords)
+            ax.add_patch(patch)
+        elif kind == "box":
+            faces = Poly3DCollection(shape[0][_BOX_FACES], facecolor=to_rgba(color, style.alpha / 2),
+                                     edgecolor=style.edge, linewidth=0.5 * style.linewidth, zorder=style.zorder,
+                                     gid=gid)  # fmt: skip
+            ax.add_collection3d(faces, autolim=False)  # the limits are figure_arm's, set before the layers draw
         else:
-            ax.plot_surface(*points, **surface, gid=f"{style.gid}-{k}")
-
-    if shapes.spheres is not None:
-        for center, radius in zip(
-            shapes.spheres.center, np.broadcast_to(shapes.spheres.radius, len(shapes.spheres.center))
-        ):
-            if view.planar:
-                middle, shown, cut = sphere_section(view, center, float(radius))
-                ax.add_patch(Circle(tuple(middle), shown, **keywords(cut)))
+            points = _sphere_mesh(*shape) if kind == "sphere" else _capsule_mesh(*shape)
+            if filled:
+                ax.plot_surface(*points, color=color, alpha=style.alpha / 2, linewidth=0.0, shade=True,
+                                zorder=style.zorder, gid=gid)  # fmt: skip
             else:
-                mesh(_sphere_mesh(center, float(radius)))
-            k += 1
-    if shapes.boxes is not None:
-        for corners in box_corners(shapes.boxes.center, shapes.boxes.half_size, shapes.boxes.rotation):
-            if view.planar:
-                polygon, cut = box_section(view, corners)
-                ax.add_patch(Polygon(polygon, closed=True, **keywords(cut)))
-            else:
-                faces = Poly3DCollection(corners[_BOX_FACES], facecolor=to_rgba(surface["color"], surface["alpha"]),
-                                         edgecolor=style.edge, linewidth=0.5 * style.linewidth, zorder=style.zorder,
-                                         gid=f"{style.gid}-{k}")  # fmt: skip
-                ax.add_collection3d(faces, autolim=False)
-            k += 1
-    if shapes.capsules is not None:
-        caps = shapes.capsules
-        for a, b, radius in zip(caps.a, caps.b, np.broadcast_to(caps.radius, len(caps.a))):
-            if view.planar:
-                polygon, cut = capsule_section(view, a, b, float(radius))
-                ax.add_patch(Polygon(polygon, closed=True, **keywords(cut)))
-            else:
-                mesh(_capsule_mesh(a, b, float(radius)))
-            k += 1
+                ax.plot_wireframe(*points, color=color, linewidth=0.4, alpha=style.alpha, zorder=style.zorder, gid=gid)
 
 
 def shapes_extent(view: ArmView, shapes: Obstacles) -> np.ndarray:
@@ -1128,7 +1125,8 @@ def figure_arm(
 
 
 def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = True) -> dict[str, Figure]:
-    """Every figure of a result, keyed by its file stem: q, qd, qdd, qddd, tau, usage, convergence, summary, arm.
+    """Every figure of a result, keyed by its file stem: q, qd, qdd, qddd, tau, usage, convergence, summary, arm
+    (the arm view with the task's obstacles and via points, `figure_arm`).
 
     ``robot`` and ``arm``: the arm view's robot (`figure_arm`), and whether to draw it (a solution made by hand,
     with no task or robot to rebuild, has none). Drawing and saving the arm view adds 3-7 % to the

@@ -435,9 +435,9 @@ def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solut
     at = np.column_stack([np.interp(times, t, q[:, i]) for i in range(3)])
     tips = np.array([_planar3r_points(row)[-1] for row in at])  # closed form
     np.testing.assert_allclose(np.column_stack(_line(fig, "via-points").get_data()), tips, rtol=0, atol=1e-12)
-    # and within the interpolation's error (h²/8 · max|q̈| ≈ 1e-5 rad here) of the tip on the spline itself
+    # within the linear interpolation's error (h²/8 · max|q̈|, ≤ 4.9e-6 m at this grid's tip) of the spline's tip
     exact = np.array([_planar3r_points(row)[-1] for row in planar.sample(times).q])
-    np.testing.assert_allclose(tips, exact, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(tips, exact, rtol=0, atol=2e-5)
     for k in range(2):
         np.testing.assert_allclose(np.column_stack(_line(fig, f"via-pose-{k}").get_data()), _planar3r_points(at[k]),
                                    rtol=0, atol=1e-12)  # fmt: skip
