@@ -53,7 +53,7 @@ ALLOWED = {
         "refinement",
         "solution",
     },
-    "plotting": {"errors", "solution", "dynamics"},
+    "plotting": {"errors", "solution", "dynamics", "collision"},
     "output": {"__init__", "errors", "admissible", "collision", "profile", "task", "solution", "plotting"},
     "verification": {
         "errors",
