@@ -400,13 +400,14 @@ def test_the_3d_view_draws_the_obstacles_as_surfaces(puma: Solution) -> None:
 
 
 def _stand_in(solution: Solution, scene: Scene | None, via_xi: np.ndarray | None) -> SimpleNamespace:
-    """A solution whose problem has a scene and via points (as the lead's `Problem` and `Solution` will)."""
+    """A solution whose problem has the given scene and via points."""
     values = {f.name: getattr(solution, f.name) for f in fields(solution)}
     n_dof = solution.trajectory.q.shape[-1]
     via = None if via_xi is None else SimpleNamespace(q=np.zeros((len(via_xi), n_dof)))
     values["problem"] = SimpleNamespace(robot=solution.problem.robot, gravity=solution.problem.gravity,
                                         scene=scene, via=via)  # fmt: skip
-    return SimpleNamespace(**values, via_xi=via_xi)
+    values["via_xi"] = np.zeros(0) if via_xi is None else via_xi
+    return SimpleNamespace(**values)
 
 
 def _planar_scene(obstacles: Obstacles) -> Scene:
