@@ -239,7 +239,12 @@ def _print_summary(solution: Solution, folder: Path) -> None:
         ("ends", "q̇ = q̈ = 0" if solution.profile.ends == "acceleration" else "q̇ = 0 (the thesis's; q̈ steps)"),
         ("admissible T [s]", f"[{solution.interval[0]:.6g}, {solution.interval[1]:.6g}]"),
         ("evaluations", f"{history.evaluations} in {history.generations} generations"),
-        ("search alone", f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"),
+        (
+            "search alone",
+            f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"
+            if math.isfinite(history.search_J)
+            else f"no feasible profile ({history.search_time:.2f} s): the refinement started from the least infeasible",
+        ),
     ]
     for k, t in enumerate(solution.via_times):
         rows.append((f"via[{k}] passed at [s]", f"{t:.6g}"))
@@ -417,7 +422,7 @@ def verify(
         if check.via_miss.size:
             typer.echo(
                 f"via points: {check.via_miss.size}, each within its tolerance"
-                if bool((check.via_miss <= 1e-9).all())
+                if all(float(m) <= 1e-9 for m in check.via_miss)
                 else "via points: see the errors below"
             )
         if not check.manifest:

@@ -68,7 +68,11 @@ TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and th
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 CLEARANCE_SCALE = 1.0  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 0.2 m of it
-CLEARANCE_SLACK = 2e-6  # of CLEARANCE_SCALE: kept above the margin, twice SLSQP's accuracy, as POSITION_MARGIN
+# Distances are sampled CLEARANCE_REFINE times more densely than the torques (they cost a forward kinematics, no
+# RNEA), and kept CLEARANCE_PAD above the margin: a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m
+# per unit ξ² for the planar arms' tips: 3.5e-5 m at h = 1/512), which the dense re-check would otherwise catch.
+CLEARANCE_REFINE = 4
+CLEARANCE_PAD = 1e-4  # m
 VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
 
 
@@ -93,6 +97,7 @@ class StageGrid:
     knot_acceleration: np.ndarray  # (n_breaks, n_knots): Q'' at the breakpoints (its extremes: it is piecewise linear)
     jerk: np.ndarray  # (n_pieces, n_knots): Q''' of each piece (it is piecewise constant)
     weights: np.ndarray  # (n_xi,) quadrature
+    clearance: np.ndarray  # (n_c, n_knots): Q on the CLEARANCE_REFINE times denser grid of the distances
 
 
 def stage_grid(n_knots: int, min_samples: int, ends: Ends = "velocity") -> StageGrid:
@@ -111,6 +116,7 @@ def stage_grid(n_knots: int, min_samples: int, ends: Ends = "velocity") -> Stage
         knot_acceleration=spline_basis(n_knots, rest_spline(n_knots, ends).breaks, ends)[2],
         jerk=spline_jerk_basis(n_knots, ends),
         weights=quadrature_weights(xi.size),
+        clearance=spline_basis(n_knots, xi_grid(CLEARANCE_REFINE * (xi.size - 1) + 1), ends)[0],
     )
 
 
@@ -291,16 +297,17 @@ def position_rows(state: StageState) -> Rows:
 def clearance_rows(state: StageState) -> Rows:
     """Signed distance ≥ margin between every robot primitive and every obstacle at every sample (README §Obstacles).
 
-    The distances and their derivatives are exact (`trajplan.collision.scene_distance_jacobians`); between samples
-    the dense re-check decides (`trajplan.solver.refine_search`). One block per (primitive, obstacle) pair.
+    On a grid CLEARANCE_REFINE times denser than the torques', with CLEARANCE_PAD to spare. The distances and their
+    derivatives are exact (`trajplan.collision.scene_distance_jacobians`); between samples the dense re-check
+    decides (`trajplan.solver.refine_search`). One block per (primitive, obstacle) pair.
     """
     scene = state.problem.scene
     n_ordinates = state.C[1:-1].size
     if scene is None or scene.n_primitives == 0 or scene.obstacles.n_obstacles == 0:
         return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
-    B0 = state.grid.basis[0]
+    B0 = state.grid.clearance
     d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
-    g = (np.moveaxis(d, 0, -1) - scene.margin) / CLEARANCE_SCALE - CLEARANCE_SLACK  # (p, o, s)
+    g = (np.moveaxis(d, 0, -1) - scene.margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (p, o, s)
     dC = np.einsum("spoj,sk->poskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
     return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
 

@@ -31,7 +31,7 @@ from trajplan.admissible import (
 from trajplan.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
 from trajplan.collision import closest_approach, primitive_distances, scene_primitives
 from trajplan.criterion import best_duration, criterion_coefficients
-from trajplan.dynamics import inverse_dynamics, torque_terms
+from trajplan.dynamics import gravity_torques, inverse_dynamics, torque_terms
 from trajplan.errors import InfeasibleTaskError
 from trajplan.genetic import Fitness, GeneticSettings, evolve, rank_order
 from trajplan.problem import Problem, build_problem
@@ -83,12 +83,13 @@ class Evaluation:
 
 
 def evaluate_profiles(
-    problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, n_xi: int, pad: float = 0.0
+    problem: Problem, path_ordinates: np.ndarray, motion_ordinates: np.ndarray, n_xi: int, search: bool = False
 ) -> Evaluation:
     """Evaluate thesis profiles P(λ(ξ)) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §3, §4).
 
-    path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots). ``pad``: m
-    added to the obstacles' margin at these samples (the search's SEARCH_PAD).
+    path_ordinates: shape (n_pop, path_knots, n_dof); motion_ordinates: shape (n_pop, motion_knots). ``search``: the
+    search's coarse grid, where the obstacles' margin is kept between samples too, by a bound, with SEARCH_PAD more
+    (`clearance_deficit`); elsewhere (the dense re-check) at the samples.
     """
     ends = problem.ends
     Q, lam = profile_derivatives(path_ordinates, motion_ordinates, xi_grid(n_xi), ends)
@@ -111,7 +112,7 @@ def evaluate_profiles(
         lam.first,
         path_range(path_ordinates),
         motion_slope_minimum(motion_ordinates, ends),
-        pad,
+        search,
     )
 
 
@@ -142,7 +143,7 @@ def _evaluate_samples(
     lam1: np.ndarray,
     position_range: tuple[np.ndarray, np.ndarray],
     lam1_min: np.ndarray,
-    pad: float = 0.0,
+    search: bool = False,
 ) -> Evaluation:
     """The admissible set and exact best T of profiles from their samples (README §3, §4).
 
@@ -171,9 +172,9 @@ def _evaluate_samples(
         lam1_min=lam1_min,
     )
     if problem.scene is not None:  # the obstacles: a property of the path alone, which no T can mend
-        deficit = np.maximum(
-            clearance_deficit(problem, Q.value, pad, between=True), clearance_deficit(problem, X.value[:, n_xi:], pad)
-        )
+        deficit = clearance_deficit(problem, X.value)
+        if search:
+            deficit = np.maximum(deficit, clearance_deficit(problem, Q.value, SEARCH_PAD, between=True))
         admissible = with_clearance(admissible, deficit)
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
@@ -300,9 +301,20 @@ def diagnose_infeasibility(problem: Problem, violation: float) -> str:
             f"Coulomb friction of joint '{names[i]}' ({model.coulomb[i]:.4g}) reaches its effort limit "
             f"({effort[i]:.4g})"
         )
+    constrained = problem.via is not None or problem.scene is not None
+    if problem.via is not None:  # a via point every profile must pass: name the one the robot cannot hold there
+        G = gravity_torques(model, problem.via.q, gravity=problem.gravity)
+        over = np.abs(G) > effort
+        if over.any():
+            k, i = (int(x) for x in np.argwhere(over)[0])
+            return (
+                f"motion.via[{k}]: no profile found passes it within the limits; the gravity torque of joint "
+                f"'{names[i]}' there ({abs(G[k, i]):.4g} N·m) exceeds its effort limit ({effort[i]:.4g})"
+            )
     return (
         "no profile satisfies every limit (closest violation "
         f"{violation:.3g} in normalised units); raise the effort limits or the population and generations"
+        + ("; the via points and obstacles constrain the path too" if constrained else "")
     )
 
 
@@ -373,7 +385,7 @@ def solve_problem(problem: Problem, progress: Progress | None = None) -> Solutio
 
     def evaluate(genes: np.ndarray) -> Fitness:
         path, motion = decode(layout, genes)
-        evaluation = evaluate_profiles(problem, path, motion, settings.samples, SEARCH_PAD)
+        evaluation = evaluate_profiles(problem, path, motion, settings.samples, search=True)
         return Fitness(value=evaluation.value, violation=evaluation.admissible.violation)
 
     result = evolve(
