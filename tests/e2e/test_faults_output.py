@@ -536,10 +536,65 @@ def stored(solution: Solution, tmp_path_factory: pytest.TempPathFactory) -> Path
     return write_solution(tmp_path_factory.mktemp("stored") / "trajectory.h5", solution)
 
 
+CELL_ITEMS = sorted(  # a task with via points and obstacles adds these
+    [
+        *(f"/via/{name}" for name in ("q", "t", "tolerance", "xi")),
+        "/via/t/@unit",
+        *(f"/clearance/@{name}" for name in ("distance", "link", "margin", "obstacle", "sample", "t")),
+    ]
+)
+CELL_TASK = """robot = "{robot}"
+[motion]
+start = [0.0, 0.3]
+goal = [2.0, 0.3]
+[[motion.via]]
+q = [1.2, 0.5]
+tolerance = 0.05
+[[obstacle]]
+shape = "sphere"
+center = [0.45, 0.55, 0.0]
+radius = 0.1
+[optimizer]
+seed = 1
+refine_knots = 9
+"""
+
+
 def test_the_layout_is_the_one_listed(stored: Path) -> None:
     with h5py.File(stored) as f:
         assert sorted(output._items(f)) == ITEMS
-    assert set(ITEMS) >= RECOMPUTED
+    assert set(ITEMS) | set(CELL_ITEMS) >= RECOMPUTED
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, RobotModel]:
+    """A stored result of a planar 2R task with a via point and an obstacle."""
+    folder = tmp_path_factory.mktemp("cell")
+    urdf = Path(__file__).resolve().parents[1] / "data" / "planar2r.urdf"
+    task_path = folder / "cell.toml"
+    task_path.write_text(CELL_TASK.format(robot=urdf))
+    robot = load_robot(urdf)
+    solution = solver.solve_task(parse_task(task_path.read_text(), task_path), robot)
+    return write_solution(folder / "trajectory.h5", solution), robot
+
+
+def test_a_result_with_via_points_and_obstacles_lists_them_and_verifies(cell: tuple[Path, RobotModel]) -> None:
+    stored, robot = cell
+    with h5py.File(stored) as f:
+        assert sorted(output._items(f)) == sorted([*ITEMS, *CELL_ITEMS])
+    assert verify_result(stored, robot).problems == ()
+
+
+@pytest.mark.parametrize("item", CELL_ITEMS)
+def test_every_tampered_via_or_clearance_item_is_named(
+    cell: tuple[Path, RobotModel], tmp_path: Path, item: str
+) -> None:
+    stored, robot = cell
+    tampered = tmp_path / "trajectory.h5"
+    tampered.write_bytes(stored.read_bytes())
+    _tamper(tampered, item)
+    problems = verify_result(tampered, robot).problems
+    assert any(line.startswith(f"{item}: ") for line in problems), problems
 
 
 def test_an_untampered_result_verifies(stored: Path, robot: RobotModel) -> None:
