@@ -30,6 +30,7 @@ the breakpoints, not only the knots.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -478,6 +479,8 @@ def optimise_stage(
     model = stage_model(problem, grid, start, goal, scale, n_via)
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
+    if problem.scene is not None or n_via:
+        x0 = nearest_feasible(model, x0, lower, upper, max_iterations)
     result = minimize_constrained(
         model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
     )
@@ -485,6 +488,35 @@ def optimise_stage(
     via_xi = result.x[n_ordinates + 1 :]
     C = meet_via_points(problem, C, via_xi, problem.ends)
     return C, float(result.x[n_ordinates]), float(result.value * scale), result, grid.xi.size, via_xi
+
+
+def nearest_feasible(
+    model: Model, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iterations: int
+) -> np.ndarray:
+    """The feasible point nearest to x0 (least Σ(x - x0)²), or x0 itself when it is feasible or none is found.
+
+    A seed through an obstacle or off its via points is far outside the constraints' linearisation: SLSQP started
+    there on J runs away (on the planar 3R through a sphere: T grew to 10⁵ s, "positive directional derivative").
+    Restoring feasibility first, on a convex objective, and minimising J from there, reaches the optimum.
+    """
+    if _violation_at(model, x0) <= FEASIBLE:
+        return x0
+
+    def nearest(x: np.ndarray) -> ModelValues:
+        values = model(x)
+        return dataclasses.replace(values, value=float((x - x0) @ (x - x0)), gradient=2.0 * (x - x0))
+
+    # every peak of every row group: far from feasible, rows left out break by more than a round can mend
+    result = minimize_constrained(
+        nearest, x0, lower, upper, max_iterations=max_iterations, tolerance=1e-10, screen=np.inf
+    )
+    return x0 if result.status == "infeasible" else result.x
+
+
+def _violation_at(model: Model, x: np.ndarray) -> float:
+    values = model(x)
+    worst = -float(values.inequality.min(initial=0.0))
+    return max(worst, float(np.abs(values.equality).max(initial=0.0)))
 
 
 def refine_profile(

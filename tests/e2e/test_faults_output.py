@@ -581,7 +581,8 @@ def cell(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, RobotModel]:
 def test_a_result_with_via_points_and_obstacles_lists_them_and_verifies(cell: tuple[Path, RobotModel]) -> None:
     stored, robot = cell
     with h5py.File(stored) as f:
-        assert sorted(output._items(f)) == sorted([*ITEMS, *CELL_ITEMS])
+        # the small task's items, but its reference, and the cell's
+        assert sorted(output._items(f)) == sorted([*(i for i in ITEMS if not i.startswith("/reference")), *CELL_ITEMS])
     assert verify_result(stored, robot).problems == ()
 
 
