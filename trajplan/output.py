@@ -813,6 +813,9 @@ def _read_clearance(f: h5py.File) -> ClosestApproach | None:
     if "clearance" not in f:
         return None
     stored = f["clearance"].attrs
+    missing = [name for name in ("distance", "link", "obstacle", "sample") if name not in stored]
+    if missing:
+        raise KeyError(f"/clearance/@{missing[0]}")  # read_solution names it
     return ClosestApproach(
         distance=float(stored["distance"]),
         link=_text(stored["link"]),

@@ -68,7 +68,7 @@ CARRY = 0.05  # first-stage optima within this of the best (relative J) also go 
 TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
-CLEARANCE_SCALE = 1.0  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 0.2 m of it
+CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 5 cm of it
 # Distances are sampled CLEARANCE_REFINE times more densely than the torques (they cost a forward kinematics, no
 # RNEA), and kept CLEARANCE_PAD above the margin: a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m
 # per unit ξ² for the planar arms' tips: 3.5e-5 m at h = 1/512), which the dense re-check would otherwise catch.
@@ -479,11 +479,16 @@ def optimise_stage(
     model = stage_model(problem, grid, start, goal, scale, n_via)
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
-    if problem.scene is not None or n_via:
-        x0 = nearest_feasible(model, x0, lower, upper, max_iterations)
-    result = minimize_constrained(
-        model, x0, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
-    )
+    restored = nearest_feasible(model, x0, lower, upper, max_iterations) if problem.scene is not None or n_via else x0
+    if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
+        values = model(x0)
+        result = LocalResult(
+            x0, values.value, _violation_at(model, x0), 0, 1, 0, "infeasible", "no feasible point found"
+        )
+    else:
+        result = minimize_constrained(
+            model, restored, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
+        )
     C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
     via_xi = result.x[n_ordinates + 1 :]
     C = meet_via_points(problem, C, via_xi, problem.ends)
@@ -492,8 +497,8 @@ def optimise_stage(
 
 def nearest_feasible(
     model: Model, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iterations: int
-) -> np.ndarray:
-    """The feasible point nearest to x0 (least Σ(x - x0)²), or x0 itself when it is feasible or none is found.
+) -> np.ndarray | None:
+    """The feasible point nearest to x0 (least Σ(x - x0)²): x0 itself when it is feasible, None when none is found.
 
     A seed through an obstacle or off its via points is far outside the constraints' linearisation: SLSQP started
     there on J runs away (on the planar 3R through a sphere: T grew to 10⁵ s, "positive directional derivative").
@@ -508,9 +513,9 @@ def nearest_feasible(
 
     # every peak of every row group: far from feasible, rows left out break by more than a round can mend
     result = minimize_constrained(
-        nearest, x0, lower, upper, max_iterations=max_iterations, tolerance=1e-10, screen=np.inf
+        nearest, x0, lower, upper, max_iterations=max_iterations, tolerance=1e-10, screen=np.inf, max_rounds=3
     )
-    return x0 if result.status == "infeasible" else result.x
+    return None if result.status == "infeasible" else result.x
 
 
 def _violation_at(model: Model, x: np.ndarray) -> float:
