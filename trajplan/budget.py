@@ -41,6 +41,13 @@ REFINE_ROWS = 6.5  # float64 per knot, joint², variable
 # The clamped spline bases (`trajplan.profile._clamped_basis`, 4 derivatives × samples × knots) stay cached for the
 # whole solve, one per grid; building one holds its 4 rows twice.
 BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
+# The obstacles: float64 per (robot primitive, obstacle) pair and sample while the distances are computed: 59 measured
+# with tracemalloc in the search (a sphere, a box and a capsule against 8 robot primitives, the bound between samples
+# included), 19 in the dense re-check (spheres, points only). The refinement's distance rows, on a grid
+# CLEARANCE_REFINE times denser, hold their Jacobian per variable.
+CLEARANCE_PER_PAIR = 64
+CLEARANCE_PER_PAIR_DENSE = 24
+CLEARANCE_REFINE = 4  # as `trajplan.refinement.CLEARANCE_REFINE`
 # What the process holds besides the solve's arrays: the interpreter, numpy, scipy, the robot loader (yourdfpy,
 # trimesh), h5py and matplotlib. Measured: the peak resident size of `trajplan solve` of example 1 at its default
 # settings (arrays of ~5 MB) is 200 MB (`/usr/bin/time -v`).
@@ -71,7 +78,7 @@ class MemoryEstimate:
         return self.peak + PROCESS_BASELINE
 
 
-def estimate_memory(settings: OptimizerSettings, n_dof: int) -> MemoryEstimate:
+def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -> MemoryEstimate:
     """Estimate the peak memory of a solve from its sizes alone (no array is made).
 
     Parameters
@@ -80,6 +87,8 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int) -> MemoryEstimate:
         The validated optimizer settings (population, samples, knots, refinement).
     n_dof : int
         Actuated joints of the robot.
+    n_pairs : int
+        Robot collision primitives × obstacles (0 without obstacles).
 
     Returns
     -------
@@ -91,8 +100,12 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int) -> MemoryEstimate:
     # Besides the grid, the limits are checked where λ crosses a path knot and on both sides of every knot (jerk).
     extra = 3 * settings.path_knots + 2 * settings.motion_knots
     per_sample = FLOAT_BYTES * (SEARCH_PER_JOINT * n_dof + SEARCH_PER_SAMPLE)
-    generation = n_pop * (n_xi + extra) * per_sample
-    recheck = min(RECHECK_CANDIDATES, n_pop) * (n_dense + extra) * per_sample
+    generation = n_pop * (n_xi + extra) * (per_sample + FLOAT_BYTES * CLEARANCE_PER_PAIR * n_pairs)
+    recheck = (
+        min(RECHECK_CANDIDATES, n_pop)
+        * (n_dense + extra)
+        * (per_sample + FLOAT_BYTES * CLEARANCE_PER_PAIR_DENSE * n_pairs)
+    )
     bases = 4 * FLOAT_BYTES * (n_xi + n_dense) * settings.motion_knots
     refinement = 0
     if settings.refine:
@@ -104,6 +117,7 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int) -> MemoryEstimate:
             REFINE_JACOBIAN * n_stage * n_dof * n_var
             + REFINE_PERTURBED * n_stage * n_dof * (1 + 5 * n_dof)
             + REFINE_ROWS * n_knots * n_dof * n_dof * n_var
+            + CLEARANCE_REFINE * n_stage * n_pairs * (CLEARANCE_PER_PAIR + 2 * n_var)
         )
         # The refined profile's basis on the stage grids and the dense grid, and the one being built.
         bases += 4 * FLOAT_BYTES * (n_stage + n_dense) * n_knots
@@ -151,7 +165,7 @@ def format_size(size: float) -> str:
     return f"{int(size)} B"
 
 
-def check_memory(task: Task, n_dof: int, bound: int | None = None) -> MemoryEstimate:
+def check_memory(task: Task, n_dof: int, bound: int | None = None, n_pairs: int = 0) -> MemoryEstimate:
     """Refuse a task whose estimated peak memory exceeds ``bound``; return the estimate otherwise.
 
     Parameters
@@ -162,13 +176,15 @@ def check_memory(task: Task, n_dof: int, bound: int | None = None) -> MemoryEsti
         Actuated joints of its robot.
     bound : int, optional
         Bytes; by default `default_memory_bound` (no check where the machine's memory is unknown).
+    n_pairs : int
+        Robot collision primitives × obstacles (0 without obstacles).
 
     Raises
     ------
     TaskError
         On field ``optimizer``: the estimate, the bound and the keys that lower it.
     """
-    estimate = estimate_memory(task.optimizer, n_dof)
+    estimate = estimate_memory(task.optimizer, n_dof, n_pairs)
     bound = default_memory_bound() if bound is None else bound
     if bound is not None and estimate.needed > bound:
         opt = task.optimizer
@@ -180,6 +196,7 @@ def check_memory(task: Task, n_dof: int, bound: int | None = None) -> MemoryEsti
                 f"an estimated {format_size(estimate.needed)} for population {opt.population} × samples "
                 f"{opt.samples} × {n_dof} joints, knots {opt.path_knots}/{opt.motion_knots}"
                 + (f", refine_knots {opt.refine_knots}" if opt.refine else "")
+                + (f", {n_pairs} body-obstacle pairs" if n_pairs else "")
                 + ": lower optimizer.population, optimizer.samples or optimizer.knots"
                 + (" (or optimizer.refine_knots)" if opt.refine else "")
             ),

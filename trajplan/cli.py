@@ -197,7 +197,9 @@ def solve(
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
-        check_memory(task, problem.robot.n_dof, bound)  # before any generation: a task too large wastes no time
+        check_memory(
+            task, problem.robot.n_dof, bound, _pairs(problem)
+        )  # before any generation: a task too large wastes no time
         if not quiet:
             for note in ends_notes(problem):
                 typer.echo(f"warning: {note}", err=True)
@@ -282,7 +284,7 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
         task = load_task(task_path)
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
-        memory = check_memory(task, problem.robot.n_dof, bound)
+        memory = check_memory(task, problem.robot.n_dof, bound, _pairs(problem))
         model, limits = problem.robot, problem.limits
         console = _console()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
@@ -336,6 +338,12 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
         )
         typer.echo(f"memory: an estimated {format_size(memory.needed)} for the solve")
+
+
+def _pairs(problem: Problem) -> int:
+    """Robot collision primitives × obstacles: the memory the distances take grows with it."""
+    scene = problem.scene
+    return 0 if scene is None else scene.n_primitives * scene.obstacles.n_obstacles
 
 
 def _print_limit_sources(problem: Problem) -> None:

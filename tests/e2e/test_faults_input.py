@@ -262,6 +262,33 @@ def test_the_budget_mirrors_the_solver_constants() -> None:
     assert budget.DENSE_FACTOR == solver.DENSE_FACTOR
     assert budget.RECHECK_CANDIDATES == solver.RECHECK_CANDIDATES
     assert budget.SAMPLES_PER_PIECE == refinement.SAMPLES_PER_PIECE
+    assert budget.CLEARANCE_REFINE == refinement.CLEARANCE_REFINE
+
+
+def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> None:
+    # A planar 2R arm (2 capsules) among 40 spheres: the distances outweigh everything else of the search.
+    urdf = Path(__file__).resolve().parents[1] / "data" / "planar2r.urdf"
+    spheres = "".join(
+        f'[[obstacle]]\nshape = "sphere"\ncenter = [{1.5 + 0.1 * k}, {0.05 * k}, 0.0]\nradius = 0.02\n'
+        for k in range(40)
+    )
+    path = tmp_path / "cell.toml"
+    path.write_text(
+        f'robot = "{urdf}"\n[motion]\nstart = [0.0, 0.3]\ngoal = [1.0, 0.3]\n{spheres}'
+        "[optimizer]\npopulation = 60\ngenerations = 2\nsamples = 101\nrefine = false\n"
+    )
+    task = load_task(path)
+    problem = build_problem(task, load_robot(urdf))
+    pairs = problem.scene.n_primitives * problem.scene.obstacles.n_obstacles
+    estimate = check_memory(task, problem.robot.n_dof, bound=2**62, n_pairs=pairs)
+    assert estimate.peak > 2 * estimate_memory(task.optimizer, problem.robot.n_dof).peak  # the pairs dominate
+    tracemalloc.start()
+    try:
+        solve_problem(problem)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert 0.5 * peak <= estimate.peak <= 2.0 * peak, (estimate.peak, peak)
 
 
 def _measured_peak(text: str, tmp_path: Path) -> tuple[int, int]:
