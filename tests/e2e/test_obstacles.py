@@ -134,3 +134,21 @@ def test_a_moving_link_without_geometry_is_refused_when_there_are_obstacles(tmp_
     problem = build_problem(load_task(path), load_robot(urdf))
     assert dict(problem.link_geometry)["l2"] == "task: 1 sphere(s)"
     assert dict(problem.link_geometry)["l1"] == "URDF: 1 capsule"
+
+
+def test_check_lists_each_links_geometry_and_the_obstacles(tmp_path: Path) -> None:
+    path = _task(tmp_path, SPHERE + "[collision]\nmargin = 0.03\n[[motion.via]]\nq = [1.6, 0.3]\n")
+    result = CliRunner().invoke(app, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert "obstacles: obstacle[0] (sphere); margin 0.03 m" in lines
+    assert "  link base: fixed to the base: not checked" in lines
+    assert "  link l1: URDF: 1 capsule" in lines and "  link l2: URDF: 1 capsule" in lines
+    assert "via points: 1, passed in order at times the optimiser chooses" in lines
+
+
+def test_an_exact_via_point_inside_an_obstacle_is_infeasible_before_the_search(tmp_path: Path) -> None:
+    path = _task(tmp_path, SPHERE + "[[motion.via]]\nq = [1.0, 0.3]\n")  # l2 passes through the sphere there
+    result = CliRunner().invoke(app, ["check", str(path)])
+    assert result.exit_code == 3
+    assert "motion.via[0]: link 'l2' is inside obstacle[0] (sphere)" in result.output
