@@ -41,12 +41,12 @@ REFINE_ROWS = 6.5  # float64 per knot, joint², variable
 # The clamped spline bases (`trajplan.profile._clamped_basis`, 4 derivatives × samples × knots) stay cached for the
 # whole solve, one per grid; building one holds its 4 rows twice.
 BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
-# The obstacles: float64 per (robot primitive, obstacle) pair and sample while the distances are computed: 59 measured
-# with tracemalloc in the search (a sphere, a box and a capsule against 8 robot primitives, the bound between samples
-# included), 19 in the dense re-check (spheres, points only). The refinement's distance rows, on a grid
-# CLEARANCE_REFINE times denser, hold their Jacobian per variable.
-CLEARANCE_PER_PAIR = 64
-CLEARANCE_PER_PAIR_DENSE = 24
+# The obstacles: float64 per (robot primitive, obstacle) pair and sample while the distances are computed, measured
+# with tracemalloc: 322 for a capsule against a box (the UR5 over its box), 19-59 for spheres. The search and the
+# re-check compute them by blocks of CLEARANCE_BLOCK pair-samples; the refinement's distance rows, on a grid
+# CLEARANCE_REFINE times denser, at once, with their Jacobian per variable.
+CLEARANCE_PER_PAIR = 330
+CLEARANCE_BLOCK = 2**16  # as `trajplan.solver.CLEARANCE_BLOCK`
 CLEARANCE_REFINE = 4  # as `trajplan.refinement.CLEARANCE_REFINE`
 # What the process holds besides the solve's arrays: the interpreter, numpy, scipy, the robot loader (yourdfpy,
 # trimesh), h5py and matplotlib. Measured: the peak resident size of `trajplan solve` of example 1 at its default
@@ -100,12 +100,9 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -
     # Besides the grid, the limits are checked where λ crosses a path knot and on both sides of every knot (jerk).
     extra = 3 * settings.path_knots + 2 * settings.motion_knots
     per_sample = FLOAT_BYTES * (SEARCH_PER_JOINT * n_dof + SEARCH_PER_SAMPLE)
-    generation = n_pop * (n_xi + extra) * (per_sample + FLOAT_BYTES * CLEARANCE_PER_PAIR * n_pairs)
-    recheck = (
-        min(RECHECK_CANDIDATES, n_pop)
-        * (n_dense + extra)
-        * (per_sample + FLOAT_BYTES * CLEARANCE_PER_PAIR_DENSE * n_pairs)
-    )
+    generation = n_pop * (n_xi + extra) * per_sample + _distances(n_pop, n_xi + extra, n_pairs)
+    n_recheck = min(RECHECK_CANDIDATES, n_pop)
+    recheck = n_recheck * (n_dense + extra) * per_sample + _distances(n_recheck, n_dense + extra, n_pairs)
     bases = 4 * FLOAT_BYTES * (n_xi + n_dense) * settings.motion_knots
     refinement = 0
     if settings.refine:
@@ -123,6 +120,15 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -
         bases += 4 * FLOAT_BYTES * (n_stage + n_dense) * n_knots
         refinement = max(refinement, BASIS_VALUES * FLOAT_BYTES * n_dense * n_knots)
     return MemoryEstimate(generation=generation, recheck=recheck, refinement=refinement, bases=bases)
+
+
+def _distances(n_pop: int, n_samples: int, n_pairs: int) -> int:
+    """Bytes of the distances' temporaries of a population, computed by blocks of individuals (at least one)."""
+    per_individual = n_samples * n_pairs
+    if per_individual == 0:
+        return 0
+    block = max(1, CLEARANCE_BLOCK // per_individual) * per_individual
+    return FLOAT_BYTES * CLEARANCE_PER_PAIR * min(n_pop * per_individual, block)
 
 
 def physical_memory() -> int | None:

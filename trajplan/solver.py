@@ -64,6 +64,7 @@ DENSE_FACTOR = 10  # the final re-check grid is this many times denser than the 
 # for the arc a point travels; the GA's best profiles graze that bound, and would break the margin on the dense grid
 # by the difference (~κ h³).
 SEARCH_PAD = 1e-4
+CLEARANCE_BLOCK = 2**16  # (robot primitive, obstacle) pairs × samples per block of `clearance_deficit` (~170 MB)
 BINDING_TOLERANCE = 1e-6  # a limit whose normalised use is within this of 1 is reported as binding
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameter numbers
 TRIM_THRESHOLD = 128 * 2**20  # bytes of free heap kept before any is returned to the system
@@ -196,7 +197,17 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
     (d₁ + d₂ - δ)/2 (the distance is 1-Lipschitz under a motion of the shape). The search's grid is coarse
     (an arm's tip moves ~0.1 m between two of its 101 samples): without this, its profiles slip through obstacles
     between samples.
+
+    Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples: the distances' temporaries take up
+    to ~320 float64 per pair and sample (a capsule against a box), 2.1 GB at once for the UR5's dense re-check.
     """
+    pairs = problem.scene.n_primitives * problem.scene.obstacles.n_obstacles
+    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * pairs))
+    blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]
+    return np.concatenate(blocks) if blocks else np.zeros(0)
+
+
+def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool) -> np.ndarray:
     scene, model = problem.scene, problem.robot
     spheres, capsules = scene_primitives(model, scene, q)
     distance = primitive_distances(spheres, capsules, scene.obstacles).distance  # (n_pop, n_samples, n_p, n_o)
@@ -572,9 +583,7 @@ def _solution(
 RECHECK_CANDIDATES = 32  # best individuals of the final population re-checked on the dense grid
 
 
-def dense_recheck(
-    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
-) -> np.ndarray | None:
+def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray | None:
     """Re-evaluate the best feasible individuals on the dense grid and return the genes (1, n_genes) of the best there.
 
     Parameters

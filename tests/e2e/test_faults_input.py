@@ -266,10 +266,11 @@ def test_the_budget_mirrors_the_solver_constants() -> None:
 
 
 def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> None:
-    # A planar 2R arm (2 capsules) among 40 spheres: the distances outweigh everything else of the search.
+    # A planar 2R arm (2 capsules) among 40 boxes (capsule-box: the costliest pair, which the constant is set by):
+    # the distances outweigh everything else of the search.
     urdf = Path(__file__).resolve().parents[1] / "data" / "planar2r.urdf"
     spheres = "".join(
-        f'[[obstacle]]\nshape = "sphere"\ncenter = [{1.5 + 0.1 * k}, {0.05 * k}, 0.0]\nradius = 0.02\n'
+        f'[[obstacle]]\nshape = "box"\ncenter = [{1.5 + 0.1 * k}, {0.05 * k}, 0.0]\nsize = [0.02, 0.03, 0.04]\n'
         for k in range(40)
     )
     path = tmp_path / "cell.toml"
