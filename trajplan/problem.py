@@ -279,7 +279,7 @@ def _scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple[str
             counted = ", ".join(f"{kinds.count(kind)} {kind}" for kind in dict.fromkeys(kinds))
             described.append((link, f"URDF: {counted}" + (" (boxes as capsules)" if "box" in kinds else "")))
         elif link in geometry.frame_links:
-            described.append((link, "none (a frame: no collision, visual or inertial)"))
+            described.append((link, "none (a frame: no collision, visual or mass)"))
         else:
             what = "only meshes" if link in geometry.mesh_links else "no <collision>"
             raise TaskError(

@@ -142,7 +142,7 @@ class CollisionGeometry:
     link_frames: np.ndarray  # (n_links, 4, 4): each link's frame in its body's frame
     mesh_links: tuple[str, ...]  # links with a <collision> <mesh> (skipped, never loaded)
     uncovered_links: tuple[str, ...]  # links with no primitive: only meshes, or no <collision> at all
-    # uncovered links with no <visual> and no <inertial> either: frames (a tool flange, a TCP), not bodies
+    # uncovered links with no <visual> and no mass either: frames (a tool flange, a TCP), not bodies
     frame_links: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -745,7 +745,10 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
             n_found += 1
         if n_found == 0:
             uncovered.append(name)
-            if not link.collisions and not link.visuals and link.inertial is None:
+            massless = link.inertial is None or link.inertial.mass is None or float(link.inertial.mass) == 0.0
+            if (
+                not link.collisions and not link.visuals and massless
+            ):  # a flange, a TCP: vendors give some a 0 kg inertial
                 frames.append(name)
     return CollisionGeometry(
         body=np.array(body, dtype=int),
