@@ -126,7 +126,7 @@ def sphere_box_distance(
     center: shape (..., 3), m. radius: shape (...), m. box_center, half_size: shape (..., 3), m (half edge lengths).
     rotation: shape (..., 3, 3), box axes as columns. Returns shape (...), m.
     """
-    return _segment_box(center, center, box_center, half_size, rotation)[0] - radius
+    return _point_box(center, box_center, half_size, rotation)[0] - radius
 
 
 def sphere_capsule_distance(
@@ -222,7 +222,7 @@ def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacl
         capsule_n.append(n)
     if obstacles.boxes is not None:
         box = obstacles.boxes
-        d, _, n = _segment_box(center, center, box.center, box.half_size, box.rotation)
+        d, n = _point_box(center, box.center, box.half_size, box.rotation)
         sphere_d.append(d)
         sphere_n.append(n)
         d, s, n = _segment_box(a, b, box.center, box.half_size, box.rotation)
@@ -319,6 +319,31 @@ def _segment_segment(
         np.cross(np.broadcast_to(d1, shape), np.broadcast_to(d2, shape)), _perpendicular(np.broadcast_to(d1, shape))
     )
     return np.linalg.norm(diff, axis=-1), st[..., 0], _unit(diff, fallback)
+
+
+def _point_box(
+    p: np.ndarray, center: np.ndarray, half_size: np.ndarray, rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of point p to a box and the unit vector n (base frame) along which it grows when p moves.
+
+    In the box frame x = Rᵀ(p − c), the excess over the faces is e = |x| − h: outside (some eᵢ > 0) the distance
+    is |max(e, 0)| towards the nearest point of the box; inside it is max(e) ≤ 0, minus the depth below the nearest
+    face, whose normal is n. The segment routine gives the same for a = b, at ~20 times the cost (the search
+    evaluates every robot sphere against every box at every sample).
+    """
+    x = np.einsum("...ji,...j->...i", rotation, p - center)
+    sign = np.where(x < 0.0, -1.0, 1.0)
+    excess = np.abs(x) - np.asarray(half_size, dtype=float)
+    out = np.maximum(excess, 0.0)
+    outside = np.linalg.norm(out, axis=-1)
+    deepest = np.argmax(excess, axis=-1)
+    face = np.take_along_axis(excess, deepest[..., None], axis=-1)[..., 0]
+    is_out = outside > 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n_out = sign * out / outside[..., None]
+    n_in = sign * (np.arange(3) == deepest[..., None])
+    n_box = np.where(is_out[..., None], n_out, n_in)
+    return np.where(is_out, outside, face), np.einsum("...ij,...j->...i", rotation, n_box)
 
 
 def _segment_box(

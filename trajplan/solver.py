@@ -173,9 +173,13 @@ def _evaluate_samples(
         lam1_min=lam1_min,
     )
     if problem.scene is not None:  # the obstacles: a property of the path alone, which no T can mend
-        deficit = clearance_deficit(problem, X.value)
-        if search:
-            deficit = np.maximum(deficit, clearance_deficit(problem, Q.value, SEARCH_PAD, between=True))
+        if search:  # the grid with the bound between its samples, and the extra samples (knot crossings) alone
+            deficit = np.maximum(
+                clearance_deficit(problem, Q.value, SEARCH_PAD, between=True),
+                clearance_deficit(problem, X.value[:, n_xi:], SEARCH_PAD),
+            )
+        else:
+            deficit = clearance_deficit(problem, X.value)
         admissible = with_clearance(admissible, deficit)
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
