@@ -260,7 +260,10 @@ def _print_summary(solution: Solution, folder: Path) -> None:
             )
         )
     if history.stages:
-        path = " → ".join(f"{stage.knots}: {stage.J:.6g}" for stage in history.stages)
+        path = " → ".join(
+            f"{stage.knots}: " + ("infeasible" if stage.status == "infeasible" else f"{stage.J:.6g}")
+            for stage in history.stages
+        )
         rows.append(("refinement (knots: J)", f"{path} ({sum(s.seconds for s in history.stages):.2f} s)"))
     rows += [("wall time [s]", f"{history.wall_time:.2f}"), ("written", str(folder))]
     table = Table(title=f"trajplan: {escape(solution.task_name)}", show_header=False)
