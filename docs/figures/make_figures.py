@@ -7,7 +7,9 @@
 - ``ex1-summary.png``, ``ex1-convergence.png``: thesis example 1 (IBM 7535, 2 joints),
   tasks/thesis/ex1-ibm7535-alpha0.5.toml, with the task's own settings (the thesis's ends: q̈ steps at t = 0, T);
 - ``ur5-q.png``, ``ur5-usage.png``: a UR5 (6 joints, position limits ±2π: off scale), the task below;
-- ``panda-summary.png``, ``panda-usage.png``: a Franka Panda (7 joints), the task below.
+- ``panda-summary.png``, ``panda-usage.png``: a Franka Panda (7 joints), the task below;
+- ``planar3r-pick-place-arm.png``, ``ur5-over-box-arm.png``: tasks/examples/planar3r-pick-place.toml and
+  tasks/examples/ur5-over-box.toml (via points and obstacles), with their own settings (~40 s and ~30 s).
 
 The UR5 and the Panda are those of example-robot-data (a test dependency, installed with ``pip install -e .[test]``),
 whose URDFs live in site-packages: their tasks are written here with the path filled in. The quick budget (20
@@ -92,6 +94,8 @@ def main() -> None:
     ex1 = trajplan.solve(ROOT / "tasks" / "thesis" / "ex1-ibm7535-alpha0.5.toml")
     ur5 = trajplan.solve(parse_task(UR5_TASK, HERE / "ur5.toml"), **QUICK)
     panda = trajplan.solve(parse_task(PANDA_TASK, HERE / "panda.toml"), **QUICK)
+    pick_place = trajplan.solve(ROOT / "tasks" / "examples" / "planar3r-pick-place.toml")
+    ur5_box = trajplan.solve(ROOT / "tasks" / "examples" / "ur5-over-box.toml")
     drawn = {
         "planar3r-summary": figure_summary(planar3r),
         "planar3r-qdd": figure_series(planar3r, "qdd"),
@@ -102,6 +106,8 @@ def main() -> None:
         "ur5-usage": figure_usage(ur5),
         "panda-summary": figure_summary(panda),
         "panda-usage": figure_usage(panda),
+        "planar3r-pick-place-arm": figure_arm(pick_place),
+        "ur5-over-box-arm": figure_arm(ur5_box),
     }
     for stem, fig in drawn.items():
         size = write_png(fig, HERE / f"{stem}.png")

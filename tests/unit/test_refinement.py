@@ -97,7 +97,9 @@ CLOSED_FORMS = [
 @pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
 def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits: str, expected: float) -> None:
     problem = _problem(tmp_path, limits)
-    result = refine_profile(problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41)
+    result = refine_profile(
+        problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41
+    )
     assert expected <= result.T * (1 + 1e-6)  # nothing beats the closed form (up to the SQP's feasibility)
     assert expected * 1.005 >= result.T
     assert [s.knots for s in result.stages] == [9, 17]
@@ -144,7 +146,9 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     smooth = _smooth_seed(problem)
     bent = smooth.copy()
     bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]
-    result = refine_profile(problem, [(smooth, 2.0, NO_VIA), (bent, 1.5, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41)
+    result = refine_profile(
+        problem, [(smooth, 2.0, NO_VIA), (bent, 1.5, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41
+    )
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
 
