@@ -219,7 +219,8 @@ def test_second_sigint_or_sigterm_terminates_the_workers(
     assert f"error: interrupted ({signal.Signals(signals[-1]).name}): " in stderr
     _wait_until_gone(workers)  # the frozen workers were killed, not left behind
     rows = _summary(output)
-    assert sorted(rows) == [f"t{k}" for k in range(n)] and len(running) == 2, running
+    # Two workers, but one may be between two jobs when they are frozen (it had just sent its result): 1 or 2 run.
+    assert sorted(rows) == [f"t{k}" for k in range(n)] and 1 <= len(running) <= 2, running
     for key, row in rows.items():
         if key in running:
             assert row["status"] == "not run: stopped while solving", (key, row)
