@@ -19,7 +19,7 @@ from trajplan import budget, refinement, solver
 from trajplan.budget import check_memory, estimate_memory, parse_size
 from trajplan.cli import app
 from trajplan.errors import TaskError
-from trajplan.problem import build_problem
+from trajplan.problem import Problem, build_problem
 from trajplan.robot import load_robot
 from trajplan.solver import solve_problem
 from trajplan.task import (
@@ -283,12 +283,7 @@ def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> 
     pairs = problem.scene.n_primitives * problem.scene.obstacles.n_obstacles
     estimate = check_memory(task, problem.robot.n_dof, bound=2**62, n_pairs=pairs)
     assert estimate.peak > 2 * estimate_memory(task.optimizer, problem.robot.n_dof).peak  # the pairs dominate
-    tracemalloc.start()
-    try:
-        solve_problem(problem)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
+    peak = _traced_peak(problem)
     assert 0.5 * peak <= estimate.peak <= 2.0 * peak, (estimate.peak, peak)
 
 
@@ -300,13 +295,17 @@ def _measured_peak(text: str, tmp_path: Path) -> tuple[int, int]:
         problem = build_problem(task, load_robot(task.robot_path, task.tip_link))
     estimate = check_memory(task, problem.robot.n_dof, bound=2**62)
     assert estimate.peak == estimate_memory(task.optimizer, problem.robot.n_dof).peak
+    return estimate.peak, _traced_peak(problem)
+
+
+def _traced_peak(problem: Problem) -> int:
+    """tracemalloc's peak of one `solve_problem`, bytes (numpy's arrays included)."""
     tracemalloc.start()
     try:
         solve_problem(problem)
-        _, peak = tracemalloc.get_traced_memory()
+        return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    return estimate.peak, peak
 
 
 @pytest.mark.parametrize(
