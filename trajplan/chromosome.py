@@ -13,10 +13,10 @@ Gene order, for ``n_path = n_dof·(path_knots − 2)`` path genes then ``motion_
 Path genes are knot-major (all joints of knot 1, then of knot 2…), so that a reshape to
 ``(path_knots − 2, n_dof)`` gives the ordinates in the shape the path spline takes them.
 
-Via points (README §Via points) are path knots held fixed, with λ free: the thesis's representation. With m via
-points each of the m + 1 segments between start, via points and goal gets the task's ``path_knots − 2`` free
-knots, so the path has ``(m + 1)(path_knots − 1) + 1`` knots, the via points at knots ``(k + 1)(path_knots − 1)``;
-the fixed knots are not genes.
+Via points are path knots held fixed, with λ free: the thesis's representation (README §Via points and
+obstacles). With m via points each of the m + 1 segments between start, via points and goal gets the task's
+``path_knots − 2`` free knots, so the path has ``(m + 1)(path_knots − 1) + 1`` knots, the via points at knots
+``(k + 1)(path_knots − 1)``; the fixed knots are not genes.
 """
 
 from __future__ import annotations

@@ -189,7 +189,7 @@ def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velo
 
 
 def motion_times(ordinates: np.ndarray, lam: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
-    """Return the first ξ at which one motion λ(ξ) reaches each of the values ``lam`` (README §Via points).
+    """Return the first ξ at which one motion λ(ξ) reaches each of the values ``lam`` (a via point's time).
 
     ordinates: shape (motion_knots,), λ nondecreasing from 0 to 1; lam: shape (m,), in [0, 1]. A via point held at
     path abscissa λ_k is passed at ξ_k = min {ξ : λ(ξ) ≥ λ_k}: located on a 4097-sample grid, then bisected to

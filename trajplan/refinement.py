@@ -296,7 +296,7 @@ def position_rows(state: StageState) -> Rows:
 
 
 def clearance_rows(state: StageState) -> Rows:
-    """Signed distance ≥ margin between every robot primitive and every obstacle at every sample (README §Obstacles).
+    """Signed distance ≥ margin between every robot primitive and every obstacle at every sample (README §Via points).
 
     On a grid CLEARANCE_REFINE times denser than the torques', with CLEARANCE_PAD to spare. The distances and their
     derivatives are exact (`trajplan.collision.scene_distance_jacobians`); between samples the dense re-check
@@ -465,7 +465,7 @@ def optimise_stage(
     """Optimise the interior ordinates (n_knots, n_dof), T and the via points' ξ of one spline profile together.
 
     Returns the ordinates, T, J, the optimiser's result, the grid's number of samples and the via points' ξ
-    (README §Refinement, §Via points).
+    (README §Refinement, §Via points and obstacles).
     """
     n_knots, n_dof = ordinates.shape
     via_xi = np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float)
@@ -526,7 +526,7 @@ def _violation_at(model: Model, x: np.ndarray) -> float:
 
 def refine_profile(
     problem: Problem,
-    seeds: list[tuple[np.ndarray, float]],
+    seeds: list[tuple[np.ndarray, float, np.ndarray]],
     *,
     max_knots: int,
     tolerance: float,

@@ -193,7 +193,7 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
     """How far each profile comes inside the margin of an obstacle, m: max(0, margin + pad - d) over its samples.
 
     q: shape (n_pop, n_samples, n_dof). Returns shape (n_pop,); 0 where every primitive keeps the margin (and the
-    pad) from every obstacle at every sample (README §Obstacles).
+    pad) from every obstacle at every sample (README §Via points and obstacles).
 
     With ``between``, the samples are in order along the motion and the distance between two of them counts too,
     by a bound: a primitive whose points move by at most δ from one sample to the next (the larger of its ends'

@@ -200,8 +200,8 @@ def verify_solution(solution: Solution, robot: RobotModel | None = None) -> Veri
 def _clearance_problems(
     solution: Solution, problem: Problem, trajectory: Trajectory
 ) -> tuple[ClosestApproach | None, list[str]]:
-    """The obstacles, on the rebuilt dense grid (README §Obstacles): every robot primitive keeps the margin from every
-    obstacle, to VERIFY_TOLERANCE m; the stored closest approach is the recomputed one."""
+    """The obstacles, on the rebuilt dense grid (README §Via points and obstacles): every robot primitive keeps the
+    margin from every obstacle, to VERIFY_TOLERANCE m; the stored closest approach is the recomputed one."""
     if problem.scene is None:
         return None, ([] if solution.clearance is None else ["/clearance: stored, but the task has no obstacle"])
     closest = closest_approach(problem.robot, problem.scene, trajectory.q)
@@ -223,8 +223,8 @@ def _clearance_problems(
 
 
 def _via_problems(solution: Solution, problem: Problem) -> tuple[np.ndarray, list[str]]:
-    """The via points (README §Via points): passed in order, each within its tolerance (to END_TOLERANCE) at the
-    stored ξ, on the profile itself. Returns how far each is passed beyond its tolerance (≤ 0 when kept)."""
+    """The via points (README §Via points and obstacles): passed in order, each within its tolerance (to
+    END_TOLERANCE) at the stored ξ, on the profile itself. Returns how far each is passed beyond it (≤ 0: kept)."""
     if problem.via is None:
         extra = ["/via: stored, but the task has no via point"] if solution.via_xi.size else []
         return np.zeros(0), extra
