@@ -346,7 +346,7 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
 def _pairs(problem: Problem) -> int:
     """Robot collision primitives × obstacles: the memory the distances take grows with it."""
     scene = problem.scene
-    return 0 if scene is None else scene.n_primitives * scene.obstacles.n_obstacles
+    return 0 if scene is None else scene.n_pairs
 
 
 def _print_limit_sources(problem: Problem) -> None:

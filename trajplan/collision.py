@@ -462,6 +462,11 @@ class Scene:
     def n_primitives(self) -> int:
         return self.sphere_body.size + self.capsule_body.size
 
+    @property
+    def n_pairs(self) -> int:
+        """Robot primitives × obstacles: the entries of the distance matrix at one sample."""
+        return self.n_primitives * self.obstacles.n_obstacles
+
 
 def _body_frames(poses: np.ndarray) -> np.ndarray:
     """Body poses (..., n_dof + 1, 4, 4) with the root's identity first, from `link_poses`' (..., n_dof, 4, 4)."""

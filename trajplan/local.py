@@ -113,7 +113,7 @@ def minimize_constrained(
             cache.clear()  # SLSQP asks for f, ∇f, g and ∂g at the same x, then moves on
             v = model(x)
             cache[key] = v
-            if _violation(v) <= feasibility and v.value < best[1]:
+            if constraint_violation(v) <= feasibility and v.value < best[1]:
                 best[0], best[1] = x.copy(), v.value
             evaluations[0] += 1
         return cache[key]
@@ -160,11 +160,13 @@ def minimize_constrained(
             x = landed
     if best[0] is None:
         v = values(x)
-        return LocalResult(x, v.value, _violation(v), iterations, evaluations[0], rounds, "infeasible", message)
-    if best[1] < values(x).value or _violation(values(x)) > feasibility:
+        return LocalResult(
+            x, v.value, constraint_violation(v), iterations, evaluations[0], rounds, "infeasible", message
+        )
+    if best[1] < values(x).value or constraint_violation(values(x)) > feasibility:
         x = best[0]
     v = values(x)
-    return LocalResult(x, v.value, _violation(v), iterations, evaluations[0], rounds, status, message)
+    return LocalResult(x, v.value, constraint_violation(v), iterations, evaluations[0], rounds, status, message)
 
 
 TIGHT = 0.01  # rows this close to their bound are always kept
@@ -189,7 +191,7 @@ def _screened(v: ModelValues, screen: float) -> np.ndarray:
     return kept
 
 
-def _violation(v: ModelValues) -> float:
+def constraint_violation(v: ModelValues) -> float:
     """The largest violation of any constraint, 0 when all hold."""
     worst = 0.0
     if v.inequality.size:

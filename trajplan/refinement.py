@@ -40,7 +40,7 @@ import numpy as np
 
 from trajplan.collision import scene_distance_jacobians
 from trajplan.dynamics import torque_terms
-from trajplan.local import LocalResult, Model, ModelValues, minimize_constrained
+from trajplan.local import LocalResult, Model, ModelValues, constraint_violation, minimize_constrained
 from trajplan.problem import STILL, Problem
 from trajplan.profile import (
     Ends,
@@ -304,7 +304,7 @@ def clearance_rows(state: StageState) -> Rows:
     """
     scene = state.problem.scene
     n_ordinates = state.C[1:-1].size
-    if scene is None or scene.n_primitives == 0 or scene.obstacles.n_obstacles == 0:
+    if scene is None or scene.n_pairs == 0:
         return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
     B0 = state.grid.clearance
     d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
@@ -483,7 +483,7 @@ def optimise_stage(
     if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
         values = model(x0)
         result = LocalResult(
-            x0, values.value, _violation_at(model, x0), 0, 1, 0, "infeasible", "no feasible point found"
+            x0, values.value, constraint_violation(values), 0, 1, 0, "infeasible", "no feasible point found"
         )
     else:
         result = minimize_constrained(
@@ -504,7 +504,7 @@ def nearest_feasible(
     there on J runs away (on the planar 3R through a sphere: T grew to 10⁵ s, "positive directional derivative").
     Restoring feasibility first, on a convex objective, and minimising J from there, reaches the optimum.
     """
-    if _violation_at(model, x0) <= FEASIBLE:
+    if constraint_violation(model(x0)) <= FEASIBLE:
         return x0
 
     def nearest(x: np.ndarray) -> ModelValues:
@@ -516,12 +516,6 @@ def nearest_feasible(
         nearest, x0, lower, upper, max_iterations=max_iterations, tolerance=1e-10, screen=np.inf, max_rounds=3
     )
     return None if result.status == "infeasible" else result.x
-
-
-def _violation_at(model: Model, x: np.ndarray) -> float:
-    values = model(x)
-    worst = -float(values.inequality.min(initial=0.0))
-    return max(worst, float(np.abs(values.equality).max(initial=0.0)))
 
 
 def refine_profile(

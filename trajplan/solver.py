@@ -205,8 +205,7 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
     Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples: the distances' temporaries take up
     to ~320 float64 per pair and sample (a capsule against a box), 2.1 GB at once for the UR5's dense re-check.
     """
-    pairs = problem.scene.n_primitives * problem.scene.obstacles.n_obstacles
-    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * pairs))
+    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * problem.scene.n_pairs))
     blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]
     return np.concatenate(blocks) if blocks else np.zeros(0)
 

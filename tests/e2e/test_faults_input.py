@@ -280,8 +280,7 @@ def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> 
     )
     task = load_task(path)
     problem = build_problem(task, load_robot(urdf))
-    pairs = problem.scene.n_primitives * problem.scene.obstacles.n_obstacles
-    estimate = check_memory(task, problem.robot.n_dof, bound=2**62, n_pairs=pairs)
+    estimate = check_memory(task, problem.robot.n_dof, bound=2**62, n_pairs=problem.scene.n_pairs)
     assert estimate.peak > 2 * estimate_memory(task.optimizer, problem.robot.n_dof).peak  # the pairs dominate
     peak = _traced_peak(problem)
     assert 0.5 * peak <= estimate.peak <= 2.0 * peak, (estimate.peak, peak)
