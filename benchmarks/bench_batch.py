@@ -16,7 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from trajplan.batch import cluster_workers, local_workers, plan_jobs, run_batch
+from trajplan.batch.jobs import plan_jobs
+from trajplan.batch.schedule import run_batch
+from trajplan.batch.workers import cluster_workers, local_workers
 
 ROBOT = Path(__file__).resolve().parents[1] / "robots" / "ibm7535.urdf"
 TASK = """

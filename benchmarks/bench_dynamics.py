@@ -24,9 +24,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
-from trajplan.dynamics import inverse_dynamics  # noqa: E402
-from trajplan.robot import InertiaWarning, load_robot  # noqa: E402
-from trajplan.solver import reuse_freed_memory  # noqa: E402
+from trajplan.plan.solve import reuse_freed_memory
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import inverse_dynamics
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_ROBOTS = Path(

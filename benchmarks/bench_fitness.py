@@ -21,14 +21,23 @@ from pathlib import Path
 
 import numpy as np
 
-from trajplan.admissible import admissible_durations, torque_band
-from trajplan.chromosome import chromosome_layout, decode, seed_individuals
-from trajplan.criterion import best_duration, criterion_coefficients
-from trajplan.dynamics import gravity_torques, rigid_body_torques, torque_terms
-from trajplan.profile import breakpoint_jerk, knot_crossing_samples, profile_derivatives, quadrature_weights, xi_grid
-from trajplan.robot import InertiaWarning, load_robot
-from trajplan.solver import build_problem, evaluate_profiles, reuse_freed_memory
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
+from trajplan.method.admissible import admissible_durations, torque_band
+from trajplan.method.chromosome import chromosome_layout, decode, seed_individuals
+from trajplan.method.criterion import best_duration, criterion_coefficients
+from trajplan.method.profile import (
+    breakpoint_jerk,
+    knot_crossing_samples,
+    profile_derivatives,
+    quadrature_weights,
+    xi_grid,
+)
+from trajplan.plan.evaluate import evaluate_profiles
+from trajplan.plan.solve import reuse_freed_memory
+from trajplan.problem.bind import build_problem
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import gravity_torques, rigid_body_torques, torque_terms
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ("ex1-ibm7535-alpha0.5", "ex5-puma560")

@@ -31,10 +31,10 @@ from tempfile import TemporaryDirectory
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from trajplan.problem import build_problem
-from trajplan.robot import load_robot
-from trajplan.solver import reuse_freed_memory, solve_problem
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
+from trajplan.plan.solve import reuse_freed_memory, solve_problem
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
 
 ROBOTS = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
 PANDA_VELOCITY = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]

@@ -20,9 +20,10 @@ import time
 import warnings
 from pathlib import Path
 
-from trajplan.robot import InertiaWarning, load_robot
-from trajplan.solver import reuse_freed_memory, solve_task
-from trajplan.task import load_task, with_overrides
+from trajplan.io.toml_task import load_task, with_overrides
+from trajplan.plan.solve import reuse_freed_memory, solve_task
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.urdf import load_robot
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks" / "thesis"
 # J* of each task (tests/data/j_star.json: its source is trajplan issue 10)

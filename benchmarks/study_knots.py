@@ -24,9 +24,9 @@ BUDGETS = ((100, 200), (200, 400))  # (population, generations)
 
 
 def _solve(args: tuple[str, int, int, int, int, bool]) -> tuple[str, int, int, int, int, float, float, float]:
-    from trajplan.robot import load_robot
-    from trajplan.solver import reuse_freed_memory, solve_task
-    from trajplan.task import load_task, with_overrides
+    from trajplan.io.toml_task import load_task, with_overrides
+    from trajplan.plan.solve import reuse_freed_memory, solve_task
+    from trajplan.robot.urdf import load_robot
 
     reuse_freed_memory()  # a pool worker owns its process, as the command's workers do
     path, knots, population, generations, seed, refine = args

@@ -32,9 +32,9 @@ def solution(tmp_path_factory: pytest.TempPathFactory):
     """
     from data import task_text
 
-    from trajplan.robot import load_robot
-    from trajplan.solver import solve_task
-    from trajplan.task import parse_task
+    from trajplan.io.toml_task import parse_task
+    from trajplan.plan.solve import solve_task
+    from trajplan.robot.urdf import load_robot
 
     folder = tmp_path_factory.mktemp("task")
     text = task_text("ibm-small.toml").replace("generations = 15", "generations = 3")

@@ -30,7 +30,7 @@ def test_every_public_name_resolves() -> None:
     from trajplan import InfeasibleTaskError, Solution, TrajplanError, inverse_dynamics, load_robot, load_task, solve
 
     assert issubclass(InfeasibleTaskError, TrajplanError) and callable(solve)
-    assert Solution.__module__ == "trajplan.solution" and load_task.__module__ == "trajplan.task"
+    assert Solution.__module__ == "trajplan.plan.solution" and load_task.__module__ == "trajplan"
     assert callable(load_robot) and callable(inverse_dynamics)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = trajplan.nope
@@ -40,7 +40,9 @@ def test_import_is_light_and_has_no_side_effects() -> None:
     assert not _modules_after("import trajplan") & {*HEAVY, "numpy"}
     # The command line's module, for --help and --version: none of the heavy libraries either.
     assert not _modules_after("import trajplan.cli") & set(HEAVY)
-    assert not _modules_after("import trajplan.output, trajplan.plotting, trajplan.solution") & {"matplotlib"}
+    assert not _modules_after("import trajplan.io.result, trajplan.plots.figures, trajplan.plan.solution") & {
+        "matplotlib"
+    }
     # Drawing needs matplotlib, but chooses no backend and creates no pyplot state. (The raw rcParams value:
     # matplotlib.get_backend() would itself import pyplot to resolve it.)
     task = ROOT / "tasks" / "thesis" / "ex1-ibm7535-alpha0.5.toml"
@@ -48,7 +50,7 @@ def test_import_is_light_and_has_no_side_effects() -> None:
         "import sys, tempfile, matplotlib, trajplan\n"
         "before = dict.__getitem__(matplotlib.rcParams, 'backend')\n"
         f"solution = trajplan.solve({str(task)!r}, population=8, generations=2, samples=21, refine_knots=9)\n"
-        "solution.plot(tempfile.mkdtemp())\n"
+        "trajplan.save(solution, tempfile.mkdtemp())\n"
         "assert dict.__getitem__(matplotlib.rcParams, 'backend') == before\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
     )

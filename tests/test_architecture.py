@@ -1,4 +1,9 @@
-"""The module map of the house style, enforced: who may import whom, and where each library may be used."""
+"""The house, enforced: packages that are the method's layers, each importing only what stands below it.
+
+Every import counts, wherever it stands (module level, inside a function, under TYPE_CHECKING): there is no list of
+deferred imports that may point up. Inside a package, its modules have an order of their own. Third-party libraries
+are imported only where the module map puts them.
+"""
 
 from __future__ import annotations
 
@@ -9,175 +14,132 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "trajplan"
 
-# module → the trajplan modules it may import at its top level (the package root only for __version__)
-ALLOWED = {
-    "__init__": {"errors"},
-    "errors": set(),
-    "task": {"errors"},
-    "robot": {"errors"},
-    "dynamics": {"robot"},
-    "collision": {"robot", "dynamics"},
-    "profile": set(),
-    "admissible": set(),
-    "criterion": {"admissible"},
-    "chromosome": {"profile"},
-    "genetic": set(),
-    "local": set(),
-    "problem": {"errors", "task", "robot", "dynamics", "admissible", "collision"},
-    "budget": {"errors", "task"},
-    "solution": {"admissible", "collision", "dynamics", "profile", "problem", "robot", "task"},
-    "refinement": {
-        "profile",
-        "admissible",
-        "criterion",
-        "dynamics",
-        "problem",
-        "local",
-        "solution",
-        "errors",
-        "collision",
-    },
-    "solver": {
-        "collision",
-        "errors",
-        "task",
-        "robot",
-        "dynamics",
-        "profile",
-        "admissible",
-        "criterion",
-        "chromosome",
-        "genetic",
-        "local",
-        "problem",
-        "refinement",
-        "solution",
-    },
-    "plotting": {"errors", "solution", "dynamics", "collision"},
-    "output": {"__init__", "errors", "admissible", "collision", "profile", "task", "solution", "plotting"},
-    "verification": {
-        "errors",
-        "admissible",
-        "collision",
-        "problem",
-        "profile",
-        "robot",
-        "solution",
-        "solver",
-        "output",
-    },
-    "export": {"errors", "solution"},
-    "summary": set(),
-    "batch": {"__init__", "errors", "task", "robot", "problem", "solver", "solution", "output", "plotting", "summary"},
-    "cli": {
-        "__init__",
-        "errors",
-        "task",
-        "robot",
-        "dynamics",
-        "admissible",
-        "problem",
-        "solution",
-        "solver",
-        "output",
-        "export",
-        "verification",
-        "plotting",
-        "summary",
-        "batch",
-        "budget",
-    },
-    "__main__": {"cli"},
-}
-# Imports inside a function body (or for type names only, under TYPE_CHECKING) that point downstream: only the
-# facades of the public API may have them, never at import time. `trajplan/__init__.py` loads the API lazily;
-# `Solution`'s convenience methods (save, plot, verify) call the writers and the verifier downstream of it.
-DEFERRED = {
-    "__init__": {"task", "robot", "dynamics", "admissible", "solution", "solver", "output", "export", "verification"},
-    "solution": {"output", "solver", "verification"},
-}
-# third-party library → the only modules that may import it (numpy and scipy: anywhere)
+# The layers, bottom first: a module may import modules of its own layer listed before it, and any of a lower one.
+LAYERS: list[tuple[str, list[str]]] = [
+    ("errors", ["errors"]),
+    ("terms", ["terms"]),
+    ("method", ["profile", "admissible", "criterion", "chromosome", "genetic", "local"]),
+    ("robot", ["model", "chain", "urdf", "dynamics", "collision"]),
+    ("problem", ["spec", "scene", "bind", "budget"]),
+    ("plan", ["solution", "evaluate", "refine", "solve", "verify"]),
+    ("plots", ["style", "series", "arm", "figures"]),
+    ("io", ["expression", "fields", "moveit", "toml_task", "atomic", "hdf5", "result", "export"]),
+    ("batch", ["summary", "jobs", "workers", "schedule"]),
+    ("facade", ["facade"]),  # trajplan/__init__.py: the functions a notebook and the command line call
+    ("cli", ["app", "solve", "results", "batch", "__init__"]),
+    ("__main__", ["__main__"]),
+]
+# third-party library → the packages (or modules) that may import it (numpy and scipy: anywhere)
 RESTRICTED = {
-    "yourdfpy": {"robot"},
-    "lxml": {"robot"},
-    "h5py": {"output"},
-    "matplotlib": {"plotting"},
+    "yourdfpy": {"robot.urdf", "robot.chain"},
+    "lxml": {"robot.urdf"},
+    "h5py": {"io.hdf5"},
+    "matplotlib": {"plots", "facade"},  # the facade names Figure for its type hints only
     "typer": {"cli"},
     "rich": {"cli"},
-    "tomllib": {"task"},
-    "tomli": {"task"},
-    "dask": {"batch"},
-    "distributed": {"batch"},
+    "tomllib": {"io.toml_task"},
+    "tomli": {"io.toml_task"},
+    "yaml": {"io.moveit"},
+    "dask": {"batch.workers"},
+    "distributed": {"batch.workers"},
 }
 FORBIDDEN_NAMES = {"utils", "helpers", "common"}
 
 
-def _names(node: ast.Import | ast.ImportFrom) -> set[str]:
-    if isinstance(node, ast.Import):
-        return {alias.name for alias in node.names}
-    if node.level != 0 or not node.module:
-        return set()
-    names = {node.module}
-    if node.module == "trajplan":
-        names.update(f"trajplan.{alias.name}" for alias in node.names if alias.name != "__version__")
+def _key(path: Path) -> str:
+    """``method.profile`` for trajplan/method/profile.py; ``facade`` for trajplan/__init__.py."""
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    if parts == ("__init__",):
+        return "facade"
+    return ".".join(parts)
+
+
+def _rank(key: str) -> tuple[int, int]:
+    """The (layer, place in the layer) of a module key (``errors``, ``method.profile``, ``cli.__init__``)."""
+    layer, _, module = key.partition(".")
+    module = module or layer
+    for i, (name, modules) in enumerate(LAYERS):
+        if name == layer:
+            return i, modules.index(module)
+    raise KeyError(key)
+
+
+def _target(name: str) -> str | None:
+    """The module key an imported name points at: ``trajplan.plan.solve`` → ``plan.solve``; ``trajplan`` → facade."""
+    parts = name.split(".")
+    if parts[0] != "trajplan":
+        return None
+    if len(parts) == 1:
+        return "facade"
+    if parts[1] in ("errors", "terms", "__main__"):
+        return parts[1]
+    if len(parts) == 2:  # a package itself: its __init__
+        return f"{parts[1]}.__init__" if parts[1] == "cli" else None
+    return f"{parts[1]}.{parts[2]}"
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module ``path`` imports, anywhere in it; ``from trajplan.x import y`` counts ``trajplan.x.y`` when y is
+    a module of package x."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            folder = PACKAGE.parent / node.module.replace(".", "/")
+            modules = {f"{node.module}.{a.name}" for a in node.names if (folder / f"{a.name}.py").is_file()}
+            names |= modules if len(modules) == len(node.names) else {node.module, *modules}
     return names
 
 
-def _imports(path: Path) -> tuple[set[str], set[str]]:
-    """The modules ``path`` imports when it is loaded, and those it imports later (in functions, for types)."""
-    tree = ast.parse(path.read_text(), filename=str(path))
-    top, deferred = set(), set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import | ast.ImportFrom):
-            deferred |= _names(node)
-    for node in tree.body:  # module level, outside `if TYPE_CHECKING:`
-        if isinstance(node, ast.Import | ast.ImportFrom):
-            top |= _names(node)
-        elif isinstance(node, ast.Try):
-            for inner in node.body + [h for handler in node.handlers for h in handler.body]:
-                if isinstance(inner, ast.Import | ast.ImportFrom):
-                    top |= _names(inner)
-    return top, deferred - top
-
-
-def _target(name: str) -> str:
-    return name.split(".")[1] if "." in name else "__init__"
-
-
-def _modules() -> list[str]:
-    return sorted(p.stem for p in PACKAGE.glob("*.py"))
+def _modules() -> list[Path]:
+    return sorted(PACKAGE.rglob("*.py"))
 
 
 def test_every_module_is_on_the_map() -> None:
-    assert set(_modules()) <= set(ALLOWED), set(_modules()) - set(ALLOWED)
-    assert not FORBIDDEN_NAMES & set(_modules())
-
-
-@pytest.mark.parametrize("module", _modules())
-def test_imports_follow_the_module_map(module: str) -> None:
-    top, deferred = _imports(PACKAGE / f"{module}.py")
-    for name in top | deferred:
-        root = name.split(".")[0]
-        if root == "trajplan":
-            target = _target(name)
-            allowed = ALLOWED[module] | (DEFERRED.get(module, set()) if name in deferred else set())
-            assert target in allowed, f"trajplan/{module}.py imports {name}"
-        elif root in RESTRICTED:
-            assert module in RESTRICTED[root], (
-                f"trajplan/{module}.py imports {root}, allowed only in {RESTRICTED[root]}"
-            )
-
-
-def test_the_module_map_is_one_way() -> None:
-    # Top-level imports form no cycle: each module's allowed imports are modules listed before it. The package
-    # root is the exception both ways: it imports only `errors` (which imports nothing), others only __version__.
-    order = list(ALLOWED)
-    for module, allowed in ALLOWED.items():
-        if module == "__init__":
-            assert allowed == {"errors"} and not ALLOWED["errors"]
+    for path in _modules():
+        key = _key(path)
+        if path.name == "__init__.py" and key not in ("facade", "cli.__init__"):
+            assert len(path.read_text().splitlines()) <= 3, f"{key}: a package's __init__ holds its docstring only"
             continue
-        later = {m for m in allowed if order.index(m) > order.index(module) and m != "__init__"}
-        assert not later, f"{module} may import {later}, listed after it"
+        _rank(key)  # raises KeyError for a module the map does not place
+        assert path.stem not in FORBIDDEN_NAMES
+
+
+@pytest.mark.parametrize("path", _modules(), ids=_key)
+def test_imports_only_run_down_the_layers(path: Path) -> None:
+    key = _key(path)
+    if path.name == "__init__.py" and key not in ("facade", "cli.__init__"):
+        return
+    here = _rank(key)
+    layer = key.partition(".")[0]
+    for name in _imports(path):
+        target = _target(name)
+        if target is not None:
+            there = _rank(target)
+            assert there < here, f"trajplan/{path.relative_to(PACKAGE)} imports {name}, which does not stand below it"
+        root = name.split(".")[0]
+        if root in RESTRICTED:
+            allowed = RESTRICTED[root]
+            assert key in allowed or layer in allowed, f"{key} imports {root}, allowed only in {sorted(allowed)}"
+
+
+def test_no_circle_between_packages() -> None:
+    # Implied by the order above, checked directly on the drawn graph: no package reaches one that reaches it back.
+    edges: dict[str, set[str]] = {}
+    for path in _modules():
+        source = _key(path).partition(".")[0]
+        for name in _imports(path):
+            target = _target(name)
+            if target is not None and target.partition(".")[0] != source:
+                edges.setdefault(source, set()).add(target.partition(".")[0])
+
+    def reaches(a: str, b: str, seen: frozenset[str] = frozenset()) -> bool:
+        return any(n == b or (n not in seen and reaches(n, b, seen | {n})) for n in edges.get(a, ()))
+
+    circles = [(a, b) for a in edges for b in edges[a] if reaches(b, a)]
+    assert not circles
 
 
 def test_the_project_never_names_the_shared_folder() -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import typer
 
-from trajplan.cli import app
+from trajplan.cli.app import app
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

@@ -5,37 +5,45 @@
     solution = trajplan.solve("tasks/thesis/ex1-ibm7535-alpha0.5.toml", population=40, generations=30)
     print(solution.T, solution.J, solution.binding)
     run = solution.sample(numpy.linspace(0.0, solution.T, 50))  # q, qd, qdd, qddd, tau at those times
-    solution.save("outputs/ex1")  # trajectory.h5 and the plots (see the README, "From Python")
+    trajplan.save(solution, "outputs/ex1")  # trajectory.h5 and the plots (see the README, "From Python")
     trajplan.export_solution(solution, "outputs/ex1/trajectory.json", "json", rate=500)  # ROS 2 JointTrajectory
 
-Importing the package is light and changes nothing in the caller's process: the names below are loaded on first
-use (module ``__getattr__``), so ``import trajplan`` does not pull in the URDF reader, scipy, HDF5 or matplotlib.
+This module is the facade: the command line calls the same functions. Importing the package is light and changes
+nothing in the caller's process: the names below are loaded on first use (module ``__getattr__``), so
+``import trajplan`` does not pull in the URDF reader, scipy, HDF5 or matplotlib.
 """
 
 from __future__ import annotations
 
 import importlib
+from collections.abc import Mapping
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import InfeasibleTaskError, InputError, RobotError, TaskError, TrajplanError
+from trajplan.terms import DEFAULT_DPI, VERSION, ExportFormat, PlotFormat
 
-__version__ = "0.2.0"
+__version__ = VERSION
 
 if TYPE_CHECKING:
-    from trajplan.admissible import JointLimits, LimitUsage
-    from trajplan.dynamics import inverse_dynamics
-    from trajplan.export import ExportError, ExportFormat
-    from trajplan.output import read_solution
-    from trajplan.robot import RobotModel, load_robot
-    from trajplan.solution import Solution, Trajectory
-    from trajplan.solver import Progress
-    from trajplan.task import Task, load_task
-    from trajplan.verification import Verification, verify_solution
+    from matplotlib.figure import Figure
+
+    from trajplan.io.export import ExportError
+    from trajplan.io.result import read_solution
+    from trajplan.method.admissible import JointLimits, LimitUsage
+    from trajplan.plan.solution import Solution, Trajectory
+    from trajplan.plan.solve import Failure, Progress
+    from trajplan.plan.verify import Verification, verify_solution
+    from trajplan.problem.budget import TaskCheck
+    from trajplan.problem.spec import Task
+    from trajplan.robot.dynamics import inverse_dynamics
+    from trajplan.robot.model import RobotModel
+    from trajplan.robot.urdf import load_robot
 
 __all__ = [
     "ExportError",
+    "Failure",
     "InfeasibleTaskError",
     "InputError",
     "JointLimits",
@@ -44,35 +52,42 @@ __all__ = [
     "RobotModel",
     "Solution",
     "Task",
+    "TaskCheck",
     "TaskError",
     "Trajectory",
     "TrajplanError",
     "Verification",
     "__version__",
+    "check",
     "export_solution",
+    "figures",
     "inverse_dynamics",
     "load_robot",
     "load_task",
+    "read_result",
     "read_solution",
+    "save",
     "solve",
+    "verify",
     "verify_solution",
 ]
 
 # Public name → the module that defines it, imported on first access.
 _LAZY = {
-    "load_task": "trajplan.task",
-    "Task": "trajplan.task",
-    "load_robot": "trajplan.robot",
-    "RobotModel": "trajplan.robot",
-    "inverse_dynamics": "trajplan.dynamics",
-    "JointLimits": "trajplan.admissible",
-    "LimitUsage": "trajplan.admissible",
-    "Solution": "trajplan.solution",
-    "Trajectory": "trajplan.solution",
-    "Verification": "trajplan.verification",
-    "verify_solution": "trajplan.verification",
-    "read_solution": "trajplan.output",
-    "ExportError": "trajplan.export",
+    "Task": "trajplan.problem.spec",
+    "load_robot": "trajplan.robot.urdf",
+    "RobotModel": "trajplan.robot.model",
+    "inverse_dynamics": "trajplan.robot.dynamics",
+    "JointLimits": "trajplan.method.admissible",
+    "LimitUsage": "trajplan.method.admissible",
+    "Solution": "trajplan.plan.solution",
+    "Trajectory": "trajplan.plan.solution",
+    "Failure": "trajplan.plan.solve",
+    "TaskCheck": "trajplan.problem.budget",
+    "Verification": "trajplan.plan.verify",
+    "verify_solution": "trajplan.plan.verify",
+    "read_solution": "trajplan.io.result",
+    "ExportError": "trajplan.io.export",
 }
 
 
@@ -88,32 +103,93 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
+def load_task(source: str | PathLike[str] | Mapping[str, Any], base_dir: str | PathLike[str] | None = None) -> Task:
+    """Read and validate a task: the path of its TOML file, or a mapping with the TOML's structure.
+
+    A mapping (``{"robot": "robots/ibm7535.urdf", "motion": {"start": [0, 0.689], "goal": [0.433, -0.689]}}``)
+    is checked by the same rules with the same messages as a file (they name it ``<mapping>``); its relative paths
+    resolve against ``base_dir`` (default: the working directory).
+
+    Raises
+    ------
+    TaskError
+        The message names the file (or ``<mapping>``), the field and what was expected.
+    """
+    from trajplan.io.toml_task import load_task as _load
+
+    return _load(source if isinstance(source, Mapping) else Path(source), base_dir)
+
+
+def _task(task: Task | str | PathLike[str] | Mapping[str, Any], overrides: dict[str, Any]) -> Task:
+    from trajplan.io.toml_task import with_task_overrides
+    from trajplan.problem.spec import Task
+
+    if not isinstance(task, Task):
+        task = load_task(task)
+    return with_task_overrides(task, **overrides) if overrides else task
+
+
+def check(
+    task: Task | str | PathLike[str] | Mapping[str, Any],
+    robot: RobotModel | None = None,
+    *,
+    max_memory: int | None = None,
+    **overrides: Any,
+) -> TaskCheck:
+    """Validate a task against its robot and estimate its solve's memory, solving nothing: ``trajplan check``.
+
+    Returns
+    -------
+    TaskCheck
+        ``problem`` (the robot, start, goal, limits and ``limit_sources``, the scene), ``memory`` (the estimate
+        in bytes) and ``notes``.
+
+    Raises
+    ------
+    TaskError, RobotError
+        Bad input, or a solve that would exceed ``max_memory`` bytes (default: half the machine's memory).
+    """
+    from trajplan.problem.budget import check_task
+    from trajplan.robot.urdf import load_robot
+
+    task = _task(task, overrides)
+    if robot is None:
+        robot = load_robot(task.robot_path, task.tip_link)
+    return check_task(task, robot, max_memory)
+
+
 def solve(
-    task: Task | str | PathLike[str],
+    task: Task | str | PathLike[str] | Mapping[str, Any],
     robot: RobotModel | None = None,
     *,
     progress: Progress | None = None,
-    **overrides: int | float,
-) -> Solution:
+    raise_on_failure: bool = True,
+    max_memory: int | None = None,
+    **overrides: Any,
+) -> Solution | Failure:
     """Plan the optimal trajectory of a task (README, "The method"): the Python form of ``trajplan solve``.
 
     Parameters
     ----------
-    task : Task, str or path
-        A task read by `load_task`, or the path of its TOML file.
+    task : Task, str, path or mapping
+        A task read by `load_task`, the path of its TOML file, or a mapping with the TOML's structure.
     robot : RobotModel, optional
         The robot as read by `load_robot`; by default the task's URDF with the task's ``tip_link``.
     progress : callable, optional
         ``progress(generation, best J, mean J, feasible fraction)``, called after every generation.
+    raise_on_failure : bool
+        When no profile satisfies every limit: raise `InfeasibleTaskError` (default), or return a `Failure`
+        (``success`` False, ``reason``, the least infeasible ``profile`` and the search's ``history``).
+    max_memory : int, optional
+        Bytes the solve may take by its estimate (default: half the machine's memory), as ``--max-memory``.
     **overrides
-        Optimizer settings replacing the task's (``population=40, generations=30, seed=3, knots=6, crossover=…,
-        mutation=…`` or any other ``[optimizer]`` key), checked by the same rules as the task file and the command
-        line's options.
+        Any task field, by the same rules as the file: ``[optimizer]`` keys (``population=40, seed=3``),
+        ``alpha``/``beta``, or a whole section (``limits={"acceleration": 5}`` merges into the file's table).
 
     Returns
     -------
-    Solution
-        ``T`` (s), ``J``, ``binding``, ``usage``; ``sample(t)``, ``save(dir)``, ``plot(dir)``, ``verify()``.
+    Solution or Failure
+        ``T`` (s), ``J``, ``binding``, ``usage``, ``sample(t)``; `save`, `figures` and `verify` take it.
 
     Raises
     ------
@@ -122,19 +198,56 @@ def solve(
     InfeasibleTaskError
         No profile satisfies every limit; the message names the binding limit where it can.
     TypeError
-        An override that is not an optimizer setting.
+        An override that is no task field.
     """
-    from trajplan.robot import load_robot
-    from trajplan.solver import solve_task
-    from trajplan.task import Task, load_task, with_overrides
+    from trajplan.plan.solve import solve_problem
 
-    if not isinstance(task, Task):
-        task = load_task(task)
-    if overrides:
-        task = with_overrides(task, **overrides)
-    if robot is None:
-        robot = load_robot(task.robot_path, task.tip_link)
-    return solve_task(task, robot, progress)
+    checked = check(task, robot, max_memory=max_memory, **overrides)
+    problem = checked.problem
+    return solve_problem(problem, problem.task.optimizer, progress, raise_on_failure=raise_on_failure)
+
+
+def verify(solution: Solution) -> Verification:
+    """Re-check a solution from its profile alone: every limit on the dense grid, T, J and every stored item.
+
+    Pure: a solution carries the problem it solves. For a result file, `read_result` binds it first;
+    ``trajplan verify`` also checks the file's digests and manifest (`trajplan.io.result.verify_result`).
+    """
+    from trajplan.plan.verify import verify_solution
+
+    return verify_solution(solution)
+
+
+def figures(solution: Solution, *, arm: bool = True) -> dict[str, Figure]:
+    """The result's figures as matplotlib ``Figure`` objects keyed by name (q, qd, qdd, qddd, tau, usage,
+    convergence, summary and, with ``arm``, the arm view); a notebook shows them inline. No pyplot state."""
+    from trajplan.plots.figures import figures as _figures
+
+    return _figures(solution, arm=arm)
+
+
+def save(
+    solution: Solution, folder: str | PathLike[str], format: PlotFormat | None = "png", dpi: int = DEFAULT_DPI
+) -> Path:  # noqa: A002 (the command line's name)
+    """Write the result folder (``trajectory.h5`` and, unless ``format`` is None, the plots) atomically."""
+    from trajplan.io.result import write_result
+
+    return write_result(Path(folder), solution, plot_format=format, dpi=dpi)
+
+
+def read_result(path: str | PathLike[str], robot: RobotModel | None = None) -> Solution:
+    """Read a ``trajectory.h5`` and bind the task it stores to its robot (``robot``: by default the URDF it names).
+
+    Raises
+    ------
+    InputError
+        Not a trajplan result file.
+    TaskError, RobotError
+        Its task or its robot can no longer be read.
+    """
+    from trajplan.io.result import read_solution as _read
+
+    return _read(Path(path), robot)
 
 
 def export_solution(
@@ -151,14 +264,14 @@ def export_solution(
     Parameters
     ----------
     solution : Solution
-        A solve's result or one read by `read_solution`.
+        A solve's result or one read by `read_result`.
     path : str or path
         The file, written atomically (its folder is created); an existing file is replaced.
     format : "csv", "json" or "npz"
-        See `trajplan.export` for each layout.
+        See `trajplan.io.export` for each layout.
     rate, dt : float
         Exactly one: the sampling rate (Hz) or step (s). The times are 0, dt, 2·dt, … and T itself
-        (`trajplan.export.export_times`); every sample is exact (`Solution.sample`).
+        (`trajplan.io.export.export_times`); every sample is exact (`Solution.sample`).
     effort : bool
         JSON only: fill each point's ``effort`` with the torques (False leaves it empty).
 
@@ -174,8 +287,8 @@ def export_solution(
     InputError
         ``path`` is a folder.
     """
-    from trajplan.export import check_export_path, export_trajectory
-    from trajplan.output import add_files
+    from trajplan.io.export import check_export_path, export_trajectory
+    from trajplan.io.result import add_files
 
     path = Path(path)
     check_export_path(path)

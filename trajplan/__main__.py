@@ -1,5 +1,5 @@
 """`python -m trajplan` runs the same command line as `trajplan`."""
 
-from trajplan.cli import app
+from trajplan.cli.app import app
 
 app(prog_name="trajplan")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 _MISSING = object()
@@ -45,3 +46,25 @@ class OutputError(TrajplanError):
     def __init__(self, path: Path | str, expected: str, got: str) -> None:
         self.path, self.expected, self.got = Path(path), expected, got
         super().__init__(f"{path}: output: expected {expected}, got {got}")
+
+
+MAX_SHOWN_CHARS = 80  # characters of a user's value echoed in an error message, ellipsis included
+
+
+@dataclass(frozen=True)
+class _Cut:
+    """A value's representation cut to MAX_SHOWN_CHARS: its repr is the cut text, as ``{got!r}`` prints it."""
+
+    text: str
+
+    def __repr__(self) -> str:
+        return self.text
+
+
+def shorten(value: object) -> object:
+    """Return ``value`` for an error message, or a stand-in whose repr is cut to MAX_SHOWN_CHARS (with "…").
+
+    A rejected million-character expression or a 10^5-element list must not be echoed whole to stderr.
+    """
+    text = repr(value)
+    return value if len(text) <= MAX_SHOWN_CHARS else _Cut(text[: MAX_SHOWN_CHARS - 1] + "…")

@@ -27,16 +27,11 @@ from pathlib import Path
 from PIL import Image
 
 import trajplan
-from trajplan.plotting import (
-    DEFAULT_DPI,
-    figure_arm,
-    figure_convergence,
-    figure_series,
-    figure_summary,
-    figure_usage,
-    save_figure,
-)
-from trajplan.task import parse_task
+from trajplan.io.toml_task import parse_task
+from trajplan.plots.arm import figure_arm
+from trajplan.plots.figures import save_figure
+from trajplan.plots.series import figure_convergence, figure_series, figure_summary, figure_usage
+from trajplan.terms import DEFAULT_DPI
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent

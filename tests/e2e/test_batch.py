@@ -16,8 +16,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, Workers, local_workers, plan_jobs, run_batch, write_summary
-from trajplan.cli import app
+from trajplan.batch.jobs import RESULT_FILE, plan_jobs
+from trajplan.batch.schedule import run_batch
+from trajplan.batch.summary import write_summary
+from trajplan.batch.workers import Workers, local_workers
+from trajplan.cli.app import app
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "robots"

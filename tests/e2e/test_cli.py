@@ -14,13 +14,14 @@ from data import task_text
 from PIL import Image
 from typer.testing import CliRunner
 
-from trajplan.admissible import LIMIT_KINDS
-from trajplan.cli import app
-from trajplan.dynamics import inverse_dynamics
-from trajplan.output import read_solution
-from trajplan.plotting import figures
-from trajplan.robot import attach_payload, load_robot
-from trajplan.verification import verify_solution
+from trajplan.cli.app import app
+from trajplan.io.result import read_solution
+from trajplan.plan.verify import verify_solution
+from trajplan.plots.figures import figures
+from trajplan.robot.dynamics import inverse_dynamics
+from trajplan.robot.model import attach_payload
+from trajplan.robot.urdf import load_robot
+from trajplan.terms import LIMIT_KINDS
 
 ROOT = Path(__file__).resolve().parents[2]
 IBM = ROOT / "robots" / "ibm7535.urdf"

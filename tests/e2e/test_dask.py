@@ -23,8 +23,10 @@ import pytest
 from distributed import Client, LocalCluster
 from typer.testing import CliRunner
 
-from trajplan.batch import CONNECT_TIMEOUT, RESULT_FILE, cluster_workers, plan_jobs, run_batch
-from trajplan.cli import app
+from trajplan.batch.jobs import RESULT_FILE, plan_jobs
+from trajplan.batch.schedule import run_batch
+from trajplan.batch.workers import CONNECT_TIMEOUT, cluster_workers
+from trajplan.cli.app import app
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "robots"

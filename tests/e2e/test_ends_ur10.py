@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.problem import build_problem
-from trajplan.robot import load_robot
-from trajplan.solver import solve_problem
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
+from trajplan.plan.solve import solve_problem
+from trajplan.plan.verify import verify_solution
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
 
 ROBOTS = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
 UR10 = ROBOTS / "ur_description" / "urdf" / "ur10_robot.urdf"
@@ -31,6 +32,6 @@ def test_ur10_wrists_that_need_not_move_stay_within_a_milliradian(tmp_path: Path
     q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
     deviation = np.max(np.abs(q - problem.start), axis=0)
     assert np.all(deviation[3:] <= 1e-3), deviation
-    assert solution.verify().ok
+    assert verify_solution(solution).ok
     ends = solution.sample(np.array([0.0, solution.T]))
     assert np.max(np.abs(ends.qdd)) <= 1e-9

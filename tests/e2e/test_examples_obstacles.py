@@ -16,13 +16,13 @@ import pinocchio as pin
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.cli import app
-from trajplan.collision import scene_distances, scene_primitives
-from trajplan.dynamics import link_poses
-from trajplan.output import read_solution
-from trajplan.problem import Problem, build_problem
-from trajplan.robot import load_robot
-from trajplan.task import load_task
+from trajplan.cli.app import app
+from trajplan.io.result import read_solution
+from trajplan.io.toml_task import load_task
+from trajplan.problem.bind import Problem, build_problem
+from trajplan.robot.collision import scene_distances, scene_primitives
+from trajplan.robot.dynamics import link_poses
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = ROOT / "tasks" / "examples" / "ur5-over-box.toml"

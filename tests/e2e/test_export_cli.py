@@ -13,12 +13,13 @@ from data import task_text
 from rosbags.typesys import Stores, get_typestore
 from typer.testing import CliRunner
 
-from trajplan.cli import app
-from trajplan.export import csv_header, export_times
-from trajplan.output import read_solution, write_solution
-from trajplan.robot import load_robot
-from trajplan.solver import solve_task
-from trajplan.task import parse_task, with_overrides
+from trajplan.cli.app import app
+from trajplan.io.export import csv_header, export_times
+from trajplan.io.hdf5 import write_solution
+from trajplan.io.result import read_solution
+from trajplan.io.toml_task import parse_task, with_overrides
+from trajplan.plan.solve import solve_task
+from trajplan.robot.urdf import load_robot
 
 SERIES = ("q", "qd", "qdd", "qddd", "tau")
 runner = CliRunner()
@@ -205,7 +206,7 @@ def test_a_folder_as_output_and_an_unknown_format_are_refused(result: Path, tmp_
 
 
 def test_an_export_into_a_result_folder_keeps_it_verifiable(tmp_path: Path, result: Path) -> None:
-    from trajplan.output import write_result
+    from trajplan.io.result import write_result
 
     folder = write_result(tmp_path / "r", read_solution(result), None)  # a result folder, with its manifest
     outcome = runner.invoke(app, ["export", str(folder / "trajectory.h5"), "--format", "csv", "--rate", "50"])

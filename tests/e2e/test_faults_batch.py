@@ -29,8 +29,10 @@ import pytest
 from data import task_text
 from typer.testing import CliRunner
 
-from trajplan.batch import RESULT_FILE, Workers, plan_jobs, run_batch
-from trajplan.cli import app
+from trajplan.batch.jobs import RESULT_FILE, plan_jobs
+from trajplan.batch.schedule import run_batch
+from trajplan.batch.workers import Workers
+from trajplan.cli.app import app
 
 # Seconds after which a wait for a subprocess's state fails the test: a guard against a hung command, never
 # a deadline the machine must meet (each wait ends as soon as the state is reached).
@@ -359,7 +361,7 @@ def test_result_json_carries_the_solver_wall_time(tmp_path: Path) -> None:
 
 
 def test_a_stop_before_the_first_job_runs_nothing(tmp_path: Path) -> None:
-    from trajplan.batch import Stop, local_workers
+    from trajplan.batch.workers import Stop, local_workers
 
     jobs = plan_jobs(_tasks(tmp_path / "tasks", 2), tmp_path / "out", plots=False)
     stop = Stop()
@@ -384,7 +386,7 @@ class _Inline(Executor):
 
 def _failing_writer(monkeypatch: pytest.MonkeyPatch, error: BaseException, after: int) -> None:
     """Make every result folder after the first ``after`` fail with ``error``, as a full disk would."""
-    from trajplan import batch
+    from trajplan.batch import jobs as batch
 
     calls: list[Path] = []
 

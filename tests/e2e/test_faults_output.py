@@ -27,14 +27,17 @@ import pytest
 from data import task_text
 from typer.testing import CliRunner
 
-from trajplan import output, solver
-from trajplan.cli import app
+from trajplan.cli.app import app
 from trajplan.errors import InputError, OutputError
-from trajplan.output import MANIFEST, RECOMPUTED, manifest_problems, read_solution, write_result, write_solution
-from trajplan.robot import RobotModel, load_robot
-from trajplan.solution import Solution
-from trajplan.task import parse_task
-from trajplan.verification import verify_result
+from trajplan.io import atomic, hdf5
+from trajplan.io import result as io_result
+from trajplan.io.hdf5 import RECOMPUTED, write_solution
+from trajplan.io.result import MANIFEST, manifest_problems, read_solution, verify_result, write_result
+from trajplan.io.toml_task import parse_task
+from trajplan.plan import solve as solver
+from trajplan.plan.solution import Solution
+from trajplan.robot.model import RobotModel
+from trajplan.robot.urdf import load_robot
 
 runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
@@ -97,7 +100,7 @@ def test_disk_full_is_the_error_line_and_the_old_result_stays(
         written.append(len(data))
         return real_write(fd, data)
 
-    monkeypatch.setattr(output.os, "write", full_disk)
+    monkeypatch.setattr(atomic.os, "write", full_disk)
     with pytest.raises(OutputError) as caught:
         write_result(folder, other, plot_format=None)
     assert str(caught.value) == (
@@ -141,7 +144,7 @@ def test_a_real_full_disk_exits_1_with_the_error_line(task_file: Path, solution:
 def test_hdf5_on_a_full_disk_is_an_error_not_a_crash(solution: Solution, tmp_path: Path) -> None:
     # The HDF5 writer alone into 8 kB. Before it built the file in memory, HDF5's failed metadata flush left
     # half-closed objects that its exit handler then freed twice: exit 139 (SIGSEGV in H5FO_top_decr).
-    script = "import pickle, sys; from trajplan.output import write_solution; "
+    script = "import pickle, sys; from trajplan.io.hdf5 import write_solution; "
     script += "write_solution(sys.argv[1], pickle.load(sys.stdin.buffer))"
     with _tmpfs(tmp_path / "tiny", "size=8k") as tiny:
         crash = subprocess.run(
@@ -166,7 +169,7 @@ def test_a_failure_while_drawing_the_plots_leaves_the_old_folder(
 ) -> None:
     folder = write_result(tmp_path / "r", solution, plot_format=None)
     drawn = []
-    real_save = output.save_figure
+    real_save = io_result.save_figure
 
     def killed_at_the_third(fig: object, target: object, fmt: str, **options: object) -> None:
         if len(drawn) == 2:
@@ -174,7 +177,7 @@ def test_a_failure_while_drawing_the_plots_leaves_the_old_folder(
         drawn.append(fig)
         real_save(fig, target, fmt, **options)
 
-    monkeypatch.setattr(output, "save_figure", killed_at_the_third)
+    monkeypatch.setattr(io_result, "save_figure", killed_at_the_third)
     with pytest.raises(KeyboardInterrupt):
         write_result(folder, other)
     assert _listing(tmp_path) == ["r"]
@@ -186,7 +189,7 @@ def test_a_failure_while_staging_removes_the_staging_folder(
 ) -> None:
     extra = {f"note{k}.txt": str(k) for k in range(4)}
     folder = write_result(tmp_path / "r", solution, plot_format=None, extra_files=extra)
-    real_write_new, files = output._write_new, []
+    real_write_new, files = io_result._write_new, []
 
     def killed_at_the_fourth(path: Path, data: bytes) -> None:
         if len(files) == 3:
@@ -194,7 +197,7 @@ def test_a_failure_while_staging_removes_the_staging_folder(
         files.append(path)
         real_write_new(path, data)
 
-    monkeypatch.setattr(output, "_write_new", killed_at_the_fourth)
+    monkeypatch.setattr(io_result, "_write_new", killed_at_the_fourth)
     with pytest.raises(KeyboardInterrupt):
         write_result(folder, other, plot_format=None, extra_files=extra)
     assert files[0].parent.name.startswith(".r.") and not files[0].parent.exists()
@@ -209,16 +212,17 @@ def test_kill_9_during_a_resolve_leaves_the_old_folder_whole(solution: Solution,
     # The writer's process is killed (SIGKILL: no clean-up runs) after three files of the new folder.
     script = """
 import os, pickle, signal, sys
-from trajplan import output
-real, count = output._write_new, []
+from trajplan.io import atomic, hdf5
+from trajplan.io import result as io_result
+real, count = io_result._write_new, []
 def write_new(path, data):
     if len(count) == 3:
         os.kill(os.getpid(), signal.SIGKILL)
     count.append(path)
     real(path, data)
-output._write_new = write_new
+io_result._write_new = write_new
 extra = {f"note{k}.txt": "new" for k in range(4)}
-output.write_result(sys.argv[1], pickle.load(sys.stdin.buffer), plot_format=None, extra_files=extra)
+io_result.write_result(sys.argv[1], pickle.load(sys.stdin.buffer), plot_format=None, extra_files=extra)
 """
     killed = subprocess.run(
         [sys.executable, "-c", script, str(folder)], input=pickle.dumps(solution), capture_output=True
@@ -255,13 +259,13 @@ def test_a_symlink_planted_at_the_result_name_during_the_solve_is_replaced_not_f
 ) -> None:
     victim = tmp_path / "victim"
     victim.mkdir()
-    real_image = output.solution_image
+    real_image = io_result.solution_image
 
     def plant_then_render(sol: Solution) -> bytes:  # after the check, before the swap
         (tmp_path / "r").symlink_to(victim)
         return real_image(sol)
 
-    monkeypatch.setattr(output, "solution_image", plant_then_render)
+    monkeypatch.setattr(io_result, "solution_image", plant_then_render)
     folder = write_result(tmp_path / "r", solution, plot_format=None)
     assert not folder.is_symlink() and _listing(victim) == [] and victim.is_dir()
     _assert_whole(folder, solution, NO_PLOTS)
@@ -294,7 +298,7 @@ def test_a_staged_file_is_never_opened_through_a_symlink(tmp_path: Path) -> None
     victim.write_text("precious")
     (tmp_path / "q.png").symlink_to(victim)
     with pytest.raises(FileExistsError):
-        output._write_new(tmp_path / "q.png", b"png")
+        io_result._write_new(tmp_path / "q.png", b"png")
     assert victim.read_text() == "precious"
 
 
@@ -334,9 +338,9 @@ def test_concurrent_writers_never_mix(
     solution: Solution, other: Solution, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, swap: str
 ) -> None:
     if swap == "rename aside":
-        monkeypatch.setattr(output, "_renameat2", lambda: None)  # the portable path (no renameat2)
+        monkeypatch.setattr(atomic, "_renameat2", lambda: None)  # the portable path (no renameat2)
     else:
-        monkeypatch.setattr(output, "_swap_by_renaming", _never_called)  # the exchange is what runs here
+        monkeypatch.setattr(atomic, "_swap_by_renaming", _never_called)  # the exchange is what runs here
     folder = tmp_path / "r"
     errors: list[BaseException] = []
     done = threading.Event()
@@ -374,10 +378,11 @@ def test_concurrent_writers_never_mix(
 def test_concurrent_writer_processes_never_mix(solution: Solution, other: Solution, tmp_path: Path) -> None:
     script = """
 import pickle, sys
-from trajplan import output
+from trajplan.io import atomic, hdf5
+from trajplan.io import result as io_result
 solution = pickle.load(sys.stdin.buffer)
 for k in range(4):
-    output.write_result(sys.argv[1], solution, plot_format=None, extra_files={"result.json": sys.argv[2]})
+    io_result.write_result(sys.argv[1], solution, plot_format=None, extra_files={"result.json": sys.argv[2]})
 """
     folder = tmp_path / "r"
     processes = [
@@ -492,7 +497,15 @@ def test_a_read_only_output_folder_is_refused_before_solving(
 # verify or covered by its SHA-256. A new item makes test_the_layout_is_the_one_listed fail until it is added.
 ITEMS = sorted(
     [
-        *("/@joint_names", "/@robot_path", "/@robot_sha256", "/@task_name", "/@task_path", "/@task_toml"),
+        *(
+            "/@joint_names",
+            "/@robot_path",
+            "/@robot_sha256",
+            "/@task_name",
+            "/@task_document",
+            "/@task_path",
+            "/@task_toml",
+        ),
         *("/@trajplan_version", "/@units"),
         *(f"/limits/{name}" for name in ("acceleration", "effort", "jerk", "lower", "upper", "velocity")),
         *(
@@ -562,7 +575,7 @@ refine_knots = 9
 
 def test_the_layout_is_the_one_listed(stored: Path) -> None:
     with h5py.File(stored) as f:
-        assert sorted(output._items(f)) == ITEMS
+        assert sorted(hdf5._items(f)) == ITEMS
     assert set(ITEMS) | set(CELL_ITEMS) >= RECOMPUTED
 
 
@@ -582,7 +595,7 @@ def test_a_result_with_via_points_and_obstacles_lists_them_and_verifies(cell: tu
     stored, robot = cell
     with h5py.File(stored) as f:
         # the small task's items, but its reference, and the cell's
-        assert sorted(output._items(f)) == sorted([*(i for i in ITEMS if not i.startswith("/reference")), *CELL_ITEMS])
+        assert sorted(hdf5._items(f)) == sorted([*(i for i in ITEMS if not i.startswith("/reference")), *CELL_ITEMS])
     assert verify_result(stored, robot).problems == ()
 
 
@@ -608,8 +621,8 @@ def _changed(value: object, item: str) -> object:
     array = np.array(value)
     if array.dtype.kind in "OSU":
         edited = [x.decode() if isinstance(x, bytes) else str(x) for x in array.ravel()]
-        # the task's TOML must still parse: a comment changes its bytes, not its meaning
-        edited[0] += "\n# edited\n" if item == "/@task_toml" else "x"
+        # the task's TOML and its document must still parse: a comment or a space changes their bytes, not their meaning
+        edited[0] += {"/@task_toml": "\n# edited\n", "/@task_document": " "}.get(item, "x")
         return edited[0] if array.ndim == 0 else np.array(edited, dtype=h5py.string_dtype()).reshape(array.shape)
     if array.dtype.kind == "b":
         return np.logical_not(array)
@@ -763,7 +776,7 @@ def test_a_result_verifies_from_any_working_directory(
     import os
     import re
 
-    from trajplan.task import load_task, with_overrides
+    from trajplan.io.toml_task import load_task, with_overrides
 
     relative = Path(os.path.relpath(robot.path, tmp_path)).as_posix()
     text = re.sub(r'(?m)^robot = ".*"$', f'robot = "{relative}"', task_file.read_text())
@@ -787,6 +800,8 @@ def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, s
         text = f.attrs["task_toml"]
         text = text.decode() if isinstance(text, bytes) else str(text)
         f.attrs["task_toml"] = text.replace('robot = "', 'robot = "/nowhere/', 1)
+        document = json.loads(f.attrs["task_document"])
+        f.attrs["task_document"] = json.dumps(document | {"robot": "/nowhere/robot.urdf"})
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
     assert result.exit_code == 0, result.output
     assert "warning: no arm view:" in result.output and "robot" in result.output

@@ -8,8 +8,9 @@ import pytest
 import typer.main
 from typer.testing import CliRunner
 
-from trajplan import cli, plotting, task
-from trajplan.cli import app
+from trajplan import terms
+from trajplan.cli.app import app
+from trajplan.problem import spec as task
 
 runner = CliRunner()
 COMMANDS = ("solve", "check", "plot", "verify", "batch")
@@ -71,5 +72,4 @@ def test_the_defaults_named_in_the_help_are_the_library_s() -> None:
         assert f"optimizer.{key}, {value})" in solve
     assert f"optimizer.population, {task.REFINED_POPULATION}; {task.DEFAULT_POPULATION} with --no-refine" in solve
     assert f"optimizer.generations, {task.REFINED_GENERATIONS}; {task.DEFAULT_GENERATIONS} with --no-" in solve
-    assert cli.DPI == plotting.DEFAULT_DPI
-    assert f"[default: {plotting.DEFAULT_DPI}" in solve and f"[default: {plotting.DEFAULT_DPI}" in _help("plot")
+    assert f"[default: {terms.DEFAULT_DPI}" in solve and f"[default: {terms.DEFAULT_DPI}" in _help("plot")

@@ -13,14 +13,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan import solve
-from trajplan.cli import app
-from trajplan.collision import scene_distances
+from trajplan import save, solve
+from trajplan.cli.app import app
 from trajplan.errors import InfeasibleTaskError, TaskError
-from trajplan.output import read_solution
-from trajplan.problem import build_problem
-from trajplan.robot import load_robot
-from trajplan.task import load_task
+from trajplan.io.result import read_solution
+from trajplan.io.toml_task import load_task
+from trajplan.plan.verify import verify_solution
+from trajplan.problem.bind import build_problem
+from trajplan.robot.collision import scene_distances
+from trajplan.robot.urdf import load_robot
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 ARM = DATA / "planar2r.urdf"
@@ -59,7 +60,7 @@ def test_an_obstacle_on_the_path_is_avoided_with_its_margin_and_costs_time(tmp_p
     assert d >= problem.scene.margin
     assert blocked.clearance.distance >= problem.scene.margin
     assert blocked.clearance.distance == pytest.approx(d, abs=1e-5)  # the reported closest approach is the true one
-    assert blocked.verify().ok
+    assert verify_solution(blocked).ok
 
 
 def test_via_points_are_passed_within_their_tolerance_at_the_reported_times(tmp_path: Path) -> None:
@@ -79,9 +80,9 @@ tolerance = [0.05, 0.02]
     at = solution.sample(times).q
     np.testing.assert_allclose(at[0], [0.6, 1.2], rtol=0, atol=1e-9)  # exact: met to rounding
     assert np.all(np.abs(at[1] - [1.5, np.pi / 3]) <= np.array([0.05, 0.02]) + 1e-9)
-    assert solution.verify().ok
+    assert verify_solution(solution).ok
     # and the file says the same
-    folder = solution.save(tmp_path / "out")
+    folder = save(solution, tmp_path / "out")
     stored = read_solution(folder / "trajectory.h5")
     np.testing.assert_array_equal(stored.via_xi, solution.via_xi)
 

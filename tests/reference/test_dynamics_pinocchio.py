@@ -10,8 +10,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from trajplan.dynamics import gravity_torques, inverse_dynamics, link_poses, rigid_body_torques, tip_pose
-from trajplan.robot import InertiaWarning, RobotModel, attach_payload, load_robot, replace_joint_data
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import gravity_torques, inverse_dynamics, link_poses, rigid_body_torques, tip_pose
+from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 # example-robot-data (a test dependency) installs its URDFs as package data, without a Python module.

@@ -14,8 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from trajplan.dynamics import gravity_torques, inverse_dynamics
-from trajplan.robot import InertiaWarning, RobotModel, attach_payload, load_robot
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import gravity_torques, inverse_dynamics
+from trajplan.robot.model import RobotModel, attach_payload
+from trajplan.robot.urdf import load_robot
 
 # The golden values agree with Pinocchio to 2e-14 N·m, so 1e-9 relative is loose for a correct model and still
 # catches any slip in a table reading: the thesis's two PUMA misprints (link 2 Iyy = 0.542, link 4 p_y = 0.19) move

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from data.arm2r import GOAL, GRAVITY, START, coriolis, gravity, mass_matrix
 
-from trajplan.admissible import (
+from trajplan.method.admissible import (
     MONOTONE_TOLERANCE,
     POSITION_TOLERANCE,
     AdmissibleSet,
@@ -22,7 +22,7 @@ from trajplan.admissible import (
     limit_usage,
     torque_band,
 )
-from trajplan.profile import Derivatives, profile_derivatives, xi_grid
+from trajplan.method.profile import Derivatives, profile_derivatives, xi_grid
 
 INF2 = np.full(2, np.inf)
 

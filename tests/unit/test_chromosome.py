@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trajplan.chromosome import MIN_MARGIN, chromosome_layout, decode, encode, seed_individuals
+from trajplan.method.chromosome import MIN_MARGIN, chromosome_layout, decode, encode, seed_individuals
 
 START = np.array([0.0, -np.pi / 3, -np.pi / 10])
 GOAL = np.array([np.pi, 0.0, 0.0])

@@ -9,7 +9,7 @@ from scipy.optimize import lsq_linear
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
-from trajplan.collision import (
+from trajplan.robot.collision import (
     Boxes,
     Capsules,
     Obstacles,

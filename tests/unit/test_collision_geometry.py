@@ -17,9 +17,11 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from trajplan.dynamics import collision_poses, link_poses
 from trajplan.errors import RobotError
-from trajplan.robot import InertiaWarning, RobotModel, attach_payload, load_robot, replace_joint_data
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import collision_poses, link_poses
+from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
+from trajplan.robot.urdf import load_robot
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ARM = DATA / "collision_arm.urdf"

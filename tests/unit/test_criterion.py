@@ -10,15 +10,15 @@ import pytest
 from data.arm2r import GOAL, GRAVITY, START, coriolis, gravity, mass_matrix
 from scipy.optimize import brentq, minimize_scalar
 
-from trajplan.admissible import AdmissibleSet, JointLimits, admissible_durations, limit_usage, torque_band
-from trajplan.criterion import (
+from trajplan.method.admissible import AdmissibleSet, JointLimits, admissible_durations, limit_usage, torque_band
+from trajplan.method.criterion import (
     CriterionCoefficients,
     best_duration,
     criterion_coefficients,
     criterion_value,
     unconstrained_minimiser_eq317,
 )
-from trajplan.profile import Derivatives, profile_derivatives, quadrature_weights, time_scale, xi_grid
+from trajplan.method.profile import Derivatives, profile_derivatives, quadrature_weights, time_scale, xi_grid
 
 INF2 = np.full(2, np.inf)
 N_XI = 41

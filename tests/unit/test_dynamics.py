@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.dynamics import (
+from trajplan.robot.dynamics import (
     friction_torques,
     gravity_torques,
     inverse_dynamics,
@@ -16,7 +16,8 @@ from trajplan.dynamics import (
     tip_pose,
     torque_terms,
 )
-from trajplan.robot import RobotModel, load_robot, replace_joint_data
+from trajplan.robot.model import RobotModel, replace_joint_data
+from trajplan.robot.urdf import load_robot
 
 G = 9.81  # m/s²
 

@@ -11,9 +11,8 @@ from ruckig import InputParameter, Ruckig, Trajectory
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
-from trajplan.problem import build_problem
-from trajplan.profile import (
-    ENDS,
+from trajplan.io.toml_task import load_task
+from trajplan.method.profile import (
     CompositeProfile,
     SplineProfile,
     breakpoint_jerk,
@@ -26,9 +25,11 @@ from trajplan.profile import (
     spline_profile_derivatives,
     spline_range,
 )
-from trajplan.robot import load_robot
-from trajplan.solver import solve_problem
-from trajplan.task import load_task
+from trajplan.plan.solve import solve_problem
+from trajplan.plan.verify import verify_solution
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
+from trajplan.terms import ENDS
 
 ROOT = Path(__file__).resolve().parents[2]
 ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
@@ -148,14 +149,14 @@ def test_acceleration_ends_start_and_stop_smoothly_near_ruckigs_minimum(
     t = np.linspace(0.0, solution.T, 100_001)
     assert np.max(np.abs(solution.sample(t).qddd)) <= j * (1 + 1e-6)
     assert solution.usage.jerk[0] <= 1 + 1e-9
-    assert solution.verify().ok
+    assert verify_solution(solution).ok
 
 
 def test_the_search_alone_keeps_the_end_conditions_too(tmp_path: Path) -> None:
     problem = _problem(
         tmp_path, "velocity = [1.0]\nacceleration = [3.0]\njerk = [20.0]\neffort = [1000.0]", "acceleration"
     )
-    from trajplan.task import with_overrides
+    from trajplan.io.toml_task import with_overrides
 
     problem = build_problem(with_overrides(problem.task, refine=False), problem.robot)
     solution = solve_problem(problem)
@@ -177,7 +178,7 @@ def test_velocity_ends_keep_the_thesis_acceleration_step(tmp_path: Path) -> None
 def test_check_warns_of_the_unbounded_jerk_of_velocity_ends(tmp_path: Path) -> None:
     from typer.testing import CliRunner
 
-    from trajplan.cli import app
+    from trajplan.cli.app import app
 
     limits = "velocity = [1.0]\nacceleration = [3.0]\njerk = [20.0]\neffort = [1000.0]"
     for ends, warned in (("velocity", True), ("acceleration", False)):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from trajplan.errors import InputError, TrajplanError
-from trajplan.export import (
+from trajplan.io.export import (
     MAX_POINTS,
     TIME_RESOLUTION,
     ExportError,
@@ -25,7 +25,7 @@ from trajplan.export import (
     to_json,
     to_npz,
 )
-from trajplan.solution import Solution, Trajectory
+from trajplan.plan.solution import Solution, Trajectory
 
 SERIES = ("q", "qd", "qdd", "qddd", "tau")
 INT32_MAX = 2**31 - 1

@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from trajplan.genetic import (
+from trajplan.method.genetic import (
     Fitness,
     GeneticSettings,
     differential_crossover,

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.cli import app
+from trajplan.cli.app import app
 from trajplan.errors import InfeasibleTaskError, TaskError
-from trajplan.problem import build_problem
-from trajplan.robot import load_robot
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data"

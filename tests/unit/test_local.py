@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trajplan.local import ModelValues, minimize_constrained
+from trajplan.method.local import ModelValues, minimize_constrained
 
 
 def _quadratic_over_halfspaces(centre: np.ndarray, normals: np.ndarray, offsets: np.ndarray):

@@ -9,18 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.admissible import LIMIT_KINDS
 from trajplan.errors import InputError, OutputError
-from trajplan.output import (
-    atomic_file,
-    atomic_folder,
-    check_result_folder,
-    read_solution,
-    write_result,
-    write_solution,
-    write_text,
-)
-from trajplan.solution import Solution
+from trajplan.io.atomic import atomic_file, atomic_folder, write_text
+from trajplan.io.hdf5 import write_solution
+from trajplan.io.result import check_result_folder, read_solution, write_result
+from trajplan.plan.solution import Solution
+from trajplan.terms import LIMIT_KINDS
 
 
 def _assert_equal(a: object, b: object, name: str) -> None:
@@ -41,7 +35,10 @@ def _assert_same(read: Solution, written: Solution) -> None:
     for field in dataclasses.fields(Solution):
         a, b = getattr(read, field.name), getattr(written, field.name)
         if field.name == "problem":
-            assert a is None  # the bound robot is not stored: it is rebuilt from the task text and robot path
+            # bound again on reading, from the stored task document and the robot file: the same problem
+            assert a is not None and a.task.name == b.task.name and a.robot.sha256 == b.robot.sha256
+            _assert_equal(a.limits, b.limits, "problem.limits")
+            _assert_equal(a.start, b.start, "problem.start") or _assert_equal(a.goal, b.goal, "problem.goal")
         else:
             _assert_equal(a, b, field.name)
 

@@ -20,21 +20,13 @@ from matplotlib.patches import Rectangle
 from matplotlib.text import Text
 from PIL import Image
 
-from trajplan.admissible import LIMIT_KINDS, JointLimits, limit_usage
-from trajplan.plotting import (
-    DEFAULT_DPI,
-    STYLE,
-    criterion_ticks,
-    figure_convergence,
-    figure_series,
-    figure_usage,
-    figures,
-    fit_label,
-    save_figure,
-    shown_limits,
-)
-from trajplan.solution import History, RefinementStage, Solution, Trajectory
-from trajplan.task import Reference
+from trajplan.method.admissible import JointLimits, limit_usage
+from trajplan.plan.solution import History, RefinementStage, Solution, Trajectory
+from trajplan.plots.figures import figures, save_figure
+from trajplan.plots.series import criterion_ticks, figure_convergence, figure_series, figure_usage, shown_limits
+from trajplan.plots.style import STYLE, fit_label
+from trajplan.problem.spec import Reference
+from trajplan.terms import DEFAULT_DPI, LIMIT_KINDS
 
 PANDA_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
 LONG_NAMES = (  # longer than any panel title or bar slot: they must be wrapped or abbreviated
@@ -99,6 +91,7 @@ def _solution(
             ),
         )
     return Solution(
+        problem=None,  # a stand-in: the series figures read the solution alone
         task_name="synthetic",
         task_text="",
         task_path="synthetic.toml",

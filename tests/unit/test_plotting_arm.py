@@ -26,9 +26,9 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from test_plotting import _boxes, _outside, _overlaps, _renderer, _texts
 
 import trajplan
-from trajplan.collision import Boxes, Capsules, Obstacles, Scene, Spheres
-from trajplan.dynamics import link_poses, tip_pose
-from trajplan.plotting import (
+from trajplan import save
+from trajplan.plan.solution import Solution
+from trajplan.plots.arm import (
     _BOX_FACES,
     SECTION_POINTS,
     ArmLayer,
@@ -36,13 +36,15 @@ from trajplan.plotting import (
     arm_view,
     box_corners,
     figure_arm,
-    figures,
     obstacle_layer,
     project,
-    save_figure,
 )
-from trajplan.robot import InertiaWarning, RobotModel, load_robot
-from trajplan.solution import Solution
+from trajplan.plots.figures import figures, save_figure
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres
+from trajplan.robot.dynamics import link_poses, tip_pose
+from trajplan.robot.model import RobotModel
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = {"population": 8, "generations": 2, "refine": False, "seed": 3}  # a solve of well under a second
@@ -153,9 +155,9 @@ def test_a_planar_arm_in_a_vertical_plane_is_drawn_in_x_z(planar: Solution) -> N
 
 
 def test_the_robot_is_rebuilt_from_a_stored_result(planar: Solution, tmp_path: Path) -> None:
-    planar.save(tmp_path / "result", format=None)
+    save(planar, tmp_path / "result", None)
     stored = trajplan.read_solution(tmp_path / "result" / "trajectory.h5")
-    assert stored.problem is None
+    assert stored.problem is not None and stored.problem is not planar.problem  # bound again from the file
     redrawn = np.column_stack(_line(figure_arm(stored), "arm-pose-11").get_data())
     np.testing.assert_allclose(redrawn, _planar3r_points(planar.trajectory.q[-1]), rtol=0, atol=1e-12)
 

@@ -9,9 +9,10 @@ import pytest
 from data import task_text
 
 from trajplan.errors import TaskError
-from trajplan.problem import build_problem
-from trajplan.robot import load_robot, replace_joint_data
-from trajplan.task import parse_task
+from trajplan.io.toml_task import parse_task
+from trajplan.problem.bind import build_problem
+from trajplan.robot.model import replace_joint_data
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 IBM = ROOT / "robots" / "ibm7535.urdf"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from trajplan.profile import (
+from trajplan.method.profile import (
     Derivatives,
     breakpoint_jerk,
     compose,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from trajplan.profile import knot_crossing_samples, motion_derivatives, profile_derivatives
+from trajplan.method.profile import knot_crossing_samples, motion_derivatives, profile_derivatives
 
 
 def _profiles(rng: np.random.Generator, n_pop: int, n_path: int, n_motion: int) -> tuple[np.ndarray, np.ndarray]:

@@ -9,12 +9,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from trajplan.problem import build_problem
-from trajplan.profile import SplineProfile, fit_spline, xi_grid
-from trajplan.refinement import refine_profile, spline_seeds, stage_grid, stage_model, torque_jacobians
-from trajplan.robot import load_robot
-from trajplan.solver import solve_problem
-from trajplan.task import load_task, with_overrides
+from trajplan.io.toml_task import load_task, with_overrides
+from trajplan.method.profile import SplineProfile, fit_spline, xi_grid
+from trajplan.plan.refine import refine_profile, spline_seeds, stage_grid, stage_model, torque_jacobians
+from trajplan.plan.solve import solve_problem
+from trajplan.plan.verify import verify_solution
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
@@ -125,7 +126,7 @@ def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_sea
     assert isinstance(solution.profile, SplineProfile)
     assert expected <= solution.T <= expected * 1.005
     assert solution.history.search_J >= solution.J  # never worse than the search alone
-    assert solution.verify().ok
+    assert verify_solution(solution).ok
     stages = solution.history.stages
     assert stages and all(s.status == "converged" for s in stages) and stages[-1].knots <= 33
 
@@ -166,4 +167,4 @@ def test_a_joint_that_need_not_move_stays_still(tmp_path: Path) -> None:
     solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
     q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
     assert np.max(np.abs(q[:, 2])) <= 1e-3
-    assert solution.verify().ok
+    assert verify_solution(solution).ok

@@ -10,9 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.dynamics import inverse_dynamics
 from trajplan.errors import RobotError
-from trajplan.robot import InertiaWarning, attach_payload, load_robot, replace_joint_data
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.dynamics import inverse_dynamics
+from trajplan.robot.model import attach_payload, replace_joint_data
+from trajplan.robot.urdf import load_robot
 
 # example-robot-data (a test dependency) installs its URDFs as package data, without a Python module.
 EXAMPLE_ROBOTS = Path(

@@ -18,9 +18,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from trajplan.cli import app
+from trajplan.cli.app import app
 from trajplan.errors import RobotError
-from trajplan.robot import MAX_URDF_BYTES, InertiaWarning, load_robot, replace_joint_data
+from trajplan.robot.chain import InertiaWarning
+from trajplan.robot.model import replace_joint_data
+from trajplan.robot.urdf import MAX_URDF_BYTES, load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE_ROBOTS = Path(

@@ -13,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.chromosome import chromosome_layout, decode, encode, seed_individuals
-from trajplan.collision import scene_distance_jacobians, scene_distances, scene_primitives
-from trajplan.dynamics import collision_poses
 from trajplan.errors import InfeasibleTaskError, TaskError
-from trajplan.problem import build_problem
-from trajplan.profile import motion_derivatives, motion_times
-from trajplan.robot import load_robot
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
+from trajplan.method.chromosome import chromosome_layout, decode, encode, seed_individuals
+from trajplan.method.profile import motion_derivatives, motion_times
+from trajplan.problem.bind import build_problem
+from trajplan.robot.collision import scene_distance_jacobians, scene_distances, scene_primitives
+from trajplan.robot.dynamics import collision_poses
+from trajplan.robot.urdf import load_robot
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ARM = DATA / "collision_arm.urdf"  # revolute, revolute, prismatic; boxes, spheres, cylinders, a mesh-only link

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from trajplan.summary import (
+from trajplan.batch.summary import (
     SUMMARY_COLUMNS,
     TABLE_WIDTH,
     RunResult,
@@ -19,7 +19,7 @@ from trajplan.summary import (
     summary_rows,
     summary_table,
 )
-from trajplan.task import load_task
+from trajplan.io.toml_task import load_task
 
 
 def _ok(key: str, run: int, J: float, **given: object) -> RunResult:

@@ -5,29 +5,20 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-import typing
 from dataclasses import MISSING, fields
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from trajplan import genetic
-from trajplan import task as task_module
+from trajplan import terms
 from trajplan.errors import TaskError
-from trajplan.task import (
-    MAX_EXPRESSION_CHARS,
-    MAX_EXPRESSION_DEPTH,
-    ExpressionBoundError,
-    JointValues,
-    LimitOverrides,
-    Task,
-    load_task,
-    parse_expression,
-    parse_task,
-    task_hash,
-    with_overrides,
-)
+from trajplan.io import expression
+from trajplan.io.expression import MAX_EXPRESSION_CHARS, MAX_EXPRESSION_DEPTH, ExpressionBoundError, parse_expression
+from trajplan.io.toml_task import load_task, parse_task, task_hash, with_overrides
+from trajplan.method import genetic
+from trajplan.problem import spec as task_module
+from trajplan.problem.spec import JointValues, LimitOverrides, Task
 
 JOINTS = ("j1", "j2", "j3")
 
@@ -166,7 +157,7 @@ def test_defaults(tmp_path: Path) -> None:
     assert task.name == "my_task.v2"  # the file's stem
     assert task.description == ""
     assert task.tip_link is None
-    np.testing.assert_array_equal(task.gravity, task_module.DEFAULT_GRAVITY)
+    np.testing.assert_array_equal(task.gravity, terms.GRAVITY)
     assert task.limits.velocity is None and task.limits.lower is None and task.limits.effort is None
     assert task.dynamics.armature is None and task.dynamics.coulomb is None and task.dynamics.viscous is None
     assert task.payload is None and task.reference is None
@@ -350,7 +341,7 @@ def test_parse_expression_refuses_deep_nesting_with_a_value_error() -> None:
     ],
 )
 def test_expression_nesting_counts_parentheses_and_pending_unary_signs(text: str, depth: int) -> None:
-    assert task_module._nesting(task_module._normalised(text)) == depth
+    assert expression._nesting(expression._normalised(text)) == depth
 
 
 def test_parse_expression_accepts_the_bounds_and_refuses_one_more() -> None:
@@ -368,12 +359,6 @@ def test_parse_expression_accepts_the_bounds_and_refuses_one_more() -> None:
         with pytest.raises(ExpressionBoundError):
             parse_expression(over)
     assert parse_expression("1e308") == 1e308 and parse_expression("1e308*1.7") == 1e308 * 1.7  # finite, kept
-
-
-def test_survival_rules_agree_with_the_genetic_search() -> None:
-    # task.py mirrors genetic.Survival (the module map forbids the import): the two must name the same rules.
-    assert typing.get_args(task_module.Survival) == typing.get_args(genetic.Survival)
-    assert task_module.DEFAULT_SURVIVAL in typing.get_args(genetic.Survival)
 
 
 def test_the_task_is_the_one_source_of_the_genetic_settings_it_gives() -> None:
@@ -565,7 +550,7 @@ def test_parse_expression_gives_a_finite_float_or_a_bound_error_on_random_expres
         else:
             assert math.isfinite(value), text
             assert len(text) <= MAX_EXPRESSION_CHARS
-            assert task_module._nesting(task_module._normalised(text)) <= MAX_EXPRESSION_DEPTH
+            assert expression._nesting(expression._normalised(text)) <= MAX_EXPRESSION_DEPTH
             outcome = "accepted"
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
     # Every outcome occurs, so the test exercises each bound.

@@ -1,0 +1,269 @@
+"""TODO docstring."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from trajplan.cli.app import (
+    _DPI_OPTION,
+    _GENERATIONS_HELP,
+    _KNOTS_HELP,
+    _MAX_MEMORY_OPTION,
+    _POPULATION_HELP,
+    _REFINE_OPTION,
+    _TASK_DEFAULT,
+    TaskArgument,
+    _bar,
+    _console,
+    _memory_bound,
+    _reported,
+    app,
+)
+from trajplan.terms import DEFAULT_DPI
+
+if TYPE_CHECKING:
+    from trajplan.plan.solution import Solution
+    from trajplan.problem.bind import Problem
+
+
+@app.command()
+def solve(
+    task_path: TaskArgument,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Output folder (default: the task's output.directory, outputs/NAME)."),
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option(help=f"Seed of the genetic algorithm ({_TASK_DEFAULT.format(key='seed', value=0)}).")
+    ] = None,
+    population: Annotated[int | None, typer.Option(help=_POPULATION_HELP)] = None,
+    generations: Annotated[int | None, typer.Option(help=_GENERATIONS_HELP)] = None,
+    knots: Annotated[int | None, typer.Option(help=_KNOTS_HELP)] = None,
+    crossover: Annotated[
+        float | None,
+        typer.Option(
+            help=f"Crossover probability per mating, 0 to 1 ({_TASK_DEFAULT.format(key='crossover', value=0.65)})."
+        ),
+    ] = None,
+    mutation: Annotated[
+        float | None,
+        typer.Option(
+            help=f"Mutation probability per gene, 0 to 1 ({_TASK_DEFAULT.format(key='mutation', value=0.04)})."
+        ),
+    ] = None,
+    refine: Annotated[bool | None, _REFINE_OPTION] = None,
+    dpi: Annotated[int, _DPI_OPTION] = DEFAULT_DPI,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress bar, no summary (default: both shown).")
+    ] = False,
+    max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None,
+) -> None:
+    """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
+    from trajplan.io.result import check_result_folder, write_result
+    from trajplan.io.toml_task import load_task, with_overrides
+    from trajplan.plan.solve import reuse_freed_memory
+    from trajplan.problem.bind import build_problem, ends_notes
+    from trajplan.problem.budget import check_memory
+    from trajplan.robot.urdf import load_robot
+
+    reuse_freed_memory()  # this process is the command's own
+    bound = _memory_bound(max_memory)
+    with _reported(quiet):
+        overrides = {
+            k: v
+            for k, v in dict(
+                seed=seed,
+                population=population,
+                generations=generations,
+                knots=knots,
+                crossover=crossover,
+                mutation=mutation,
+                refine=refine,
+            ).items()
+            if v is not None
+        }
+        task = with_overrides(load_task(task_path), **overrides)
+        directory = output if output is not None else task.output.directory
+        check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
+        robot = load_robot(task.robot_path, task.tip_link)
+        problem = build_problem(task, robot)
+        check_memory(
+            task, problem.robot.n_dof, bound, _pairs(problem)
+        )  # before any generation: a task too large wastes no time
+        if not quiet:
+            for note in ends_notes(problem):
+                typer.echo(f"warning: {note}", err=True)
+        solution = _solve_with_progress(problem, quiet)
+        folder = write_result(directory, solution, task.output.format, dpi=dpi)  # only now is there something to write
+        if not quiet:
+            _print_summary(solution, folder)
+
+
+def _solve_with_progress(problem: Problem, quiet: bool) -> Solution:
+    from rich.progress import Progress, TextColumn
+
+    from trajplan.plan.solve import solve_problem
+
+    if quiet:
+        return solve_problem(problem)
+    columns = (*_bar(), TextColumn("best J {task.fields[best]}"))
+    with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
+        job = bar.add_task(problem.task.name, total=problem.task.optimizer.generations, best="-")
+
+        def advance(generation: int, best: float, mean: float, feasible: float) -> None:
+            bar.update(job, completed=generation, best=f"{best:.6g}" if math.isfinite(best) else "-")
+
+        return solve_problem(problem, progress=advance)
+
+
+def _print_summary(solution: Solution, folder: Path) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    history = solution.history
+    rows = [("T [s]", f"{solution.T:.6g}"), ("J", f"{solution.J:.6g}")]
+    ref = solution.reference
+    if ref is not None:
+        shown = ", ".join(f"{k} = {v:.6g}" for k, v in (("T", ref.T), ("J", ref.J)) if v is not None)
+        rows.append(("reference", f"{shown} ({ref.source})"))
+    rows += [
+        ("binding limit", solution.binding),
+        ("ends", "q̇ = q̈ = 0" if solution.profile.ends == "acceleration" else "q̇ = 0 (the thesis's; q̈ steps)"),
+        ("admissible T [s]", f"[{solution.interval[0]:.6g}, {solution.interval[1]:.6g}]"),
+        ("evaluations", f"{history.evaluations} in {history.generations} generations"),
+        (
+            "search alone",
+            f"J = {history.search_J:.6g}, T = {history.search_T:.6g} s ({history.search_time:.2f} s)"
+            if math.isfinite(history.search_J)
+            else f"no feasible profile ({history.search_time:.2f} s): the refinement started from the least infeasible",
+        ),
+    ]
+    for k, t in enumerate(solution.via_times):
+        rows.append((f"via[{k}] passed at [s]", f"{t:.6g}"))
+    if solution.clearance is not None:
+        closest = solution.clearance
+        rows.append(
+            (
+                "closest approach [m]",
+                f"{closest.distance:.4g}: link '{closest.link}' to {closest.obstacle} at "
+                f"t = {solution.trajectory.t[closest.sample]:.4g} s",
+            )
+        )
+    if history.stages:
+        path = " → ".join(
+            f"{stage.knots}: " + ("infeasible" if stage.status == "infeasible" else f"{stage.J:.6g}")
+            for stage in history.stages
+        )
+        rows.append(("refinement (knots: J)", f"{path} ({sum(s.seconds for s in history.stages):.2f} s)"))
+    rows += [("wall time [s]", f"{history.wall_time:.2f}"), ("written", str(folder))]
+    table = Table(title=f"trajplan: {escape(solution.task_name)}", show_header=False)
+    for label, value in rows:  # "[s]" would otherwise be read as rich markup (strike-through) and vanish
+        table.add_row(escape(label), escape(value))
+    _console().print(table)
+
+
+@app.command()
+def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None) -> None:
+    """Validate a task and its robot and print them; solve nothing."""
+    from rich.table import Table
+
+    from trajplan.io.toml_task import load_task
+    from trajplan.problem.bind import build_problem, ends_notes
+    from trajplan.problem.budget import check_memory, format_size
+    from trajplan.robot.urdf import load_robot
+
+    bound = _memory_bound(max_memory)
+    with _reported():
+        task = load_task(task_path)
+        robot = load_robot(task.robot_path, task.tip_link)
+        problem = build_problem(task, robot)
+        memory = check_memory(task, problem.robot.n_dof, bound, _pairs(problem))
+        model, limits = problem.robot, problem.limits
+        console = _console()
+        table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
+        for column in (
+            "joint",
+            "type",
+            "start",
+            "goal",
+            "lower",
+            "upper",
+            "velocity",
+            "accel.",
+            "jerk",
+            "effort",
+            r"mass \[kg]",  # escaped: rich reads "[kg]" as markup
+        ):
+            table.add_column(column, justify="right")
+        for i, name in enumerate(model.joint_names):
+            table.add_row(
+                name,
+                model.joint_types[i],
+                *(
+                    f"{x:.6g}"
+                    for x in (
+                        problem.start[i],
+                        problem.goal[i],
+                        limits.lower[i],
+                        limits.upper[i],
+                        limits.velocity[i],
+                        limits.acceleration[i],
+                        limits.jerk[i],
+                        limits.effort[i],
+                        model.masses[i],
+                    )
+                ),
+            )
+        console.print(table)
+        if model.massless_links:
+            typer.echo(f"massless links (no <inertial>): {', '.join(model.massless_links)}")
+        if model.unset_limits:
+            typer.echo(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
+        _print_limit_sources(problem)
+        for note in ends_notes(problem):
+            typer.echo(f"warning: {note}", err=True)
+        opt = task.optimizer
+        typer.echo(
+            f"task '{task.name}': alpha = {problem.alpha}, beta = {problem.beta}, "
+            f"gravity = {problem.gravity.tolist()} m/s²; "
+            f"knots {opt.path_knots}/{opt.motion_knots}, population {opt.population}, generations {opt.generations}, "
+            f"samples {opt.samples}, seed {opt.seed}"
+            + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
+        )
+        typer.echo(f"memory: an estimated {format_size(memory.needed)} for the solve")
+
+
+def _pairs(problem: Problem) -> int:
+    """Robot collision primitives × obstacles: the memory the distances take grows with it."""
+    scene = problem.scene
+    return 0 if scene is None else scene.n_pairs
+
+
+def _print_limit_sources(problem: Problem) -> None:
+    """Where each limit came from: one line per source, naming the limits it gave (and the joints, if not all)."""
+    names = problem.robot.joint_names
+    by_source: dict[str, list[str]] = {}
+    for kind, sources in problem.limit_sources.items():
+        for source in dict.fromkeys(sources):
+            joints = [n for n, s in zip(names, sources, strict=True) if s == source]
+            by_source.setdefault(source, []).append(
+                kind if len(joints) == len(names) else f"{kind} ({', '.join(joints)})"
+            )
+    for source, kinds in by_source.items():
+        label = "no limit" if source == "none" else f"limits from {source}"
+        typer.echo(f"{label}: {', '.join(kinds)}")
+    if problem.ignored_limit_joints:
+        typer.echo(f"limits file: joints not in the chain, ignored: {', '.join(problem.ignored_limit_joints)}")
+    rest = "q̇ = q̈ = 0" if problem.ends == "acceleration" else "q̇ = 0"
+    typer.echo(f"ends: {problem.ends} ({rest} at t = 0 and t = T)")
+    if problem.via is not None:
+        typer.echo(f"via points: {problem.via.n_via}, passed in order at times the optimiser chooses")
+    if problem.scene is not None:
+        scene = problem.scene
+        typer.echo(f"obstacles: {', '.join(scene.obstacle_names)}; margin {scene.margin:.4g} m")
+        for link, geometry in problem.link_geometry:
+            typer.echo(f"  link {link}: {geometry}")

@@ -1,0 +1,300 @@
+"""TODO docstring."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from trajplan.errors import InputError, OutputError
+from trajplan.io.atomic import _reported, _write_new, atomic_file, atomic_folder
+from trajplan.io.hdf5 import integrity_problems, read_stored, solution_image
+from trajplan.io.toml_task import parse_document, parse_task
+from trajplan.method.profile import (
+    SplineProfile,
+)
+from trajplan.plan.solution import Solution
+from trajplan.plan.verify import Verification, verify_solution
+from trajplan.plots.figures import figures, save_figure
+from trajplan.problem.bind import Problem, build_problem
+from trajplan.robot.model import RobotModel
+from trajplan.robot.urdf import load_robot
+from trajplan.terms import DEFAULT_DPI, VERSION
+
+if TYPE_CHECKING:
+    from trajplan.terms import PlotFormat
+
+
+def bind_stored(document: dict | None, text: str, task_path: str, robot: RobotModel | None = None) -> Problem:
+    """Bind a stored task to its robot again, as the solve did: the task document the result stores (the task as
+    solved), or for files older than 0.3 its TOML text.
+
+    ``robot`` is the model read from the URDF (`trajplan.robot.urdf.load_robot` with the task's tip link); by
+    default it is loaded from the path the task names.
+
+    Raises
+    ------
+    TaskError, RobotError
+        The stored task or the robot file no longer reads (e.g. the URDF was moved).
+    """
+    path = Path(task_path)
+    task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)
+    if robot is None:
+        robot = load_robot(task.robot_path, task.tip_link)
+    return build_problem(task, robot)
+
+
+def read_solution(path: Path | str, robot: RobotModel | None = None, *, bind: bool = True) -> Solution:
+    """Read a ``trajectory.h5`` and bind its task to the robot once (``robot``: by default the URDF it names).
+
+    ``bind=False`` leaves ``problem`` None: what `trajplan plot` falls back to when the robot has gone (every figure
+    but the arm view needs the stored series alone).
+
+    Raises
+    ------
+    InputError
+        The file is missing, not HDF5, or lacks a part of the layout (the field names it).
+    TaskError, RobotError
+        The stored task or its robot cannot be read any more.
+    """
+    if not bind:
+        return read_stored(Path(path), lambda document, text, task_path: None)
+    return read_stored(Path(path), lambda document, text, task_path: bind_stored(document, text, task_path, robot))
+
+
+def _check_shapes(path: Path, solution: Solution) -> None:
+    """Refuse a profile whose arrays cannot be a profile of this result's joints (nothing could be rebuilt)."""
+    n_dof, profile = len(solution.joint_names), solution.profile
+    if isinstance(profile, SplineProfile):
+        arrays = {"/profile/ordinates": (profile.ordinates, 2)}
+    else:
+        arrays = {
+            "/profile/path_ordinates": (profile.path_ordinates, 2),
+            "/profile/motion_ordinates": (profile.motion_ordinates, 1),
+        }
+    for name, (array, ndim) in arrays.items():
+        wanted = ndim == array.ndim and array.shape[0] >= 3 and (ndim == 1 or array.shape[1] == n_dof)
+        if not (wanted and np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))):
+            shape = "(n_knots ≥ 3,)" if ndim == 1 else f"(n_knots ≥ 3, {n_dof})"
+            raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
+    if not (np.isfinite(solution.T) and solution.T > 0):
+        raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
+    if not 5 <= solution.settings.samples <= 10**6:
+        raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
+
+
+def verify_result(path: Path, robot: RobotModel | None = None) -> Verification:
+    """Check a ``trajectory.h5`` completely: `verify_solution`, every other item's SHA-256, and the folder's manifest.
+
+    Returns
+    -------
+    Verification
+        ``problems`` holds `verify_solution`'s, then `trajplan.output.integrity_problems`' (items whose SHA-256
+        differs, is missing or was never recorded), then `trajplan.output.manifest_problems`' for the folder
+        holding the file, when it has a ``manifest.json`` (``manifest`` says whether it had).
+
+    Raises
+    ------
+    InputError
+        The file is not a trajplan result (missing parts, a profile of the wrong shape).
+    TaskError, RobotError
+        The stored task or its robot cannot be read any more.
+    """
+    path = Path(path)
+    solution = read_solution(path, robot)
+    _check_shapes(path, solution)
+    check = verify_solution(solution)
+    manifest = manifest_problems(path.parent)
+    problems = check.problems + integrity_problems(path) + (manifest or ())
+    return dataclasses.replace(check, problems=problems, manifest=manifest is not None)
+
+
+RESULT_H5 = "trajectory.h5"  # the trajectory file of a result folder
+
+
+MANIFEST = "manifest.json"  # a result folder's other files with their SHA-256 and size, written last
+
+
+def check_result_folder(folder: Path) -> None:
+    """Check, before any work, that ``folder`` can take a result; create nothing.
+
+    ``folder`` must be absent, empty, or an earlier result (it holds ``trajectory.h5``), and its parent (or the
+    nearest existing ancestor, where the missing folders would be created) a folder this process may write in:
+    probed by creating and removing a fresh private folder there (`tempfile.mkdtemp`), which also catches a
+    read-only file system. A result folder is replaced as a whole, so a folder with other content is refused
+    rather than emptied; a symlink at its name is refused rather than written through.
+
+    Raises
+    ------
+    OutputError
+        ``folder`` is a file or a symlink, holds something other than an earlier result, or cannot be written.
+    """
+    folder = Path(folder)
+    with _reported(folder, "a folder where the result can be written"):
+        if folder.is_symlink():
+            raise OutputError(
+                folder, "a folder for the result", "a symbolic link (results are never written through one)"
+            )
+        if folder.exists() and not folder.is_dir():
+            raise OutputError(folder, "a folder for the result", "a file")
+        if folder.is_dir() and any(folder.iterdir()) and not (folder / RESULT_H5).is_file():
+            raise OutputError(
+                folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
+            )
+        parent = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists() or p.is_symlink())
+        if parent == folder.absolute():
+            parent = parent.parent  # the swap renames in the folder's parent
+        if not parent.is_dir():
+            raise OutputError(parent, "a folder to hold the result folder", "a file")
+        os.rmdir(tempfile.mkdtemp(prefix=".trajplan-probe.", dir=parent))
+
+
+def _result_files(folder: Path, files: Mapping[str, bytes]) -> None:
+    """Create ``files`` (name → content) in the new staging ``folder``, then the manifest that lists them."""
+    for name, data in files.items():
+        _write_new(folder / name, data)
+    listing = {
+        name: {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)} for name, data in sorted(files.items())
+    }
+    manifest = {"trajplan_version": VERSION, "files": listing}
+    _write_new(folder / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
+
+
+def write_result(
+    folder: Path,
+    solution: Solution,
+    plot_format: PlotFormat | None = "png",
+    extra_files: Mapping[str, str] | None = None,
+    dpi: int = DEFAULT_DPI,
+) -> Path:
+    """Write a result folder as a whole: ``trajectory.h5``, the plots, ``extra_files`` and ``manifest.json``.
+
+    Everything is rendered in memory first, then written into a fresh private staging folder and swapped into
+    place (`atomic_folder`): ``folder`` is the earlier result or the complete new one, never a mix, whatever
+    happens meanwhile (a full disk, an interrupt, another writer of the same folder).
+
+    Parameters
+    ----------
+    folder : Path
+        The result folder; an earlier one there is replaced as a whole.
+    solution : Solution
+    plot_format : "png", "svg", "pdf" or None
+        Format of the figures (`render_plots`); None draws none.
+    extra_files : mapping of file name to text, optional
+        E.g. a batch's ``result.json``.
+    dpi : int
+        Resolution of PNG figures, px per inch.
+
+    Raises
+    ------
+    OutputError
+        ``folder`` cannot take the result (`check_result_folder`), or writing it failed (ENOSPC, EROFS, EACCES,
+        …): nothing was left behind, and an earlier result there is intact.
+    """
+    folder = Path(folder)
+    check_result_folder(folder)
+    files = {RESULT_H5: solution_image(solution)}
+    if plot_format is not None:
+        files.update(render_plots(solution, plot_format, dpi))
+    files.update({name: text.encode("utf-8") for name, text in (extra_files or {}).items()})
+    with _reported(folder, "a folder where the result can be written"), atomic_folder(folder) as staging:
+        _result_files(staging, files)
+    return folder
+
+
+def render_plots(solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> dict[str, bytes]:
+    """Every figure of ``solution``, rendered in memory: file name ``<stem>.<fmt>`` → its bytes (PNG at ``dpi``)."""
+    rendered = {}
+    for stem, fig in figures(solution).items():
+        stream = io.BytesIO()
+        save_figure(fig, stream, fmt, dpi=dpi)
+        rendered[f"{stem}.{fmt}"] = stream.getvalue()
+    return rendered
+
+
+def write_plots(directory: Path, solution: Solution, fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> list[Path]:
+    """Write every figure of ``solution`` into ``directory`` (created if missing) as ``<stem>.<fmt>``; return the paths.
+
+    Into a result folder (one with ``manifest.json``) they join it as `add_files` does; elsewhere each figure is
+    written atomically (`atomic_file`).
+
+    Raises
+    ------
+    OutputError
+        A figure cannot be written (no permission, a full or read-only disk).
+    """
+    return add_files(directory, render_plots(solution, fmt, dpi), "a folder where the plots can be written")
+
+
+def add_files(
+    directory: Path, files: Mapping[str, bytes], expected: str = "a folder where files can be written"
+) -> list[Path]:
+    """Write ``files`` (name → bytes) into ``directory`` (created if missing); return their paths.
+
+    Into a result folder (one with ``manifest.json`` and ``trajectory.h5``), the folder is re-staged as a whole
+    with its other files and a new manifest (`atomic_folder`), so that it stays complete and `trajplan verify`
+    accounts for every file; elsewhere each file is written atomically (`atomic_file`).
+
+    Raises
+    ------
+    OutputError
+        A file cannot be written (no permission, a full or read-only disk), or the result folder holds a link or a
+        folder.
+    """
+    directory = Path(directory)
+    with _reported(directory, expected):
+        directory.mkdir(parents=True, exist_ok=True)
+        if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
+            kept = {}
+            for child in sorted(directory.iterdir()):
+                if child.name in files or child.name == MANIFEST:
+                    continue
+                if child.is_symlink() or not child.is_file():
+                    raise OutputError(child, "a file of the result folder", "a symbolic link or a folder")
+                kept[child.name] = child.read_bytes()
+            with atomic_folder(directory) as staging:
+                _result_files(staging, {**kept, **files})
+        else:
+            for name, data in files.items():
+                with atomic_file(directory / name) as stream:
+                    stream.write(data)
+    return [directory / name for name in files]
+
+
+def manifest_problems(folder: Path) -> tuple[str, ...] | None:
+    """Check a result folder against its ``manifest.json``: every file listed, whole, and nothing else.
+
+    Returns
+    -------
+    tuple of str or None
+        One line per difference, naming the file; None when the folder has no manifest (nothing to check).
+    """
+    path = Path(folder) / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        listing = json.loads(path.read_text(encoding="utf-8"))["files"]
+        expected = {str(name): (str(entry["sha256"]), int(entry["size"])) for name, entry in listing.items()}
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return (f"{MANIFEST}: not a manifest written by trajplan",)
+    problems = []
+    for name, (sha256, size) in sorted(expected.items()):
+        member = Path(folder) / name
+        if member.is_symlink() or not member.is_file():
+            problems.append(f"{name}: listed in {MANIFEST} but missing")
+            continue
+        data = member.read_bytes()
+        if len(data) != size or hashlib.sha256(data).hexdigest() != sha256:
+            problems.append(f"{name}: its SHA-256 differs from the one in {MANIFEST}: the file changed")
+    for child in sorted(Path(folder).iterdir()):
+        if child.name not in expected and child.name != MANIFEST:
+            problems.append(f"{child.name}: in the result folder but not in {MANIFEST}")
+    return tuple(problems)

@@ -1,0 +1,372 @@
+"""TODO docstring."""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from trajplan.errors import InfeasibleTaskError
+from trajplan.method.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
+from trajplan.method.genetic import Fitness, GeneticSettings, evolve, rank_order
+from trajplan.method.profile import (
+    CompositeProfile,
+    Derivatives,
+    Profile,
+    SplineProfile,
+    motion_times,
+    xi_grid,
+)
+from trajplan.plan.evaluate import (
+    Evaluation,
+    admissible_interval,
+    binding_limit,
+    dense_samples,
+    evaluate_profiles,
+    evaluate_splines,
+    sample_trajectory,
+    trajectory_usage,
+)
+from trajplan.plan.refine import refine_profile, spline_seeds
+from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
+from trajplan.problem.bind import Problem, build_problem
+from trajplan.problem.spec import OptimizerSettings, Task
+from trajplan.robot.collision import closest_approach
+from trajplan.robot.dynamics import gravity_torques
+from trajplan.robot.model import RobotModel
+from trajplan.terms import LIMIT_KINDS
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameter numbers
+TRIM_THRESHOLD = 128 * 2**20  # bytes of free heap kept before any is returned to the system
+MMAP_THRESHOLD = 32 * 2**20  # bytes: arrays below this come from the heap (glibc's largest allowed value)
+
+Progress = Callable[[int, float, float, float], None]
+
+
+def diagnose_infeasibility(problem: Problem, violation: float) -> str:
+    """Explain why no profile was found: the limit that binds wherever it can be named for certain."""
+    # Gravity beyond an effort limit at either end is refused before the search (`problem.check_rest_torques`).
+    model, effort, names = problem.robot, problem.limits.effort, problem.robot.joint_names
+    friction = model.coulomb / effort
+    if np.any(friction >= 1.0):
+        i = int(np.argmax(friction))
+        return (
+            f"Coulomb friction of joint '{names[i]}' ({model.coulomb[i]:.4g}) reaches its effort limit "
+            f"({effort[i]:.4g})"
+        )
+    constrained = problem.via is not None or problem.scene is not None
+    if problem.via is not None:  # a via point every profile must pass: name the one the robot cannot hold there
+        G = gravity_torques(model, problem.via.q, gravity=problem.gravity)
+        over = np.abs(G) > effort
+        if over.any():
+            k, i = (int(x) for x in np.argwhere(over)[0])
+            return (
+                f"motion.via[{k}]: no profile found passes it within the limits; the gravity torque of joint "
+                f"'{names[i]}' there ({abs(G[k, i]):.4g} N·m) exceeds its effort limit ({effort[i]:.4g})"
+            )
+    return (
+        "no profile satisfies every limit (closest violation "
+        f"{violation:.3g} in normalised units); raise the effort limits or the population and generations"
+        + ("; the via points and obstacles constrain the path too" if constrained else "")
+    )
+
+
+def solve_task(task: Task, robot: RobotModel, progress: Progress | None = None) -> Solution:
+    """Find the optimal trajectory of ``task`` on ``robot`` (README §5) and re-check it densely (§4).
+
+    Raises
+    ------
+    TaskError
+        The task does not fit the robot (joint counts, limits, start or goal out of range).
+    InfeasibleTaskError
+        No profile satisfies every limit; the message names the binding limit where it can.
+    """
+    return solve_problem(build_problem(task, robot), task.optimizer, progress)
+
+
+def reuse_freed_memory() -> bool:
+    """Let this process reuse the memory of freed arrays (glibc on Linux); return whether the allocator was set.
+
+    It changes the allocator of the whole process, so only entry points that own their process call it: the
+    commands of `trajplan.cli` and the batch workers (`trajplan.batch.run_job`). The library (`solve_problem`,
+    `trajplan.solve`) never does: a notebook or a ROS node keeps its own allocator settings.
+
+    A generation allocates and frees hundreds of temporaries of 0.1-5 MB. glibc's default (an mmap threshold that
+    adapts from 128 KiB) and, worse, Dask's workers, started with ``MALLOC_TRIM_THRESHOLD_=65536`` (which pins
+    it), hand many of them back to the kernel and fault them in again on the next use. Fixed large thresholds
+    keep them in the heap: one default solve of example 5 takes 10.0 s instead of 13.1 s, a Dask worker's solve
+    half the time (README, Performance). The numbers computed do not change. Elsewhere nothing is touched.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):  # not glibc (e.g. musl)
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
+@dataclass(frozen=True, eq=False)
+class Failure:
+    """An infeasible task as a result (``trajplan.solve(..., raise_on_failure=False)``): why no profile satisfies
+    every limit, the least infeasible profile the search found, and the search's history."""
+
+    reason: str  # the limit (and advice) that could not be met, as `InfeasibleTaskError` says it
+    violation: float  # the least infeasible profile's violation (the search's own measure, > 0)
+    profile: Profile  # that profile, the thesis's P(λ(ξ))
+    history: History
+    problem: Problem
+
+    @property
+    def success(self) -> bool:
+        return False
+
+
+def solve_problem(
+    problem: Problem,
+    settings: OptimizerSettings | None = None,
+    progress: Progress | None = None,
+    raise_on_failure: bool = True,
+) -> Solution | Failure:
+    """Search the profiles of a bound task with the GA, refine the best, and re-check the winner on the dense grid.
+
+    ``settings``: the optimizer's (default: the task's ``[optimizer]``). ``progress(generation, best J, mean J,
+    feasible fraction)`` is called after every generation of the search. ``raise_on_failure``: raise
+    `InfeasibleTaskError` when no profile satisfies every limit (default), or return a `Failure`.
+    With ``optimizer.refine`` (the default), the search's best distinct profiles are refined (README
+    §Refinement) and the refined profile replaces the search's only if its J, recomputed exactly on the dense
+    grid, is lower: the refinement never makes a result worse.
+
+    Raises
+    ------
+    InfeasibleTaskError
+        No profile satisfies every limit; the message names the binding limit where it can.
+    """
+    started = time.perf_counter()
+    settings = problem.task.optimizer if settings is None else settings
+    layout = chromosome_layout(
+        problem.start,
+        problem.goal,
+        problem.limits.lower,
+        problem.limits.upper,
+        settings.path_knots,
+        settings.motion_knots,
+        via=None if problem.via is None else problem.via.q,
+    )
+
+    def evaluate(genes: np.ndarray) -> Fitness:
+        path, motion = decode(layout, genes)
+        evaluation = evaluate_profiles(problem, path, motion, settings.samples, search=True)
+        return Fitness(value=evaluation.value, violation=evaluation.admissible.violation)
+
+    result = evolve(
+        evaluate,
+        layout.gene_lower,
+        layout.gene_upper,
+        # The task's settings are the GA's fields without a default (its operators' own parameters keep theirs).
+        GeneticSettings(
+            **{
+                f.name: getattr(settings, f.name)
+                for f in dataclasses.fields(GeneticSettings)
+                if f.default is dataclasses.MISSING
+            }
+        ),
+        np.random.default_rng(settings.seed),
+        initial=seed_individuals(layout),
+        on_generation=progress,
+    )
+    n_dense = dense_samples(settings.samples)
+    best: tuple[Profile, Evaluation, np.ndarray] | None = None  # (profile, its dense evaluation, via ξ)
+    failure = diagnose_infeasibility(problem, result.best_violation)
+    if result.best_violation == 0:
+        genes = dense_recheck(problem, layout, result.population_genes, result.population_fitness)
+        failure = "every feasible profile found breaks a limit between the optimizer's samples; raise optimizer.samples"
+        if genes is not None:
+            path, motion = decode(layout, genes)
+            profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
+            via_xi = motion_times(motion[0], layout.via_lam, problem.ends)
+            best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
+    search_T = float(best[1].duration[0]) if best is not None else math.nan
+    search_J = float(best[1].value[0]) if best is not None else math.nan
+    search_time = time.perf_counter() - started
+    stages: tuple[RefinementStage, ...] = ()
+    # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
+    # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
+    if settings.refine and (best is not None or problem.scene is not None or problem.via is not None):
+        refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness)
+        if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
+            best = refined
+    history = History(
+        best=result.history_best,
+        mean=result.history_mean,
+        feasible=result.history_feasible,
+        evaluations=result.evaluations,
+        generations=result.generations,
+        wall_time=time.perf_counter() - started,
+        search_T=search_T,
+        search_J=search_J,
+        search_time=search_time,
+        stages=stages,
+    )
+    if best is None:
+        if raise_on_failure:
+            raise InfeasibleTaskError(failure)
+        p = int(rank_order(result.population_fitness)[0])
+        path, motion = decode(layout, result.population_genes[p : p + 1])
+        least = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
+        violation = float(result.population_fitness.violation[p])
+        return Failure(reason=failure, violation=violation, profile=least, history=history, problem=problem)
+    profile, evaluation, via_xi = best
+    return _solution(problem, profile, evaluation, history, settings, via_xi)
+
+
+REFINE_STARTS = (
+    2  # distinct profiles refined: the search's best and the straight line, or another basin (README §Refinement)
+)
+
+
+def refine_search(
+    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
+) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...]]:
+    """Refine the final population's best distinct profiles and the straight line (README §Refinement).
+
+    Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the ξ
+    of its via points, and the stages. A refined profile that breaks a limit between the stage's samples where T
+    cannot help (a position overshoot, a clearance) is re-optimised once on the dense grid itself; the profile is
+    None when that fails too, and the search's stands.
+    """
+    settings = problem.task.optimizer
+    order = rank_order(fitness)
+    constrained = problem.scene is not None or problem.via is not None
+    if not constrained:
+        order = order[fitness.violation[order] == 0]
+    # The search's best, then the thesis's seed (the straight line, rest-to-rest cubic: a population converges to
+    # one basin, and on example 4 the straight line's is the better one), then the rest of the population.
+    candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], genes[order[1:]]])
+    path, motion = decode(layout, candidates)
+    T = evaluate_profiles(problem, path, motion, settings.samples).duration
+    if constrained and not np.isfinite(T).any():
+        # No feasible profile: the least infeasible ones go on, with the best T they would have without the
+        # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
+        T = evaluate_profiles(dataclasses.replace(problem, scene=None), path, motion, settings.samples).duration
+    feasible = np.isfinite(T)
+    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS, problem.ends, layout.via_lam)
+    refinement = refine_profile(
+        problem,
+        seeds,
+        max_knots=settings.refine_knots,
+        tolerance=settings.refine_tolerance,
+        min_samples=settings.samples,
+    )
+    if refinement is None:
+        return None, ()
+    n_dense = dense_samples(settings.samples)
+    stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
+    dense = evaluate_splines(problem, ordinates[None], n_dense)
+    if dense.admissible.violation[0] > 0:
+        tightened = refine_profile(
+            problem,
+            [(ordinates, refinement.T, via_xi)],
+            max_knots=ordinates.shape[0],
+            tolerance=0.0,
+            min_samples=n_dense,
+        )
+        if tightened is None:
+            return None, stages
+        stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
+        dense = evaluate_splines(problem, ordinates[None], n_dense)
+        if dense.admissible.violation[0] > 0:
+            return None, stages
+    return (SplineProfile(ordinates=ordinates, ends=problem.ends), dense, via_xi), stages
+
+
+_TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")
+
+
+def _solution(
+    problem: Problem,
+    profile: Profile,
+    evaluation: Evaluation,
+    history: History,
+    settings: OptimizerSettings,
+    via_xi: np.ndarray,
+) -> Solution:
+    """The Solution of the profile evaluated (row 0 of ``evaluation``) on the dense grid."""
+    task, robot = problem.task, problem.robot
+    n_dense = dense_samples(settings.samples)
+    xi = xi_grid(n_dense)
+    duration = float(evaluation.duration[0])
+    Q = Derivatives(*(d[0] for d in (evaluation.Q.value, evaluation.Q.first, evaluation.Q.second, evaluation.Q.third)))
+    trajectory = sample_trajectory(problem, Q, xi, duration)
+    usage = trajectory_usage(problem, trajectory)
+    # The dense T_Q lies in the dense admissible set, so the limits hold there up to rounding.
+    assert all(np.all(getattr(usage, kind) <= 1.0 + 1e-9) for kind in LIMIT_KINDS), usage
+    return Solution(
+        task_name=task.name,
+        task_text=task.text,
+        task_path=str(Path(task.path).resolve()),  # absolute: verify and sample rebuild it from anywhere
+        robot_path=str(robot.path),
+        robot_sha256=robot.sha256,
+        joint_names=robot.joint_names,
+        joint_units=tuple("m" if kind == "prismatic" else "rad" for kind in robot.joint_types),
+        trajectory=trajectory,
+        limits=problem.limits,
+        profile=profile,
+        xi=xi,
+        T=duration,
+        J=float(evaluation.value[0]),
+        alpha=problem.alpha,
+        beta=problem.beta,
+        interval=admissible_interval(evaluation),
+        binding=binding_limit(usage, robot.joint_names),
+        usage=usage,
+        history=history,
+        settings=SolveSettings(
+            dense_samples=n_dense,
+            **{
+                f.name: getattr(settings, f.name)
+                for f in dataclasses.fields(SolveSettings)
+                if f.name != "dense_samples"
+            },
+        ),
+        reference=task.reference,
+        problem=problem,
+        via_xi=np.asarray(via_xi, dtype=float),
+        clearance=None if problem.scene is None else closest_approach(robot, problem.scene, trajectory.q),
+    )
+
+
+RECHECK_CANDIDATES = 32  # best individuals of the final population re-checked on the dense grid
+
+
+def dense_recheck(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness) -> np.ndarray | None:
+    """Re-evaluate the best feasible individuals on the dense grid and return the genes (1, n_genes) of the best there.
+
+    Parameters
+    ----------
+    problem : Problem
+    layout : ChromosomeLayout
+    genes : array, shape (n_pop, n_genes)
+        The final population.
+    fitness : Fitness
+        Its fitness on the optimizer's grid: the RECHECK_CANDIDATES best feasible individuals are re-checked.
+
+    Returns None when none of them is feasible between the optimizer's samples (README §4).
+    """
+    order = rank_order(fitness)
+    order = order[fitness.violation[order] == 0][:RECHECK_CANDIDATES]
+    path, motion = decode(layout, genes[order])
+    n_dense = dense_samples(problem.task.optimizer.samples)
+    evaluation = evaluate_profiles(problem, path, motion, n_dense)
+    value = np.where(evaluation.admissible.violation == 0, evaluation.value, np.inf)
+    if not np.isfinite(value).any():
+        return None
+    p = order[int(np.argmin(value))]  # first minimum: the GA's order breaks ties
+    return genes[p : p + 1]

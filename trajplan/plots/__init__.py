@@ -1,0 +1,1 @@
+"""The figures of a solution, as matplotlib Figure objects (no pyplot state)."""

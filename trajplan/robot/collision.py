@@ -1,0 +1,558 @@
+"""Batched closed-form signed distances between the robot's primitives and the obstacles.
+
+Every shape is a convex *core* grown by a radius: a sphere is a point grown by r, a capsule a segment [a, b] grown
+by r, a box its own core with radius 0. The signed distance of two shapes is the distance of their cores minus the
+radii when the cores are apart; when they overlap, it is minus the penetration depth (the length of the smallest
+translation that separates them). All values here are exact in that sense, none is a bound:
+
+- sphere–sphere, sphere–capsule, capsule–capsule: the Minkowski difference of the two cores (a point, a segment or a
+  parallelogram) has no interior in 3-D, so the penetration depth is the sum of the radii minus the distance of the
+  cores, and ``distance(cores) - r1 - r2`` is the signed distance everywhere.
+- sphere–box, capsule–box: apart, the distance of the segment (a point for a sphere) to the box is the minimum of a
+  convex piecewise quadratic in the segment parameter, found exactly among its breakpoints and the stationary
+  points of its pieces. Overlapping, the penetration depth is the depth of the origin in the zonotope
+  box ⊖ segment, whose facet normals are the box axes and the cross products of each axis with the segment.
+
+Arrays carry leading batch axes ``...`` that broadcast; points are shape (..., 3), radii (...), in metres, in one
+frame (the robot's base frame). A box is its center (..., 3), half edge lengths (..., 3) and the rotation (..., 3, 3)
+whose columns are the box's axes. `primitive_distances` evaluates every robot primitive against every obstacle at
+every sample, with the gradient of each distance with respect to the robot primitive's position parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from trajplan.robot.dynamics import link_poses
+
+if TYPE_CHECKING:
+    from trajplan.robot.model import RobotModel
+
+DEGENERATE = 1e-24  # m², squared segment length under which a segment is treated as its first end point
+PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are treated as parallel
+AXIS_ALIGNED = 1e-12  # relative, |axis × direction| / |direction| under which a zonotope facet vanishes
+
+
+@dataclass(frozen=True, eq=False)
+class Spheres:
+    """Spheres: ``center`` shape (..., n, 3) in m, ``radius`` shape (n,) or broadcastable to (..., n), m."""
+
+    center: np.ndarray
+    radius: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Capsules:
+    """Capsules: axis end points ``a``, ``b`` shape (..., n, 3) in m, ``radius`` shape (n,) or (..., n), m."""
+
+    a: np.ndarray
+    b: np.ndarray
+    radius: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Boxes:
+    """Boxes: ``center`` shape (n, 3) m, ``half_size`` (n, 3) m (half edge lengths), ``rotation`` (n, 3, 3).
+
+    The columns of ``rotation`` are the box's axes in the base frame (box frame → base frame).
+    """
+
+    center: np.ndarray
+    half_size: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """The obstacles, fixed in the base frame; the distance matrix's columns are spheres, then boxes, then capsules."""
+
+    spheres: Spheres | None = None
+    boxes: Boxes | None = None
+    capsules: Capsules | None = None
+
+    @property
+    def n_obstacles(self) -> int:
+        """The number of obstacles (columns of the distance matrix)."""
+        shapes = (self.spheres, self.boxes, self.capsules)
+        return sum(len(s.a if isinstance(s, Capsules) else s.center) for s in shapes if s is not None)
+
+
+@dataclass(frozen=True, eq=False)
+class PrimitiveDistances:
+    """Signed distances (m) of every robot primitive to every obstacle, and their gradients (dimensionless).
+
+    sphere: shape (..., n_spheres, n_obstacles); sphere_gradient: (..., n_spheres, n_obstacles, 3), ∂d/∂center.
+    capsule: shape (..., n_capsules, n_obstacles); capsule_gradient_a, capsule_gradient_b:
+    (..., n_capsules, n_obstacles, 3), ∂d/∂a and ∂d/∂b.
+    """
+
+    sphere: np.ndarray
+    sphere_gradient: np.ndarray
+    capsule: np.ndarray
+    capsule_gradient_a: np.ndarray
+    capsule_gradient_b: np.ndarray
+
+    @property
+    def distance(self) -> np.ndarray:
+        """All distances, shape (..., n_spheres + n_capsules, n_obstacles): the robot's spheres, then its capsules."""
+        batch = np.broadcast_shapes(self.sphere.shape[:-2], self.capsule.shape[:-2])
+        return np.concatenate(
+            [
+                np.broadcast_to(self.sphere, batch + self.sphere.shape[-2:]),
+                np.broadcast_to(self.capsule, batch + self.capsule.shape[-2:]),
+            ],
+            axis=-2,
+        )
+
+
+def sphere_sphere_distance(
+    center: np.ndarray, radius: np.ndarray, other_center: np.ndarray, other_radius: np.ndarray
+) -> np.ndarray:
+    """Return the signed distance of two spheres: |c₁ − c₂| − r₁ − r₂ (exact, negative = penetration depth).
+
+    center, other_center: shape (..., 3), m. radius, other_radius: shape (...), m. Returns shape (...), m.
+    """
+    return _point_point(center, other_center)[0] - radius - other_radius
+
+
+def sphere_box_distance(
+    center: np.ndarray, radius: np.ndarray, box_center: np.ndarray, half_size: np.ndarray, rotation: np.ndarray
+) -> np.ndarray:
+    """Return the signed distance of a sphere and a box (exact, negative = penetration depth).
+
+    center: shape (..., 3), m. radius: shape (...), m. box_center, half_size: shape (..., 3), m (half edge lengths).
+    rotation: shape (..., 3, 3), box axes as columns. Returns shape (...), m.
+    """
+    return _point_box(center, box_center, half_size, rotation)[0] - radius
+
+
+def sphere_capsule_distance(
+    center: np.ndarray, radius: np.ndarray, a: np.ndarray, b: np.ndarray, capsule_radius: np.ndarray
+) -> np.ndarray:
+    """Return the signed distance of a sphere and a capsule: dist(c, [a, b]) − r − r_c (exact).
+
+    center, a, b: shape (..., 3), m. radius, capsule_radius: shape (...), m. Returns shape (...), m.
+    """
+    return _point_segment(center, a, b)[0] - radius - capsule_radius
+
+
+def capsule_capsule_distance(
+    a: np.ndarray, b: np.ndarray, radius: np.ndarray, other_a: np.ndarray, other_b: np.ndarray, other_radius: np.ndarray
+) -> np.ndarray:
+    """Return the signed distance of two capsules: dist([a, b], [a', b']) − r − r' (exact).
+
+    Segments may be parallel or of zero length (Ericson 2005, *Real-Time Collision Detection*, §5.1.9).
+    a, b, other_a, other_b: shape (..., 3), m. radius, other_radius: shape (...), m. Returns shape (...), m.
+    """
+    return _segment_segment(a, b, other_a, other_b)[0] - radius - other_radius
+
+
+def capsule_box_distance(
+    a: np.ndarray,
+    b: np.ndarray,
+    radius: np.ndarray,
+    box_center: np.ndarray,
+    half_size: np.ndarray,
+    rotation: np.ndarray,
+) -> np.ndarray:
+    """Return the signed distance of a capsule and a box (exact, not a bound; negative = penetration depth).
+
+    a, b: shape (..., 3), m. radius: shape (...), m. box_center, half_size: shape (..., 3), m. rotation: shape
+    (..., 3, 3), box axes as columns. Returns shape (...), m.
+    """
+    return _segment_box(a, b, box_center, half_size, rotation)[0] - radius
+
+
+def segment_parameters(a: np.ndarray, b: np.ndarray, other_a: np.ndarray, other_b: np.ndarray) -> np.ndarray:
+    """Return the parameters (s, t) ∈ [0, 1]² of the closest points a + s(b − a), a' + t(b' − a') of two segments.
+
+    Ericson 2005, §5.1.9 (after Lumelsky 1985): the line–line solution clamped to [0, 1], t recomputed from the
+    clamped s, then s re-clamped from the clamped t. Parallel segments take s = 0; a zero-length segment is its point.
+    a, b, other_a, other_b: shape (..., 3), m. Returns shape (..., 2).
+    """
+    d1, d2, r = b - a, other_b - other_a, a - other_a
+    aa, ee, bb = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
+    cc, ff = _dot(d1, r), _dot(d2, r)
+    point1, point2 = aa <= DEGENERATE, ee <= DEGENERATE
+    aa_safe, ee_safe = np.where(point1, 1.0, aa), np.where(point2, 1.0, ee)
+    denom = aa * ee - bb * bb
+    parallel = denom <= PARALLEL * aa * ee
+    s = np.where(parallel, 0.0, np.clip((bb * ff - cc * ee) / np.where(parallel, 1.0, denom), 0.0, 1.0))
+    t = (bb * s + ff) / ee_safe
+    s = np.where(
+        t < 0.0, np.clip(-cc / aa_safe, 0.0, 1.0), np.where(t > 1.0, np.clip((bb - cc) / aa_safe, 0.0, 1.0), s)
+    )
+    t = np.clip(t, 0.0, 1.0)
+    # Degenerate segments: the closest point of the other segment to the point
+    s = np.where(point2, np.clip(-cc / aa_safe, 0.0, 1.0), s)
+    t = np.where(point2, 0.0, t)
+    s = np.where(point1, 0.0, s)
+    t = np.where(point1, np.where(point2, 0.0, np.clip(ff / ee_safe, 0.0, 1.0)), t)
+    return np.stack([s, t], axis=-1)
+
+
+def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacles) -> PrimitiveDistances:
+    """Return the signed distance of every robot primitive to every obstacle, with gradients, at every sample.
+
+    spheres.center: shape (..., n_spheres, 3); capsules.a, capsules.b: shape (..., n_capsules, 3), posed in the
+    base frame (``...`` typically n_samples); radii shape (n_spheres,), (n_capsules,). The obstacles are fixed
+    (no batch axes): their n_obstacles columns are spheres, then boxes, then capsules.
+
+    The gradient is that of the distance of the closest points (envelope theorem): ∂d/∂center = n for a sphere,
+    ∂d/∂a = (1 − s) n and ∂d/∂b = s n for a capsule, with n the unit vector from the obstacle's closest point to the
+    robot's, or the outward normal of the separating direction when they overlap, and s the closest point's
+    parameter on the robot's segment. Where the distance is not differentiable (the cores touch, or the closest
+    point is not unique) this is one subgradient, and ∂d/∂a + ∂d/∂b is still the derivative under a translation.
+    """
+    n_o = obstacles.n_obstacles
+    center = spheres.center[..., :, None, :]
+    a, b = capsules.a[..., :, None, :], capsules.b[..., :, None, :]
+    sphere_d, sphere_n, capsule_d, capsule_s, capsule_n = [], [], [], [], []
+    if obstacles.spheres is not None:
+        other, other_r = obstacles.spheres.center, obstacles.spheres.radius
+        d, n = _point_point(center, other)
+        sphere_d.append(d - other_r)
+        sphere_n.append(n)
+        d, s, n = _segment_point(a, b, other)
+        capsule_d.append(d - other_r)
+        capsule_s.append(s)
+        capsule_n.append(n)
+    if obstacles.boxes is not None:
+        box = obstacles.boxes
+        d, n = _point_box(center, box.center, box.half_size, box.rotation)
+        sphere_d.append(d)
+        sphere_n.append(n)
+        d, s, n = _segment_box(a, b, box.center, box.half_size, box.rotation)
+        capsule_d.append(d)
+        capsule_s.append(s)
+        capsule_n.append(n)
+    if obstacles.capsules is not None:
+        oa, ob, other_r = obstacles.capsules.a, obstacles.capsules.b, obstacles.capsules.radius
+        d, n = _point_segment(center, oa, ob)
+        sphere_d.append(d - other_r)
+        sphere_n.append(n)
+        d, s, n = _segment_segment(a, b, oa, ob)
+        capsule_d.append(d - other_r)
+        capsule_s.append(s)
+        capsule_n.append(n)
+    sphere_batch = spheres.center.shape[:-1]
+    capsule_batch = np.broadcast_shapes(capsules.a.shape[:-1], capsules.b.shape[:-1])
+    if n_o == 0:
+        sphere_d, sphere_n = [np.zeros((*sphere_batch, 0))], [np.zeros((*sphere_batch, 0, 3))]
+        capsule_d, capsule_s = [np.zeros((*capsule_batch, 0))], [np.zeros((*capsule_batch, 0))]
+        capsule_n = [np.zeros((*capsule_batch, 0, 3))]
+    s = np.concatenate([np.broadcast_to(x, (*capsule_batch, x.shape[-1])) for x in capsule_s], axis=-1)
+    n = np.concatenate([np.broadcast_to(x, (*capsule_batch, x.shape[-2], 3)) for x in capsule_n], axis=-2)
+    return PrimitiveDistances(
+        sphere=np.concatenate([np.broadcast_to(x, (*sphere_batch, x.shape[-1])) for x in sphere_d], axis=-1)
+        - np.asarray(spheres.radius)[..., None],
+        sphere_gradient=np.concatenate(
+            [np.broadcast_to(x, (*sphere_batch, x.shape[-2], 3)) for x in sphere_n], axis=-2
+        ),
+        capsule=np.concatenate([np.broadcast_to(x, (*capsule_batch, x.shape[-1])) for x in capsule_d], axis=-1)
+        - np.asarray(capsules.radius)[..., None],
+        capsule_gradient_a=(1.0 - s)[..., None] * n,
+        capsule_gradient_b=s[..., None] * n,
+    )
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", u, v)
+
+
+def _perpendicular(direction: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to ``direction`` (..., 3); e_z where the direction is zero."""
+    # Cross with the base axis least aligned with the direction, so the product is never near zero.
+    least = np.argmin(np.abs(direction), axis=-1)
+    axis = np.eye(3)[least]
+    return _unit(np.cross(direction, axis), np.broadcast_to(np.array([0.0, 0.0, 1.0]), direction.shape))
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """``v / |v|`` (..., 3), or ``fallback`` where v is zero (the distance has a kink there)."""
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(norm > 0.0, v / np.where(norm > 0.0, norm, 1.0), fallback)
+
+
+def _point_point(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance |p − q| and the unit vector from q to p (e_z where they coincide)."""
+    diff = p - q
+    fallback = np.broadcast_to(np.array([0.0, 0.0, 1.0]), diff.shape)
+    return np.linalg.norm(diff, axis=-1), _unit(diff, fallback)
+
+
+def _closest_on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Parameter t ∈ [0, 1] of the point of [a, b] closest to p (0 for a zero-length segment)."""
+    d = b - a
+    dd = _dot(d, d)
+    degenerate = dd <= DEGENERATE
+    return np.where(degenerate, 0.0, np.clip(_dot(p - a, d) / np.where(degenerate, 1.0, dd), 0.0, 1.0))
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of point p to segment [a, b] and the unit vector from the segment's closest point to p."""
+    t = _closest_on_segment(p, a, b)
+    diff = p - (a + t[..., None] * (b - a))
+    return np.linalg.norm(diff, axis=-1), _unit(diff, _perpendicular(np.broadcast_to(b - a, diff.shape)))
+
+
+def _segment_point(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance of segment [a, b] to point p, the parameter of its closest point, the unit vector from p to it."""
+    t = _closest_on_segment(p, a, b)
+    diff = a + t[..., None] * (b - a) - p
+    return np.linalg.norm(diff, axis=-1), t, _unit(diff, _perpendicular(np.broadcast_to(b - a, diff.shape)))
+
+
+def _segment_segment(
+    a: np.ndarray, b: np.ndarray, other_a: np.ndarray, other_b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance of two segments, the parameter s on the first, the unit vector from the second's closest point."""
+    st = segment_parameters(a, b, other_a, other_b)
+    d1, d2 = b - a, other_b - other_a
+    diff = a + st[..., :1] * d1 - (other_a + st[..., 1:] * d2)
+    # Crossing segments: separate them along the normal of their common plane (or any normal if parallel).
+    shape = diff.shape
+    fallback = _unit(
+        np.cross(np.broadcast_to(d1, shape), np.broadcast_to(d2, shape)), _perpendicular(np.broadcast_to(d1, shape))
+    )
+    return np.linalg.norm(diff, axis=-1), st[..., 0], _unit(diff, fallback)
+
+
+def _point_box(
+    p: np.ndarray, center: np.ndarray, half_size: np.ndarray, rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of point p to a box and the unit vector n (base frame) along which it grows when p moves.
+
+    In the box frame x = Rᵀ(p − c), the excess over the faces is e = |x| − h: outside (some eᵢ > 0) the distance
+    is |max(e, 0)| towards the nearest point of the box; inside it is max(e) ≤ 0, minus the depth below the nearest
+    face, whose normal is n. The segment routine gives the same for a = b, at ~20 times the cost (the search
+    evaluates every robot sphere against every box at every sample).
+    """
+    x = np.einsum("...ji,...j->...i", rotation, p - center)
+    sign = np.where(x < 0.0, -1.0, 1.0)
+    excess = np.abs(x) - np.asarray(half_size, dtype=float)
+    out = np.maximum(excess, 0.0)
+    outside = np.linalg.norm(out, axis=-1)
+    deepest = np.argmax(excess, axis=-1)
+    face = np.take_along_axis(excess, deepest[..., None], axis=-1)[..., 0]
+    is_out = outside > 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n_out = sign * out / outside[..., None]
+    n_in = sign * (np.arange(3) == deepest[..., None])
+    n_box = np.where(is_out[..., None], n_out, n_in)
+    return np.where(is_out, outside, face), np.einsum("...ij,...j->...i", rotation, n_box)
+
+
+def _segment_box(
+    a: np.ndarray, b: np.ndarray, center: np.ndarray, half_size: np.ndarray, rotation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Signed distance of segment [a, b] to a box, the parameter s of the segment's closest (deepest) point, and the
+    unit vector n (base frame) along which d grows when that point moves.
+
+    Apart: d²(t) = Σᵢ max(|xᵢ(t)| − hᵢ, 0)² in the box frame is convex and quadratic between the ≤ 6 values of t
+    where a coordinate crosses a face plane, so its minimum over [0, 1] is at a breakpoint, an end, or a clamped
+    stationary point of one piece: all 15 candidates are evaluated. Overlapping: −d is the depth of the origin in
+    the zonotope Z = box ⊖ segment, the least support value h_Z(n) = Σᵢ hᵢ|nᵢ| − min(n·a, n·b) over its facet
+    normals ±eᵢ and ±eᵢ × (b − a); any other direction gives a larger value, so extra candidates are harmless.
+    """
+    h = np.asarray(half_size, dtype=float)
+    # Box frame: x(t) = p0 + t d
+    p0 = np.einsum("...ji,...j->...i", rotation, a - center)
+    d = np.einsum("...ji,...j->...i", rotation, b - a)
+    p0, d = np.broadcast_arrays(p0, d)
+    h = np.broadcast_to(h, p0.shape)
+
+    # --- apart: exact minimum of the piecewise quadratic
+    moving = d != 0.0
+    d_safe = np.where(moving, d, 1.0)
+    crossings = np.where(
+        moving[..., None, :], (np.stack([h, -h], axis=-2) - p0[..., None, :]) / d_safe[..., None, :], 0.0
+    )
+    knots = np.sort(
+        np.concatenate(
+            [
+                np.zeros((*p0.shape[:-1], 1)),
+                np.ones((*p0.shape[:-1], 1)),
+                np.clip(crossings.reshape(*p0.shape[:-1], 6), 0.0, 1.0),
+            ],
+            axis=-1,
+        ),
+        axis=-1,
+    )
+    lo, hi = knots[..., :-1], knots[..., 1:]
+    mid = 0.5 * (lo + hi)
+    x_mid = p0[..., None, :] + mid[..., None] * d[..., None, :]
+    side = np.sign(x_mid) * (np.abs(x_mid) > h[..., None, :])  # −1, 0, +1: the face plane outside which x lies
+    num = np.sum(side * side * d[..., None, :] * (p0[..., None, :] - side * h[..., None, :]), axis=-1)
+    den = np.sum(side * side * d[..., None, :] ** 2, axis=-1)
+    stationary = np.where(den > 0.0, -num / np.where(den > 0.0, den, 1.0), mid)
+    candidates = np.concatenate([knots, np.clip(stationary, lo, hi)], axis=-1)
+    x = p0[..., None, :] + candidates[..., None] * d[..., None, :]
+    f = np.sum(np.maximum(np.abs(x) - h[..., None, :], 0.0) ** 2, axis=-1)
+    best = np.argmin(f, axis=-1)
+    t_out = np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0]
+    x_out = np.take_along_axis(x, best[..., None, None], axis=-2)[..., 0, :]
+    gap = x_out - np.clip(x_out, -h, h)
+    distance = np.linalg.norm(gap, axis=-1)
+
+    # --- overlapping: depth of the origin in box ⊖ segment over the facet normals
+    cross = np.cross(np.eye(3), d[..., None, :])  # eᵢ × d, shape (..., 3, 3)
+    cross_norm = np.linalg.norm(cross, axis=-1)
+    valid_cross = cross_norm > AXIS_ALIGNED * np.linalg.norm(d, axis=-1, keepdims=True)
+    unit_cross = cross / np.where(valid_cross, cross_norm, 1.0)[..., None]
+    axes = np.broadcast_to(np.eye(3), unit_cross.shape)
+    normals = np.concatenate([axes, -axes, unit_cross, -unit_cross], axis=-2)  # (..., 12, 3)
+    valid = np.concatenate([np.ones(valid_cross.shape[:-1] + (6,), bool), valid_cross, valid_cross], axis=-1)
+    n_a = np.sum(normals * p0[..., None, :], axis=-1)
+    n_d = np.sum(normals * d[..., None, :], axis=-1)
+    support = np.sum(h[..., None, :] * np.abs(normals), axis=-1) - np.minimum(n_a, n_a + n_d)
+    support = np.where(valid, support, np.inf)
+    k = np.argmin(support, axis=-1)
+    depth = np.take_along_axis(support, k[..., None], axis=-1)[..., 0]
+    n_in = np.take_along_axis(normals, k[..., None, None], axis=-2)[..., 0, :]
+    nd_in = np.take_along_axis(n_d, k[..., None], axis=-1)[..., 0]
+    # Box-face facet: the deepest end point is the one that matters (both, half each, on a tie).
+    s_face = np.where(nd_in > 0.0, 0.0, np.where(nd_in < 0.0, 1.0, 0.5))
+    # Edge facet eᵢ × d: the nearest boundary point depth·n = x − y, x on the box edge along eᵢ, y = p0 + s d
+    # on the segment; s from the components other than i (the facet's depth is the edge–line distance).
+    i = k % 3
+    off_axis = 1.0 - np.eye(3)[i]
+    edge = h * np.sign(n_in) * off_axis
+    w = depth[..., None] * n_in - edge + p0
+    dd_off = np.sum(off_axis * d * d, axis=-1)
+    s_edge = np.clip(-np.sum(off_axis * d * w, axis=-1) / np.where(dd_off > 0.0, dd_off, 1.0), 0.0, 1.0)
+    s_in = np.where(k < 6, s_face, s_edge)
+
+    apart = distance > 0.0
+    n_out = gap / np.where(apart, distance, 1.0)[..., None]
+    n_local = np.where(apart[..., None], n_out, n_in)
+    n_world = np.einsum("...ij,...j->...i", rotation, n_local)
+    return np.where(apart, distance, -depth), np.where(apart, t_out, s_in), n_world
+
+
+# ------------------------------------------------------------------------------------------ the robot in its cell
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """The robot's collision primitives, each fixed on one of its bodies, and the obstacles of the cell.
+
+    The robot is spheres and capsules (a URDF box is carried as the capsule that contains it, see
+    `robot_primitives`); body 0 is the root link, body ``i`` ≥ 1 the child of actuated joint ``i``. Positions are in
+    the body's frame, m. The distance matrix of `scene_distances` has the spheres' rows, then the capsules', and
+    the obstacles' columns in `Obstacles` order (spheres, boxes, capsules).
+    """
+
+    sphere_body: np.ndarray  # (n_spheres,) int
+    sphere_center: np.ndarray  # (n_spheres, 3) m, in the body's frame
+    sphere_radius: np.ndarray  # (n_spheres,) m
+    capsule_body: np.ndarray  # (n_capsules,) int
+    capsule_a: np.ndarray  # (n_capsules, 3) m, in the body's frame
+    capsule_b: np.ndarray  # (n_capsules, 3) m
+    capsule_radius: np.ndarray  # (n_capsules,) m
+    primitive_links: tuple[str, ...]  # (n_spheres + n_capsules,): the link each row belongs to
+    obstacles: Obstacles
+    obstacle_names: tuple[str, ...]  # (n_obstacles,): columns, e.g. "obstacle[2] (box)"
+    margin: float  # m: the clearance every primitive keeps from every obstacle
+
+    @property
+    def n_primitives(self) -> int:
+        return self.sphere_body.size + self.capsule_body.size
+
+    @property
+    def n_pairs(self) -> int:
+        """Robot primitives × obstacles: the entries of the distance matrix at one sample."""
+        return self.n_primitives * self.obstacles.n_obstacles
+
+
+def _body_frames(poses: np.ndarray) -> np.ndarray:
+    """Body poses (..., n_dof + 1, 4, 4) with the root's identity first, from `link_poses`' (..., n_dof, 4, 4)."""
+    root = np.broadcast_to(np.eye(4), (*poses.shape[:-3], 1, 4, 4))
+    return np.concatenate([root, poses], axis=-3)
+
+
+def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (n, 3) fixed on bodies (n,), in the base frame at every sample: shape (..., n, 3)."""
+    placed = frames[..., body, :, :]  # (..., n, 4, 4); indexed apart, so that no advanced index moves the batch axes
+    rotation, origin = placed[..., :3, :3], placed[..., :3, 3]
+    return np.einsum("...nab,nb->...na", rotation, points) + origin
+
+
+def scene_primitives(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[Spheres, Capsules]:
+    """Pose the robot's primitives at joint positions q (..., n_dof): spheres and capsules in the base frame."""
+    frames = _body_frames(link_poses(model, q))
+    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
+    capsules = Capsules(
+        _placed(frames, scene.capsule_body, scene.capsule_a),
+        _placed(frames, scene.capsule_body, scene.capsule_b),
+        scene.capsule_radius,
+    )
+    return spheres, capsules
+
+
+def scene_distances(model: RobotModel, scene: Scene, q: np.ndarray) -> np.ndarray:
+    """Return the signed distance of every robot primitive to every obstacle at joint positions q.
+
+    q: shape (..., n_dof), rad or m. Returns shape (..., n_primitives, n_obstacles), m (exact, `primitive_distances`).
+    """
+    return primitive_distances(*scene_primitives(model, scene, q), scene.obstacles).distance
+
+
+def point_jacobians(model: RobotModel, frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Return ∂p/∂q of points fixed on bodies, in the base frame: shape (..., n, 3, n_dof) (exact, geometric Jacobian).
+
+    A point p on body b moves with every joint j ≤ b of the chain: ω_j × (p − o_j) for a revolute joint of unit
+    axis ω_j through o_j (both in the base frame), ω_j for a prismatic one (Lynch & Park, Modern Robotics, §5.1).
+    ``frames``: body poses (..., n_dof + 1, 4, 4) (`link_poses` with the root first); ``points``: the points in
+    the base frame (..., n, 3).
+    """
+    n_dof = model.n_dof
+    joints = frames[..., 1:, :, :]  # joint j's axis is fixed in body j's frame, through its origin
+    omega = np.einsum("...jab,jb->...ja", joints[..., :3, :3], model.axes)  # (..., n_dof, 3)
+    origin = joints[..., :3, 3]
+    prismatic = np.array([kind == "prismatic" for kind in model.joint_types])
+    lever = points[..., :, None, :] - origin[..., None, :, :]  # (..., n, n_dof, 3)
+    velocity = np.where(prismatic[:, None], omega[..., None, :, :], np.cross(omega[..., None, :, :], lever))
+    upstream = np.arange(1, n_dof + 1)[None, :] <= body[:, None]  # (n, n_dof): joint j moves body b iff j ≤ b
+    return np.moveaxis(velocity * upstream[:, :, None], -1, -2)
+
+
+def scene_distance_jacobians(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the signed distances (..., n_primitives, n_obstacles), m, and their derivatives with respect to q.
+
+    The derivative is the closest points' (the envelope theorem, `primitive_distances`): ∂d/∂q = n · ∂p/∂q for a
+    sphere's centre p, (1 − s) n · ∂a/∂q + s n · ∂b/∂q for a capsule. Shape (..., n_primitives, n_obstacles, n_dof).
+    """
+    frames = _body_frames(link_poses(model, q))
+    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
+    a = _placed(frames, scene.capsule_body, scene.capsule_a)
+    b = _placed(frames, scene.capsule_body, scene.capsule_b)
+    d = primitive_distances(spheres, Capsules(a, b, scene.capsule_radius), scene.obstacles)
+    J_sphere = point_jacobians(model, frames, scene.sphere_body, spheres.center)  # (..., n_s, 3, n_dof)
+    J_a = point_jacobians(model, frames, scene.capsule_body, a)
+    J_b = point_jacobians(model, frames, scene.capsule_body, b)
+    sphere = np.einsum("...poa,...paj->...poj", d.sphere_gradient, J_sphere)
+    capsule = np.einsum("...poa,...paj->...poj", d.capsule_gradient_a, J_a) + np.einsum(
+        "...poa,...paj->...poj", d.capsule_gradient_b, J_b
+    )
+    return d.distance, np.concatenate([sphere, capsule], axis=-3)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosestApproach:
+    """Where a motion comes closest to the obstacles: the smallest signed distance of any primitive to any obstacle."""
+
+    distance: float  # m, signed (negative: penetration depth)
+    link: str
+    obstacle: str
+    sample: int  # index into the samples given
+
+
+def closest_approach(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestApproach:
+    """The smallest signed distance over samples q (n_t, n_dof), with the link, the obstacle and the sample."""
+    d = scene_distances(model, scene, np.atleast_2d(q))  # (n_t, n_p, n_o)
+    t, p, o = np.unravel_index(int(np.argmin(d)), d.shape)
+    return ClosestApproach(float(d[t, p, o]), scene.primitive_links[p], scene.obstacle_names[o], int(t))
