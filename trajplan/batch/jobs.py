@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""A batch's jobs: the tasks found under a folder, and one solve run in a worker into its own result folder."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""`run_batch`: jobs submitted to workers, retried when a worker is lost, stopped cleanly on a signal."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""Where a batch's solves run: local processes (one per core, killed with their client) or a Dask cluster."""
 
 from __future__ import annotations
 

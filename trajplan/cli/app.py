@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""The Typer app, its shared options, exit codes and the one place errors become an `error:` line."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""`trajplan batch`: a folder of tasks on local processes or a Dask cluster, with its live display."""
 
 from __future__ import annotations
 

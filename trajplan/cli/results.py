@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""`trajplan plot`, `verify` and `export`: the commands that read a result."""
 
 from __future__ import annotations
 

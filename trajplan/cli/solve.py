@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""`trajplan solve` and `trajplan check`."""
 
 from __future__ import annotations
 

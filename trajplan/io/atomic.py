@@ -1,4 +1,5 @@
-"""TODO."""
+"""The one atomic writer: new files by exclusive create and fsync, whole folders staged privately and swapped into
+place by rename."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The task files' expression language: numbers, pi and deg with + - * / and parentheses, bounded in length and
+depth, evaluated without eval."""
 
 from __future__ import annotations
 

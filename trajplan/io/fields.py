@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""The validators of a task's fields: each names the dotted field and what it expected, with the value shortened."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""`trajectory.h5`: its layout written and read back, and the SHA-256 of every item (`/integrity`)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""MoveIt's `joint_limits.yaml` → the limits a task reads between the robot's and its own `[limits]`."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""Result folders: `trajectory.h5`, the plots and `manifest.json` written as a whole; a result read and bound to its
+robot again; `verify_result`."""
 
 from __future__ import annotations
 

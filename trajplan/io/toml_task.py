@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""A task file (TOML) or a mapping of the same structure → `Task`, by one set of rules; overrides; the inverse
+(`task_document`) that a result stores."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The exact evaluation of profiles on a ξ grid (README §3, §4): admissible set of T, best T, the obstacles'
+deficit, the sampled trajectory and its limit usage."""
 
 from __future__ import annotations
 

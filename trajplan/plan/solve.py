@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The pipeline (README §5, §Refinement): the genetic search over thesis profiles, the refinement of the best, the
+dense re-check, and the `Solution` or `Failure`."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""`verify_solution`: a solution re-checked from its profile alone, pure: every limit on the dense grid, T, J and
+every item it stores (README, Output)."""
 
 from __future__ import annotations
 

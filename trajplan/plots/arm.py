@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The arm view: the robot's poses along the motion, the tip's path, and the task's obstacles, via points and
+collision bodies, in the motion's plane or in 3-D."""
 
 from __future__ import annotations
 

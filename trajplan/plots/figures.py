@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""Every figure of a solution by name, and how one is written (PNG, SVG or PDF) without pyplot state."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The time-series figures (q, q̇, q̈, q⃛, τ per joint against their limits), the summary, the limit usage and the
+search's convergence."""
 
 from __future__ import annotations
 

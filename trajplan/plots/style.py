@@ -1,4 +1,4 @@
-"""TODO docstring."""
+"""The figures' common style: fonts, colours, the page layout of panels and legends, labels fitted to their width."""
 
 from __future__ import annotations
 

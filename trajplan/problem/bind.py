@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""A task bound to its robot: every per-joint value resolved in chain order, and the last validation (README §1).
+Past `build_problem`, the data are trusted."""
 
 from __future__ import annotations
 

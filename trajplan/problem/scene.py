@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The task's scene: obstacles from the task's keys and the robot's collision bodies (URDF primitives or the task's
+spheres), and the clearance checks at the ends and via points."""
 
 from __future__ import annotations
 

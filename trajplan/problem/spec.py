@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The task as pure data (README, Task files): every dataclass a task file or a mapping becomes, and the defaults;
+constructible in code."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The URDF's tree → the actuated chain's bodies: fixed joints and locked branches merged, inertias combined,
+collision primitives placed in body frames (README §6)."""
 
 from __future__ import annotations
 

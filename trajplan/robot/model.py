@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""`RobotModel`: the constant model of a serial chain (Pinocchio's Model), and the two ways a task changes it
+(joint data, a payload on the tip)."""
 
 from __future__ import annotations
 

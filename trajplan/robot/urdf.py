@@ -1,4 +1,5 @@
-"""TODO docstring."""
+"""The strict URDF reader: bounded bytes, XML without recovery, the checks yourdfpy would misread, then the chain
+(`load_robot`)."""
 
 from __future__ import annotations
 
