@@ -67,7 +67,7 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
     """Minimum time (ms) of each stage of ``evaluate_profiles``, run as the solver runs it."""
     model, limits, n_xi = problem.robot, problem.limits, problem.task.optimizer.samples
     xi, weights = xi_grid(n_xi), quadrature_weights(n_xi)
-    Q, lam = profile_derivatives(path, motion, xi)
+    Q, lam = profile_derivatives(path, motion, xi, ends="velocity")
     h = rigid_body_torques(model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0))
     G = gravity_torques(model, Q.value, gravity=problem.gravity)
     friction = dict(coulomb=model.coulomb, viscous=model.viscous)
@@ -76,7 +76,7 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights)
     stages = {
-        "profile (splines, chain rule)": lambda: profile_derivatives(path, motion, xi),
+        "profile (splines, chain rule)": lambda: profile_derivatives(path, motion, xi, ends="velocity"),
         "dynamics h (RNEA, gravity 0)": lambda: rigid_body_torques(
             model, Q.value, Q.first, Q.second, gravity=(0.0, 0.0, 0.0)
         ),
@@ -90,8 +90,8 @@ def stage_times(problem, path: np.ndarray, motion: np.ndarray, repeat: int, numb
         "torque band": lambda: torque_band(Q.first, h, G, effort=limits.effort, **friction),
         "criterion coefficients": lambda: criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, weights),
         "exact best T": lambda: best_duration(coefficients, admissible, problem.alpha, problem.beta),
-        "knot-crossing samples": lambda: knot_crossing_samples(path, motion),
-        "breakpoint jerk": lambda: breakpoint_jerk(path, motion),
+        "knot-crossing samples": lambda: knot_crossing_samples(path, motion, ends="velocity"),
+        "breakpoint jerk": lambda: breakpoint_jerk(path, motion, ends="velocity"),
         "evaluate_profiles (all)": lambda: evaluate_profiles(problem, path, motion, n_xi),
     }
     return {

@@ -32,10 +32,10 @@ if TYPE_CHECKING:
     from trajplan.io.export import ExportError
     from trajplan.io.result import read_solution
     from trajplan.method.admissible import JointLimits, LimitUsage
+    from trajplan.plan.budget import TaskCheck
     from trajplan.plan.solution import Solution, Trajectory
     from trajplan.plan.solve import Failure, Progress
     from trajplan.plan.verify import Verification, verify_solution
-    from trajplan.problem.budget import TaskCheck
     from trajplan.problem.spec import Task
     from trajplan.robot.dynamics import inverse_dynamics
     from trajplan.robot.model import RobotModel
@@ -83,7 +83,7 @@ _LAZY = {
     "Solution": "trajplan.plan.solution",
     "Trajectory": "trajplan.plan.solution",
     "Failure": "trajplan.plan.solve",
-    "TaskCheck": "trajplan.problem.budget",
+    "TaskCheck": "trajplan.plan.budget",
     "Verification": "trajplan.plan.verify",
     "verify_solution": "trajplan.plan.verify",
     "read_solution": "trajplan.io.result",
@@ -149,7 +149,7 @@ def check(
     TaskError, RobotError
         Bad input, or a solve that would exceed ``max_memory`` bytes (default: half the machine's memory).
     """
-    from trajplan.problem.budget import check_task
+    from trajplan.plan.budget import check_task
     from trajplan.robot.urdf import load_robot
 
     task = _task(task, overrides)

@@ -19,11 +19,10 @@ from trajplan.cli.app import app
 from trajplan.errors import MAX_SHOWN_CHARS, TaskError
 from trajplan.io.expression import MAX_EXPRESSION_CHARS
 from trajplan.io.toml_task import MAX_GENERATIONS, MAX_KNOTS, MAX_POPULATION, MAX_SAMPLES, load_task, with_overrides
-from trajplan.plan import evaluate, refine, solve
+from trajplan.plan import budget
+from trajplan.plan.budget import check_memory, estimate_memory, parse_size
 from trajplan.plan.solve import solve_problem
-from trajplan.problem import budget
 from trajplan.problem.bind import Problem, build_problem
-from trajplan.problem.budget import check_memory, estimate_memory, parse_size
 from trajplan.robot.urdf import load_robot
 
 SMALL_TASK = task_text("ibm-small.toml")  # IBM 7535, 2 joints: 20 individuals, 15 generations, 31 samples
@@ -248,14 +247,6 @@ def test_the_default_bound_is_half_the_physical_memory() -> None:
 
     total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     assert budget.default_memory_bound() == total // 2
-
-
-def test_the_budget_mirrors_the_solver_constants() -> None:
-    # budget.py models the solver's arrays without importing it (the module map): the sizes must agree.
-    assert budget.DENSE_FACTOR == evaluate.DENSE_FACTOR
-    assert budget.RECHECK_CANDIDATES == solve.RECHECK_CANDIDATES
-    assert budget.SAMPLES_PER_PIECE == refine.SAMPLES_PER_PIECE
-    assert budget.CLEARANCE_REFINE == refine.CLEARANCE_REFINE
 
 
 def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> None:

@@ -46,7 +46,7 @@ def random_profiles(rng: np.random.Generator, n_pop: int, n_xi: int = 41, wiggle
     path[:, 0], path[:, -1] = START, GOAL
     inner = np.sort(np.linspace(0.25, 0.75, 3) + rng.uniform(-0.1, 0.1, size=(n_pop, 3)), axis=1)
     motion = np.concatenate([np.zeros((n_pop, 1)), inner, np.ones((n_pop, 1))], axis=1)
-    Q, lam = profile_derivatives(path, motion, xi)
+    Q, lam = profile_derivatives(path, motion, xi, ends="velocity")
     return Q, lam
 
 

@@ -34,7 +34,7 @@ class Case:
         path[:, 0], path[:, -1] = START, GOAL
         inner = np.sort(np.linspace(0.25, 0.75, 3) + rng.uniform(-0.1, 0.1, (n_pop, 3)), axis=1)
         motion = np.concatenate([np.zeros((n_pop, 1)), inner, np.ones((n_pop, 1))], axis=1)
-        self.Q, self.lam = profile_derivatives(path, motion, self.xi)
+        self.Q, self.lam = profile_derivatives(path, motion, self.xi, ends="velocity")
         self.g = g
         self.effort, self.viscous, self.coulomb = (np.asarray(x, dtype=float) for x in (effort, viscous, coulomb))
         self.kin = {k: np.asarray(kin.get(k, INF2), dtype=float) for k in ("velocity", "acceleration", "jerk")}

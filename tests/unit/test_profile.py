@@ -86,7 +86,7 @@ def test_motion_matches_scipy_and_is_clamped() -> None:
     rng = np.random.default_rng(3)
     _, motion = random_population(rng)
     xi = xi_grid(41)
-    got = as_list(motion_derivatives(motion, xi))
+    got = as_list(motion_derivatives(motion, xi, ends="velocity"))
     knots = np.linspace(0.0, 1.0, 5)
     for p in range(7):
         spline = CubicSpline(knots, motion[p], bc_type="clamped")
@@ -104,9 +104,9 @@ def test_derivatives_match_finite_differences() -> None:
     path, motion = random_population(rng)
     xi = rng.uniform(0.01, 0.99, size=40)
     step = 1e-6
-    Q, lam = profile_derivatives(path, motion, xi)
-    plus, lam_plus = profile_derivatives(path, motion, xi + step)
-    minus, lam_minus = profile_derivatives(path, motion, xi - step)
+    Q, lam = profile_derivatives(path, motion, xi, ends="velocity")
+    plus, lam_plus = profile_derivatives(path, motion, xi + step, ends="velocity")
+    minus, lam_minus = profile_derivatives(path, motion, xi - step, ends="velocity")
     scale = [max(1.0, np.abs(d).max()) for d in as_list(Q)]
     # Central differences: truncation ~ step²·|Q^(k+3)| and rounding ~ eps·|Q^(k)|/step, both far
     # below 1e-7 of the scale. Q, Q' and Q'' are continuous (C²), so these hold at every sample.
@@ -153,7 +153,7 @@ def test_time_scale_divides_by_powers_of_the_duration() -> None:
     rng = np.random.default_rng(6)
     path, motion = random_population(rng, n_pop=3)
     xi = xi_grid(9)
-    Q, _ = profile_derivatives(path, motion, xi)
+    Q, _ = profile_derivatives(path, motion, xi, ends="velocity")
     T = np.array([0.5, 2.0, 4.0])
     run = time_scale(Q, T)
     np.testing.assert_array_equal(run.t, xi * T[:, np.newaxis])
@@ -187,7 +187,7 @@ def test_motion_slope_minimum_is_the_exact_smallest_slope() -> None:
     rng = np.random.default_rng(32)
     ordinates = np.sort(rng.uniform(-0.2, 1.2, size=(8, 6)), axis=1)
     ordinates[:, 0], ordinates[:, -1] = 0.0, 1.0
-    minimum = motion_slope_minimum(ordinates)
+    minimum = motion_slope_minimum(ordinates, ends="velocity")
     xi = np.linspace(0.0, 1.0, 600_001)
     for p in range(8):
         slope = CubicSpline(np.linspace(0, 1, 6), ordinates[p], bc_type="clamped")(xi, 1)
@@ -204,8 +204,10 @@ def test_breakpoint_jerk_gives_both_one_sided_values_at_every_knot() -> None:
     path = rng.uniform(-1.0, 1.0, size=(n_pop, n_knots, 2))
     motion = np.linspace(0.0, 1.0, n_motion) + rng.uniform(-0.05, 0.05, size=(n_pop, n_motion))
     motion[:, 0], motion[:, -1] = 0.0, 1.0
-    assert np.all(motion_slope_minimum(motion) >= -1e-12)  # monotone (to rounding): one crossing per level
-    jerk = breakpoint_jerk(path, motion)
+    assert np.all(
+        motion_slope_minimum(motion, ends="velocity") >= -1e-12
+    )  # monotone (to rounding): one crossing per level
+    jerk = breakpoint_jerk(path, motion, ends="velocity")
     assert jerk.shape == (n_pop, 2 * (n_motion - 2) + 2 * (n_knots - 2), 2)
     eps = 1e-9  # one-sided values by evaluation just beside the breakpoint: Q⁽⁴⁾·eps ≪ the tolerance
     for p in range(n_pop):
@@ -214,7 +216,7 @@ def test_breakpoint_jerk_gives_both_one_sided_values_at_every_knot() -> None:
         at += [brentq(lambda x, lv=k / (n_knots - 1), f=lam: f(x) - lv, 0, 1) for k in range(1, n_knots - 1)]
         left = np.array(at) - eps
         right = np.array(at) + eps
-        Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.concatenate([left, right]))
+        Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.concatenate([left, right]), ends="velocity")
         expected_left, expected_right = Q.third[0, : len(at)], Q.third[0, len(at) :]
         n_m = n_motion - 2
         got = jerk[p]

@@ -25,25 +25,27 @@ def test_knot_crossings_match_a_brute_force_root_find() -> None:
     n_pop, n_path, n_motion = 6, 6, 5
     path, motion = _profiles(rng, n_pop, n_path, n_motion)
     fine = np.linspace(0.0, 1.0, 4001)
-    assert np.all(motion_derivatives(motion, fine).first[:, 1:-1] > 0)  # monotone: one crossing per knot
-    got = knot_crossing_samples(path, motion)
+    assert np.all(
+        motion_derivatives(motion, fine, ends="velocity").first[:, 1:-1] > 0
+    )  # monotone: one crossing per knot
+    got = knot_crossing_samples(path, motion, ends="velocity")
     assert got.value.shape == (n_pop, n_path - 2, 3)
     for p in range(n_pop):
 
         def lam(xi: float, p: int = p) -> float:
-            return float(motion_derivatives(motion[p : p + 1], np.array([xi])).value[0, 0])
+            return float(motion_derivatives(motion[p : p + 1], np.array([xi]), ends="velocity").value[0, 0])
 
         for k in range(1, n_path - 1):
             level = k / (n_path - 1)
             # Brent's method to the last bit of ξ, independent of the solver's own root polishing.
             xi_k = brentq(lambda x, level=level: lam(x) - level, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-            Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k]))
+            Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k]), ends="velocity")
             # Q, Q', Q'' are continuous across the knot: equal up to the rounding of ξ_k (|Q'''| ≲ 100, δξ ~ 1e-16).
             for name in ("value", "first", "second"):
                 np.testing.assert_allclose(
                     getattr(got, name)[p, k - 1], getattr(Q, name)[0, 0], rtol=0, atol=1e-10, err_msg=name
                 )
             # Q''' jumps there; the crossing sample holds its left-hand value: the limit from below the knot.
-            below, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k - 1e-7]))
+            below, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k - 1e-7]), ends="velocity")
             scale = np.max(np.abs(below.third))
             np.testing.assert_allclose(got.third[p, k - 1], below.third[0, 0], rtol=0, atol=1e-4 * scale)

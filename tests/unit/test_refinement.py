@@ -11,8 +11,9 @@ import pytest
 
 from trajplan.io.toml_task import load_task, with_overrides
 from trajplan.method.profile import SplineProfile, fit_spline, xi_grid
-from trajplan.plan.refine import refine_profile, spline_seeds, stage_grid, stage_model, torque_jacobians
+from trajplan.plan.refine import refine_profile, spline_seeds, stage_model
 from trajplan.plan.solve import solve_problem
+from trajplan.plan.stage import stage_grid, torque_jacobians
 from trajplan.plan.verify import verify_solution
 from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
@@ -72,7 +73,7 @@ def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: floa
     problem = _problem(tmp_path, "velocity = [2.0]\nacceleration = [5.0]\njerk = [40.0]\neffort = [3.0]", alpha, beta)
     seed = _smooth_seed(problem)
     seed[1:-1] += np.random.default_rng(3).normal(0.0, 0.05, (7, 1))
-    model = stage_model(problem, stage_grid(9, 41), seed[0], seed[-1], 1.0)
+    model = stage_model(problem, stage_grid(9, 41, ends="velocity"), seed[0], seed[-1], 1.0)
     x = np.concatenate([seed[1:-1].ravel(), [1.7]])
     at = model(x)
     step = 1e-6
@@ -112,7 +113,7 @@ def test_seeds_are_distinct_basins() -> None:
     path = np.repeat(np.linspace(0.0, 1.0, 5)[None, :, None], 4, axis=0)
     path[3, 1:-1, 0] += 0.3
     motion = np.repeat(np.linspace(0.0, 1.0, 5)[None], 4, axis=0)
-    seeds = spline_seeds(path, motion, np.array([1.0, 1.1, 1.2, 1.3]), n_starts=3)
+    seeds = spline_seeds(path, motion, np.array([1.0, 1.1, 1.2, 1.3]), n_starts=3, ends="velocity")
     assert [T for _, T, _ in seeds] == [1.0, 1.3]
     assert all(C.shape == (9, 1) and xi.shape == (0,) for C, _, xi in seeds)
 

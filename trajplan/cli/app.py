@@ -69,7 +69,7 @@ _MAX_MEMORY_OPTION = typer.Option(
 
 def _memory_bound(text: str | None) -> int | None:
     """The --max-memory option in bytes (None: the default bound); a malformed size is a usage error (exit 2)."""
-    from trajplan.problem.budget import parse_size
+    from trajplan.plan.budget import parse_size
 
     try:
         return None if text is None else parse_size(text)

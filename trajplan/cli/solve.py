@@ -65,9 +65,9 @@ def solve(
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
     from trajplan.io.result import check_result_folder, write_result
     from trajplan.io.toml_task import load_task, with_overrides
+    from trajplan.plan.budget import check_memory
     from trajplan.plan.solve import reuse_freed_memory
     from trajplan.problem.bind import build_problem, ends_notes
-    from trajplan.problem.budget import check_memory
     from trajplan.robot.urdf import load_robot
 
     reuse_freed_memory()  # this process is the command's own
@@ -172,8 +172,8 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
     from rich.table import Table
 
     from trajplan.io.toml_task import load_task
+    from trajplan.plan.budget import check_memory, format_size
     from trajplan.problem.bind import build_problem, ends_notes
-    from trajplan.problem.budget import check_memory, format_size
     from trajplan.robot.urdf import load_robot
 
     bound = _memory_bound(max_memory)

@@ -91,6 +91,17 @@ class LimitUsage:
     effort: np.ndarray  # max |τ| / τmax
 
 
+def rate_bound(X: np.ndarray, limit: np.ndarray, derivative: int) -> np.ndarray:
+    """(max over joints and samples of |X|/limit)^(1/d): the least T that one kinematic limit allows (eqs. 3.5-3.6).
+
+    X: the profile's d-th ξ-derivative, shape (..., n_xi, n_dof); limit: (n_dof,), +inf where none. Shape (...).
+    """
+    largest = np.max(np.abs(X) / limit, axis=(-2, -1))
+    if derivative == 1:
+        return largest
+    return np.sqrt(largest) if derivative == 2 else np.cbrt(largest)
+
+
 def kinematic_bound(
     Q1: np.ndarray,
     Q2: np.ndarray,
@@ -118,10 +129,7 @@ def kinematic_bound(
     # Scale by the limits, then one maximum over samples and joints together, taken over the axes
     # rather than a reshaped copy (the pipeline's arrays are joint-major views, see profile.py); the
     # roots are monotone, so they are taken after the maximum.
-    def largest(x: np.ndarray, limit: np.ndarray) -> np.ndarray:
-        return np.max(np.abs(x) / limit, axis=(-2, -1))
-
-    return np.maximum(np.maximum(largest(Q1, velocity), np.sqrt(largest(Q2, acceleration))), np.cbrt(largest(Q3, jerk)))
+    return np.maximum(np.maximum(rate_bound(Q1, velocity, 1), rate_bound(Q2, acceleration, 2)), rate_bound(Q3, jerk, 3))
 
 
 def _sample_max(x: np.ndarray) -> np.ndarray:
@@ -194,6 +202,8 @@ def admissible_durations(
     band: TorqueBand | None = None,
     path_range: tuple[np.ndarray, np.ndarray] | None = None,
     lam1_min: np.ndarray | None = None,
+    t_star: np.ndarray | None = None,
+    position_violation: np.ndarray | None = None,
 ) -> AdmissibleSet:
     """Return the set of durations T for which each profile satisfies every limit at its samples (eq. 3.13).
 
@@ -230,6 +240,11 @@ def admissible_durations(
         checked on it.
     lam1_min : array, shape (n_pop,), optional
         The exact smallest λ' (`trajplan.profile.motion_slope_minimum`); by default the samples' minimum.
+    t_star : array, shape (n_pop,), optional
+        T*, when the caller has it from the kinematic limits one by one (`trajplan.plan.limits`); by default
+        `kinematic_bound` of Q1, Q2, Q3. The same numbers either way: a maximum is exact in any order.
+    position_violation : array, shape (n_pop,), optional
+        The position limits' violation (`position_violation`), when the caller has it; by default computed here.
 
     Returns
     -------
@@ -243,7 +258,8 @@ def admissible_durations(
         dimensionless, continuous in the profile, and shrinks to 0 as the profile approaches
         feasibility.
     """
-    t_star = kinematic_bound(Q1, Q2, Q3, limits.velocity, limits.acceleration, limits.jerk)
+    if t_star is None:
+        t_star = kinematic_bound(Q1, Q2, Q3, limits.velocity, limits.acceleration, limits.jerk)
     if band is None:
         band = torque_band(Q1, h, G, effort=limits.effort, coulomb=coulomb, viscous=viscous)
     a, b, c = band.h_bar, band.k_bar, band.g_bar  # (n_pop, n_xi, n_dof), any memory layout
@@ -266,11 +282,14 @@ def admissible_durations(
     u_start, u_end = _subtract_holes(u_lo, u_hi, hole_lo, hole_hi)
     lower_T, upper_T = _as_durations(u_start, u_end, max_intervals)
 
-    if path_range is None:  # the samples' extremes
-        path_low, path_high = -_sample_max(-Q), _sample_max(Q)
+    if position_violation is not None:
+        position = position_violation
     else:
-        path_low, path_high = path_range
-    position = _position_violation(path_low, path_high, limits.lower, limits.upper)
+        if path_range is None:  # the samples' extremes
+            path_low, path_high = -_sample_max(-Q), _sample_max(Q)
+        else:
+            path_low, path_high = path_range
+        position = position_violation_of(path_low, path_high, limits.lower, limits.upper)
     slope = np.min(lam1, axis=1) if lam1_min is None else lam1_min
     monotone = np.maximum(-slope - MONOTONE_TOLERANCE, 0.0)
     empty = np.isnan(lower_T[:, 0])
@@ -316,20 +335,30 @@ def limit_usage(
     LimitUsage
         Arrays of shape (..., n_dof).
     """
-    lower, upper = limits.lower, limits.upper
+    return LimitUsage(
+        position=position_usage(q, limits.lower, limits.upper),
+        velocity=rate_usage(qd, limits.velocity),
+        acceleration=rate_usage(qdd, limits.acceleration),
+        jerk=rate_usage(qddd, limits.jerk),
+        effort=rate_usage(tau, limits.effort),
+    )
+
+
+def position_usage(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The position use of each joint along samples q (..., n_xi, n_dof): see `limit_usage`; shape (..., n_dof)."""
     bounded = np.isfinite(lower) & np.isfinite(upper)
     lo, up = np.where(bounded, lower, -1.0), np.where(bounded, upper, 1.0)  # no inf - inf
     mid, half = 0.5 * (lo + up), 0.5 * (up - lo)
     two_sided = np.max(np.abs(q - mid), axis=-2) / half
     excess = np.max(np.maximum(q - upper, lower - q), axis=-2)
     one_sided = np.where(excess > 0.0, 1.0 + excess, 0.0)
-    return LimitUsage(
-        position=np.where(bounded, two_sided, one_sided),
-        velocity=np.max(np.abs(qd), axis=-2) / limits.velocity,
-        acceleration=np.max(np.abs(qdd), axis=-2) / limits.acceleration,
-        jerk=np.max(np.abs(qddd), axis=-2) / limits.jerk,
-        effort=np.max(np.abs(tau), axis=-2) / limits.effort,
-    )
+    return np.where(bounded, two_sided, one_sided)
+
+
+def rate_usage(x: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """max |x| / limit over the samples of x (..., n_xi, n_dof), per joint: a velocity, acceleration, jerk or
+    torque against its limit (0 where the limit is +inf); shape (..., n_dof)."""
+    return np.max(np.abs(x), axis=-2) / limit
 
 
 def _band(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -469,7 +498,7 @@ def _as_durations(u_start: np.ndarray, u_end: np.ndarray, max_intervals: int) ->
     return lower, upper
 
 
-def _position_violation(low: np.ndarray, high: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def position_violation_of(low: np.ndarray, high: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Sum over joints of the path's position excess (range [low, high], shape (n_pop, n_dof)) over the
     limits, divided by the joint range; shape (n_pop,). Joints with an unbounded range are divided by 1 (rad or m).
     An excess below POSITION_TOLERANCE is rounding (a path that ends on its limit), not a violation.

@@ -38,7 +38,7 @@ class CompositeProfile:
 
     path_ordinates: np.ndarray  # (path_knots, n_dof): natural spline P(λ) control points, ends included
     motion_ordinates: np.ndarray  # (motion_knots,): clamped spline λ(ξ) control points, ends (0, 1) included
-    ends: Ends = "velocity"  # the motion's end conditions (`rest_spline`): λ' = 0, and λ'' = 0 for "acceleration"
+    ends: Ends  # the motion's end conditions (`rest_spline`): λ' = 0, and λ'' = 0 for "acceleration"
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,7 +46,7 @@ class SplineProfile:
     """The refinement's profile (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint."""
 
     ordinates: np.ndarray  # (n_knots, n_dof): control points at ξ_k = k/(n_knots - 1), ends included
-    ends: Ends = "velocity"  # end conditions (`rest_spline`): Q' = 0, and Q'' = 0 for "acceleration"
+    ends: Ends  # end conditions (`rest_spline`): Q' = 0, and Q'' = 0 for "acceleration"
 
 
 Profile = CompositeProfile | SplineProfile
@@ -164,7 +164,7 @@ def path_derivatives(ordinates: np.ndarray, lam: np.ndarray) -> Derivatives:
     )
 
 
-def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity") -> Derivatives:
+def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends) -> Derivatives:
     """Evaluate λ, λ', λ'', λ''' on the ξ grid for a population (clamped spline; Bendali 2012, eq. 3.3).
 
     Parameters
@@ -187,7 +187,7 @@ def motion_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velo
     return Derivatives(*(ordinates @ basis[nu].T for nu in range(4)))
 
 
-def motion_times(ordinates: np.ndarray, lam: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+def motion_times(ordinates: np.ndarray, lam: np.ndarray, ends: Ends) -> np.ndarray:
     """Return the first ξ at which one motion λ(ξ) reaches each of the values ``lam`` (a via point's time).
 
     ordinates: shape (motion_knots,), λ nondecreasing from 0 to 1; lam: shape (m,), in [0, 1]. A via point held at
@@ -238,7 +238,7 @@ def compose(path: Derivatives, motion: Derivatives) -> Derivatives:
 
 
 def profile_derivatives(
-    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity"
+    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, xi: np.ndarray, ends: Ends
 ) -> tuple[Derivatives, Derivatives]:
     """Sample a population of profiles: motion λ(ξ), path P at λ, and their composition (method §2).
 
@@ -330,9 +330,7 @@ def _knot_crossings(m: np.ndarray, breaks: np.ndarray, levels: np.ndarray) -> np
     return breaks[first] + s
 
 
-def knot_crossing_samples(
-    path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends = "velocity"
-) -> Derivatives:
+def knot_crossing_samples(path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends) -> Derivatives:
     """Return Q, Q', Q'' where λ(ξ) crosses each interior path knot (and Q⁽³⁾ there, the left-hand value).
 
     Q'' has a kink there (P⁽³⁾ jumps), so a torque or acceleration peak can sit between two samples of the
@@ -361,7 +359,7 @@ def knot_crossing_samples(
     )
 
 
-def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+def breakpoint_jerk(path_ordinates: np.ndarray, motion_ordinates: np.ndarray, ends: Ends) -> np.ndarray:
     """Return Q⁽³⁾ on both sides of every breakpoint of the profile: the one-sided values a grid misses.
 
     Q⁽³⁾ = P⁽³⁾λ'³ + 3P''λ'λ'' + P'λ⁽³⁾ (README §2) jumps where λ⁽³⁾ does (at the motion's knots, which lie
@@ -462,7 +460,7 @@ def path_range(ordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return low.min(axis=0), high.max(axis=0)
 
 
-def motion_slope_minimum(ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+def motion_slope_minimum(ordinates: np.ndarray, ends: Ends) -> np.ndarray:
     """Return the exact smallest λ'(ξ) over ξ ∈ [0, 1] of each motion spline (eq. 3.3c asks λ' ≥ 0).
 
     Parameters
@@ -500,7 +498,7 @@ class SplineFamily:
 
 
 @lru_cache(maxsize=32)
-def rest_spline(n_knots: int, ends: Ends = "velocity") -> SplineFamily:
+def rest_spline(n_knots: int, ends: Ends) -> SplineFamily:
     """The splines through ``n_knots`` uniform knots ξ_k = k/(n_knots - 1), at rest at ξ = 0 and ξ = 1 (README §2).
 
     ``"velocity"``: the clamped spline, S'(0) = S'(1) = 0 (Bendali 2012, eq. 3.3d); its breakpoints are the
@@ -596,7 +594,7 @@ def _clamped_basis(n_knots: int, ends: Ends, xi_bytes: bytes) -> np.ndarray:
 # pieces' constants).
 
 
-def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends) -> np.ndarray:
     """Return the cardinal basis of Q(ξ) and its three ξ-derivatives on a grid (README §Refinement).
 
     Parameters
@@ -616,7 +614,7 @@ def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends = "velocity") -> np.nd
     return _clamped_basis(n_knots, ends, np.ascontiguousarray(xi, dtype=float).tobytes())
 
 
-def spline_jerk_basis(n_knots: int, ends: Ends = "velocity") -> np.ndarray:
+def spline_jerk_basis(n_knots: int, ends: Ends) -> np.ndarray:
     """Return the matrix, shape (n_pieces, n_knots), of each piece's constant Q''' from the ordinates.
 
     Q''' of a cubic piece is 6 c₃: its left and right values at a breakpoint are the two neighbouring
@@ -625,7 +623,7 @@ def spline_jerk_basis(n_knots: int, ends: Ends = "velocity") -> np.ndarray:
     return 6.0 * rest_spline(n_knots, ends).coefficients[0]
 
 
-def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends = "velocity") -> Derivatives:
+def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends) -> Derivatives:
     """Sample Q, Q', Q'', Q''' of a population of spline profiles (README §Refinement).
 
     Parameters
@@ -644,12 +642,12 @@ def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends
     return Derivatives(*(np.matmul(basis[d], ordinates) for d in range(4)))
 
 
-def spline_breakpoint_jerk(ordinates: np.ndarray, ends: Ends = "velocity") -> np.ndarray:
+def spline_breakpoint_jerk(ordinates: np.ndarray, ends: Ends) -> np.ndarray:
     """Return Q''' of every piece of a population of spline profiles, shape (n_pop, n_pieces, n_dof)."""
     return np.matmul(spline_jerk_basis(ordinates.shape[1], ends), ordinates)
 
 
-def spline_range(ordinates: np.ndarray, ends: Ends = "velocity") -> tuple[np.ndarray, np.ndarray]:
+def spline_range(ordinates: np.ndarray, ends: Ends) -> tuple[np.ndarray, np.ndarray]:
     """Return the exact smallest and largest value of each joint's spline Q(ξ) over [0, 1], each (n_pop, n_dof).
 
     As :func:`path_range`, for the spline of the refinement: per piece, a cubic's extremes are at its ends or
@@ -661,7 +659,7 @@ def spline_range(ordinates: np.ndarray, ends: Ends = "velocity") -> tuple[np.nda
     return low.min(axis=0), high.max(axis=0)
 
 
-def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int, ends: Ends = "velocity") -> np.ndarray:
+def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int, ends: Ends) -> np.ndarray:
     """Return the spline ordinates (n_knots, n_dof) closest in least squares to ``values`` at ``xi``, ends kept.
 
     This is how a profile of another form (the genetic search's P(λ(ξ))) becomes a spline profile: the end
@@ -683,7 +681,7 @@ def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int, ends: Ends = "v
     return np.concatenate([end_values[:1], interior, end_values[1:]])
 
 
-def resample_spline(ordinates: np.ndarray, n_knots: int, ends: Ends = "velocity") -> np.ndarray:
+def resample_spline(ordinates: np.ndarray, n_knots: int, ends: Ends) -> np.ndarray:
     """Return the ordinates (n_knots, n_dof) of the same profile on more knots (exact when nested).
 
     With (n_knots - 1) a multiple of the coarse spline's pieces between knots, every breakpoint of the coarse

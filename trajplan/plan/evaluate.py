@@ -3,6 +3,7 @@ deficit, the sampled trajectory and its limit usage."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,8 +13,6 @@ from trajplan.method.admissible import (
     LimitUsage,
     TorqueBand,
     admissible_durations,
-    limit_usage,
-    torque_band,
 )
 from trajplan.method.criterion import best_duration, criterion_coefficients
 from trajplan.method.profile import (
@@ -33,22 +32,21 @@ from trajplan.method.profile import (
     time_scale,
     xi_grid,
 )
+from trajplan.plan.limits import (
+    CLEARANCE,
+    EFFORT,
+    JOINT_LIMITS,
+    POSITION,
+    RATE_LIMITS,
+    SearchSamples,
+    with_violation,
+)
 from trajplan.plan.solution import Trajectory
 from trajplan.problem.bind import Problem
-from trajplan.robot.collision import primitive_distances, scene_primitives
 from trajplan.robot.dynamics import inverse_dynamics, torque_terms
 from trajplan.terms import LIMIT_KINDS
 
 DENSE_FACTOR = 10  # the final re-check grid is this many times denser than the optimizer's (README §4)
-
-
-# m: the search keeps this much more than the margin. Its bound between samples (`clearance_deficit`) takes a chord
-# for the arc a point travels; the GA's best profiles graze that bound, and would break the margin on the dense grid
-# by the difference (~κ h³).
-SEARCH_PAD = 1e-4
-
-
-CLEARANCE_BLOCK = 2**16  # (robot primitive, obstacle) pairs × samples per block of `clearance_deficit` (~170 MB)
 
 
 BINDING_TOLERANCE = 1e-6  # a limit whose normalised use is within this of 1 is reported as binding
@@ -134,10 +132,22 @@ def _evaluate_samples(
     """
     model, limits = problem.robot, problem.limits
     n_xi = Q.value.shape[1]
+    samples = SearchSamples(
+        Q1=X.first,
+        Q2=X.second,
+        Q3=jerk_samples,
+        path_range=position_range,
+        q=X.value,
+        n_grid=n_xi,
+        search=search,
+    )
     # τ(T) = h/T² + Fv∘Q'/T + G + Fs∘sign(Q'): h is the RNEA without gravity (quadratic in Q', linear
     # in Q''), G the RNEA of gravity alone; one recursion gives both (README §3).
     terms = torque_terms(model, X.value, X.first, X.second, gravity=problem.gravity)
-    band = torque_band(X.first, terms.h, terms.G, effort=limits.effort, coulomb=model.coulomb, viscous=model.viscous)
+    band = EFFORT.band(problem, X.first, terms)
+    # Each limit's search face (`trajplan.plan.limits`): the kinematic limits bound T from below, the torque bands
+    # cut the admissible set, and the limits no T mends make a profile infeasible by their violation.
+    t_star = functools.reduce(np.maximum, (limit.least_duration(problem, samples) for limit in RATE_LIMITS))
     admissible = admissible_durations(
         X.value,
         X.first,
@@ -150,83 +160,18 @@ def _evaluate_samples(
         coulomb=model.coulomb,
         viscous=model.viscous,
         band=band,
-        path_range=position_range,
         lam1_min=lam1_min,
+        t_star=t_star,
+        position_violation=POSITION.violation(problem, samples),
     )
-    if problem.scene is not None:  # the obstacles: a property of the path alone, which no T can mend
-        if search:  # the grid with the bound between its samples, and the extra samples (knot crossings) alone
-            deficit = np.maximum(
-                clearance_deficit(problem, Q.value, SEARCH_PAD, between=True),
-                clearance_deficit(problem, X.value[:, n_xi:], SEARCH_PAD),
-            )
-        else:
-            deficit = clearance_deficit(problem, X.value)
-        admissible = with_clearance(admissible, deficit)
+    if CLEARANCE.active(problem):
+        admissible = with_violation(admissible, CLEARANCE.violation(problem, samples))
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None
     coefficients = criterion_coefficients(band.h_bar, band.k_bar, band.g_bar, Q1_bar, quadrature_weights(n_xi))
     best = best_duration(coefficients, admissible, problem.alpha, problem.beta)
     return Evaluation(Q=Q, admissible=admissible, duration=best.duration, value=best.value)
-
-
-def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:
-    """How far each profile comes inside the margin of an obstacle, m: max(0, margin + pad - d) over its samples.
-
-    q: shape (n_pop, n_samples, n_dof). Returns shape (n_pop,); 0 where every primitive keeps the margin (and the
-    pad) from every obstacle at every sample (README §Via points and obstacles).
-
-    With ``between``, the samples are in order along the motion and the distance between two of them counts too,
-    by a bound: a primitive whose points move by at most δ from one sample to the next (the larger of its ends'
-    or its centre's displacements) is, anywhere in between, within δ of both poses, so its distance is at least
-    (d₁ + d₂ - δ)/2 (the distance is 1-Lipschitz under a motion of the shape). The search's grid is coarse
-    (an arm's tip moves ~0.1 m between two of its 101 samples): without this, its profiles slip through obstacles
-    between samples.
-
-    Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples: the distances' temporaries take up
-    to ~320 float64 per pair and sample (a capsule against a box), 2.1 GB at once for the UR5's dense re-check.
-    """
-    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * problem.scene.n_pairs))
-    blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]
-    return np.concatenate(blocks) if blocks else np.zeros(0)
-
-
-def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool) -> np.ndarray:
-    scene, model = problem.scene, problem.robot
-    spheres, capsules = scene_primitives(model, scene, q)
-    distance = primitive_distances(spheres, capsules, scene.obstacles).distance  # (n_pop, n_samples, n_p, n_o)
-    low = distance.min(axis=(-3, -2, -1), initial=np.inf)
-    if between and q.shape[-2] > 1:
-        step = np.concatenate(
-            [
-                np.linalg.norm(np.diff(spheres.center, axis=-3), axis=-1),
-                np.maximum(
-                    np.linalg.norm(np.diff(capsules.a, axis=-3), axis=-1),
-                    np.linalg.norm(np.diff(capsules.b, axis=-3), axis=-1),
-                ),
-            ],
-            axis=-1,
-        )  # (n_pop, n_samples - 1, n_p)
-        bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
-        low = np.minimum(low, bound.min(axis=(-3, -2, -1), initial=np.inf))
-    return np.maximum(scene.margin + pad - low, 0.0)
-
-
-def with_clearance(admissible: AdmissibleSet, deficit: np.ndarray) -> AdmissibleSet:
-    """The admissible set without the profiles that break the margin: none of their T is admissible.
-
-    Their violation grows by the deficit in m (of the order of the normalised limits' for the usual 0.01-0.1 m), so
-    the search ranks them like any other infeasible profile (README §5).
-    """
-    broken = deficit > 0
-    if not broken.any():
-        return admissible
-    return AdmissibleSet(
-        lower=np.where(broken[:, None], np.nan, admissible.lower),
-        upper=np.where(broken[:, None], np.nan, admissible.upper),
-        t_star=admissible.t_star,
-        violation=admissible.violation + deficit,
-    )
 
 
 def _with_samples(Q: Derivatives, extra: Derivatives) -> Derivatives:
@@ -252,8 +197,9 @@ def sample_trajectory(problem: Problem, Q: Derivatives, xi: np.ndarray, duration
 
 
 def trajectory_usage(problem: Problem, trajectory: Trajectory) -> LimitUsage:
-    """The largest normalised use of every limit, per joint, on the trajectory's samples (1 = on the limit)."""
-    return limit_usage(trajectory.q, trajectory.qd, trajectory.qdd, trajectory.qddd, trajectory.tau, problem.limits)
+    """The largest normalised use of every joint limit on the trajectory's samples (1 = on the limit): each limit's
+    verification face (`trajplan.plan.limits`)."""
+    return LimitUsage(**{limit.kind: limit.usage(problem, trajectory) for limit in JOINT_LIMITS})
 
 
 def binding_limit(usage: LimitUsage, joint_names: tuple[str, ...]) -> str:

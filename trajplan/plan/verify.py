@@ -19,13 +19,11 @@ from trajplan.plan.evaluate import (
     trajectory_criterion,
     trajectory_usage,
 )
+from trajplan.plan.limits import CLEARANCE, VERIFY_TOLERANCE, VIA
 from trajplan.plan.solution import Solution, Trajectory
 from trajplan.problem.bind import Problem
-from trajplan.robot.collision import ClosestApproach, closest_approach
+from trajplan.robot.collision import ClosestApproach
 from trajplan.terms import LIMIT_KINDS
-
-VERIFY_TOLERANCE = 1e-9  # normalised use allowed above 1: rounding of the torque sums, nothing more
-
 
 # Stored floats against their recomputation, relative to the item's largest magnitude (at least 1): the same
 # arithmetic on the same inputs, so only rounding (measured: 0 on this machine; another BLAS may sum differently).
@@ -181,17 +179,12 @@ def verify_solution(solution: Solution, problem: Problem | None = None) -> Verif
 def _clearance_problems(
     solution: Solution, problem: Problem, trajectory: Trajectory
 ) -> tuple[ClosestApproach | None, list[str]]:
-    """The obstacles, on the rebuilt dense grid (README §Via points and obstacles): every robot primitive keeps the
-    margin from every obstacle, to VERIFY_TOLERANCE m; the stored closest approach is the recomputed one."""
-    if problem.scene is None:
+    """The obstacles, on the rebuilt dense grid (README §Via points and obstacles), by the clearance limit's own
+    verification face (`trajplan.plan.limits.Clearance`); the stored closest approach is the recomputed one."""
+    if not CLEARANCE.active(problem):
         return None, ([] if solution.clearance is None else ["/clearance: stored, but the task has no obstacle"])
-    closest = closest_approach(problem.robot, problem.scene, trajectory.q)
-    problems = []
-    if closest.distance < problem.scene.margin - VERIFY_TOLERANCE:
-        problems.append(
-            f"obstacles: link '{closest.link}' comes within {closest.distance:.6g} m of {closest.obstacle} at "
-            f"t = {trajectory.t[closest.sample]:.6g} s (margin {problem.scene.margin:.6g} m)"
-        )
+    closest = CLEARANCE.usage(problem, trajectory)
+    problems = CLEARANCE.broken(problem, closest, trajectory)
     stored = solution.clearance
     if stored is None:
         problems.append("/clearance: missing, but the task has obstacles")
@@ -215,8 +208,7 @@ def _via_problems(solution: Solution, problem: Problem) -> tuple[np.ndarray, lis
     problems = []
     if np.any(np.diff(xi) <= 0):
         problems.append(f"/via/xi: the via points are not passed in order ({_shown(xi)})")
-    at = sample_profile(solution.profile, xi).value
-    excess = np.abs(at - problem.via.q) - problem.via.tolerance  # (n_via, n_dof)
+    excess = VIA.usage(problem, solution.profile, xi)  # (n_via, n_dof)
     worst = excess.max(axis=1)
     for k in np.flatnonzero(worst > END_TOLERANCE):
         i = int(np.argmax(excess[k]))

@@ -1,6 +1,6 @@
 """Resource budgets: the memory a solve will need, estimated from its sizes before any work is done.
 
-A task within the validation's upper bounds (`trajplan.task`: knots, population, samples) can still need more
+A task within the validation's upper bounds (`trajplan.io.toml_task`: knots, population, samples) can still need more
 memory than the machine has: a generation holds every individual's samples at once (README, Performance), and the
 dense re-check holds ten times the samples. `estimate_memory` gives the peak from the sizes alone, and
 `check_memory` refuses a task whose estimate exceeds a bound, naming the keys to lower, so that the command fails
@@ -17,22 +17,23 @@ import re
 from dataclasses import dataclass
 
 from trajplan.errors import TaskError
+from trajplan.plan.evaluate import DENSE_FACTOR
+from trajplan.plan.limits import CLEARANCE_BLOCK
+from trajplan.plan.solve import RECHECK_CANDIDATES
+from trajplan.plan.stage import CLEARANCE_REFINE, SAMPLES_PER_PIECE
 from trajplan.problem.bind import Problem, build_problem, ends_notes
 from trajplan.problem.spec import OptimizerSettings, Task
 from trajplan.robot.model import RobotModel
 
 FLOAT_BYTES = 8  # bytes of a float64
-DENSE_FACTOR = 10  # the dense re-check's grid is this many times denser (as `trajplan.solver.DENSE_FACTOR`)
-RECHECK_CANDIDATES = 32  # individuals re-checked on the dense grid (as `trajplan.solver.RECHECK_CANDIDATES`)
-SAMPLES_PER_PIECE = 4  # the refinement's least grid intervals per spline piece (as `trajplan.refinement`)
-# Float64 values that `trajplan.solver.evaluate_profiles` holds at its peak per individual and sample: per joint
+# Float64 values that `trajplan.plan.evaluate.evaluate_profiles` holds at its peak per individual and sample: per joint
 # and independent of the joints (the motion λ and its derivatives, masks, the admissible set). Calibrated with
 # tracemalloc's peak over one call, on the IBM 7535 (2 joints) and the PUMA 560 (6 joints, every limit finite),
 # population 100-2000, 101-5001 samples, 5-64 knots: 40 values per joint and sample at 2 joints and 30 at 6
 # (within 3 %), i.e. 25 per joint + 30.
 SEARCH_PER_JOINT = 25  # float64 per individual, sample and joint
 SEARCH_PER_SAMPLE = 30  # float64 per individual and sample
-# One call of the refinement's stage model (`trajplan.refinement.stage_model`): a least-squares fit (tracemalloc
+# One call of the refinement's stage model (`trajplan.plan.refine.stage_model`): a least-squares fit (tracemalloc
 # peaks, 15 stages of 2 and 6 joints, 9-257 knots, 105-5001 samples, 0.5-905 MB; the fit is within 0.7-1.4× of
 # each) of three terms: the torque Jacobian (samples × joints × variables), the RNEA over the 1 + 5 n perturbed
 # copies of every sample, and the exact rows at the knots and stationary points (knots × joints² × variables).
@@ -40,16 +41,14 @@ SEARCH_PER_SAMPLE = 30  # float64 per individual and sample
 REFINE_JACOBIAN = 2.6  # float64 per sample, joint and variable
 REFINE_PERTURBED = 30  # float64 per sample, joint and perturbed copy
 REFINE_ROWS = 6.5  # float64 per knot, joint², variable
-# The clamped spline bases (`trajplan.profile._clamped_basis`, 4 derivatives × samples × knots) stay cached for the
-# whole solve, one per grid; building one holds its 4 rows twice.
+# The clamped spline bases (`trajplan.method.profile._clamped_basis`, 4 derivatives × samples × knots) stay cached
+# for the whole solve, one per grid; building one holds its 4 rows twice.
 BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
 # The obstacles: float64 per (robot primitive, obstacle) pair and sample while the distances are computed, measured
 # with tracemalloc: 322 for a capsule against a box (the UR5 over its box), 19-59 for spheres. The search and the
 # re-check compute them by blocks of CLEARANCE_BLOCK pair-samples; the refinement's distance rows, on a grid
 # CLEARANCE_REFINE times denser, at once, with their Jacobian per variable.
 CLEARANCE_PER_PAIR = 330
-CLEARANCE_BLOCK = 2**16  # as `trajplan.solver.CLEARANCE_BLOCK`
-CLEARANCE_REFINE = 4  # as `trajplan.refinement.CLEARANCE_REFINE`
 # What the process holds besides the solve's arrays: the interpreter, numpy, scipy, the robot loader (yourdfpy,
 # trimesh), h5py and matplotlib. Measured: the peak resident size of `trajplan solve` of example 1 at its default
 # settings (arrays of ~5 MB) is 200 MB (`/usr/bin/time -v`).

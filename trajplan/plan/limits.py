@@ -1,0 +1,351 @@
+"""Every limit a trajectory keeps: one object per family, with the three faces the method needs (README §3, §4,
+§Refinement, Output).
+
+- The search face: what the limit does to a profile's admissible set of T in the exact evaluation that the genetic
+  search, the dense re-check and `verify` share (`trajplan.plan.evaluate`): a least T (the kinematic limits, Bendali
+  2012, eqs. 3.5-3.6), the torque band of every sample (eq. 3.10, table 3.1), or a violation that no T mends (the
+  position limits, the obstacles).
+- The refinement face: its rows g(x) ≥ 0 and their Jacobian in a stage's NLP (`rows`).
+- The verification face: its largest use along a trajectory (`usage`; 1 = on the limit), which `verify` checks.
+
+`LIMITS` is the registry that the search, the refinement and `verify` iterate over: a new constraint (self-collision,
+a Cartesian speed limit) is one class here and one entry there. The obstacles' margin has one policy, `Clearance`'s:
+the search keeps SEARCH_PAD more than the margin (with a bound between its coarse samples), the refinement
+CLEARANCE_PAD more (on a grid CLEARANCE_REFINE times denser), and `verify` allows VERIFY_TOLERANCE less (rounding).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from trajplan.method.admissible import (
+    AdmissibleSet,
+    TorqueBand,
+    position_usage,
+    position_violation_of,
+    rate_bound,
+    rate_usage,
+    torque_band,
+)
+from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
+from trajplan.plan.stage import StageState
+from trajplan.robot.collision import (
+    ClosestApproach,
+    closest_approach,
+    primitive_distances,
+    scene_distance_jacobians,
+    scene_primitives,
+)
+
+if TYPE_CHECKING:
+    from trajplan.plan.solution import Trajectory
+    from trajplan.problem.bind import Problem
+    from trajplan.robot.dynamics import TorqueTerms
+
+VERIFY_TOLERANCE = 1e-9  # normalised use (or m) allowed beyond a limit by `verify`: rounding, nothing more
+POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
+# m: the search keeps this much more than the margin. Its bound between samples (`clearance_deficit`) takes a chord
+# for the arc a point travels; the GA's best profiles graze that bound, and would break the margin on the dense grid
+# by the difference (~κ h³).
+SEARCH_PAD = 1e-4
+CLEARANCE_BLOCK = 2**16  # (robot primitive, obstacle) pairs × samples per block of `clearance_deficit` (~170 MB)
+CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 5 cm of it
+# The refinement keeps the distances CLEARANCE_PAD above the margin on its grid (CLEARANCE_REFINE times the torques'):
+# a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m per unit ξ² for the planar arms' tips: 3.5e-5 m
+# at h = 1/512), which the dense re-check would otherwise catch.
+CLEARANCE_PAD = 1e-4  # m
+VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
+
+# A family's rows in a stage: ``(g, dg/dx, block)``: rows (m,) feasible where ≥ 0, their Jacobian (m, n_var), and
+# the length of the row blocks that sample one function in order (a limit of one joint along the grid, its knots or
+# its pieces), which the optimiser's screening reads.
+Rows = tuple[np.ndarray, np.ndarray, int]
+
+
+@dataclass(frozen=True, eq=False)
+class SearchSamples:
+    """What the exact evaluation samples of a population of profiles, for the limits' search faces.
+
+    Arrays have a leading population axis; ξ-derivatives are (n_pop, n_samples, n_dof).
+    """
+
+    Q1: np.ndarray  # Q' at the check samples
+    Q2: np.ndarray  # Q'' at the check samples
+    Q3: np.ndarray  # Q''' at the check samples, and both one-sided values at every knot when a jerk limit applies
+    path_range: tuple[np.ndarray, np.ndarray]  # (n_pop, n_dof) each: the exact extremes of the path
+    q: np.ndarray  # Q at the check samples: the grid's n_grid first, in order along the motion, then the extra ones
+    n_grid: int
+    search: bool  # the search's coarse grid: obstacles kept between samples too, by a bound, with SEARCH_PAD more
+
+
+class Limit:
+    """A limit family: subclasses implement the faces that apply to them."""
+
+    kind: str  # the family's name: a `LimitUsage` field for a joint limit
+    spans_via_times: ClassVar[bool] = False  # its rows depend on the via points' ξ (the stage's last variables)
+
+    def active(self, problem: Problem) -> bool:
+        """Whether the problem has this limit at all."""
+        return True
+
+    def rows(self, state: StageState) -> Rows:
+        """Refinement face: rows g ≥ 0 at a stage's point, their Jacobian and their block length."""
+        raise NotImplementedError
+
+
+class JointLimit(Limit):
+    """A limit per joint, reported in `LimitUsage` under its ``kind``."""
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
+        """Verification face: the largest normalised use of each joint's limit along a trajectory, shape (n_dof,)."""
+        raise NotImplementedError
+
+
+class RateLimit(JointLimit):
+    """|q⁽ᵈ⁾| ≤ limit: velocity (d = 1), acceleration (d = 2) or jerk (d = 3) (eqs. 3.5-3.6)."""
+
+    def __init__(self, kind: str, derivative: int) -> None:
+        self.kind, self.derivative = kind, derivative  # one class serves the three families
+
+    def bound(self, problem: Problem) -> np.ndarray:
+        return getattr(problem.limits, self.kind)
+
+    def least_duration(self, problem: Problem, samples: SearchSamples) -> np.ndarray:
+        """Search face: T ≥ (max |Q⁽ᵈ⁾|/limit)^(1/d), per profile, shape (n_pop,); 0 without a limit."""
+        X = (samples.Q1, samples.Q2, samples.Q3)[self.derivative - 1]
+        return rate_bound(X, self.bound(problem), self.derivative)
+
+    def rows(self, state: StageState) -> Rows:
+        """|q̇| ≤ v at every knot and every extremum of Q' inside a piece (Q' is quadratic there); |q̈| ≤ a at every
+        breakpoint (Q'' is linear on a piece); |q⃛| ≤ j on every piece (Q''' is constant): all exact."""
+        limit = self.bound(state.problem)
+        if self.derivative == 1:
+            X, dX = state.extremes(1, limit)
+        else:
+            K = state.grid.knot_acceleration if self.derivative == 2 else state.grid.jerk
+            X, dX = state.linear(K, self.derivative, limit)
+        return _both_sides(X, dX, np.isfinite(limit))
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
+        series = (trajectory.qd, trajectory.qdd, trajectory.qddd)[self.derivative - 1]
+        return rate_usage(series, self.bound(problem))
+
+
+class PositionLimit(JointLimit):
+    """lower ≤ q ≤ upper: a property of the path alone, which no T mends."""
+
+    kind = "position"
+
+    def violation(self, problem: Problem, samples: SearchSamples) -> np.ndarray:
+        """Search face: the path's excess over the limits, over each joint's range, summed; shape (n_pop,)."""
+        low, high = samples.path_range
+        return position_violation_of(low, high, problem.limits.lower, problem.limits.upper)
+
+    def rows(self, state: StageState) -> Rows:
+        """At every knot and at every extremum of Q inside a piece, over the joint's range: exact."""
+        limits = state.problem.limits
+        span = np.where(np.isfinite(limits.upper - limits.lower), limits.upper - limits.lower, 1.0)
+        q, dq = state.extremes(0, span)
+        at_end = ~np.any(dq[..., :-1], axis=-1)  # the ends' rows (zeroed): data, not constraints
+        rows, jacobians = [], []
+        for side, bound in ((1.0, limits.lower), (-1.0, limits.upper)):
+            finite = np.isfinite(bound)
+            inside = side * (q[:, finite] - bound[finite] / span[finite]) - POSITION_MARGIN
+            rows.append(np.where(at_end[:, finite], 1.0, inside).T.ravel())  # (joint, sample) order
+            jacobians.append(side * np.moveaxis(dq[:, finite], 0, 1).reshape(-1, dq.shape[-1]))
+        return np.concatenate(rows), np.concatenate(jacobians), q.shape[0]
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
+        return position_usage(trajectory.q, problem.limits.lower, problem.limits.upper)
+
+
+class EffortLimit(JointLimit):
+    """|τ| ≤ τmax, with τ = h/T² + Fv∘Q'/T + G + Fs∘sign(Q') (eq. 3.10)."""
+
+    kind = "effort"
+
+    def band(self, problem: Problem, Q1: np.ndarray, terms: TorqueTerms) -> TorqueBand:
+        """Search face: the band -1 ≤ h̄ u² + K̄ u + Ḡ ≤ 1 of every sample and joint (table 3.1)."""
+        model, effort = problem.robot, problem.limits.effort
+        return torque_band(Q1, terms.h, terms.G, effort=effort, coulomb=model.coulomb, viscous=model.viscous)
+
+    def rows(self, state: StageState) -> Rows:
+        """|τ̄| ≤ 1 at every sample of the stage's grid."""
+        return _both_sides(state.tau_bar, state.dtau_bar, np.ones(state.C.shape[1], bool))
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
+        return rate_usage(trajectory.tau, problem.limits.effort)
+
+
+class Clearance(Limit):
+    """Every robot body keeps the margin from every obstacle (README §Via points and obstacles), m."""
+
+    kind = "clearance"
+
+    def active(self, problem: Problem) -> bool:
+        return problem.scene is not None and problem.scene.n_pairs > 0
+
+    def violation(self, problem: Problem, samples: SearchSamples) -> np.ndarray:
+        """Search face: how far each profile comes inside the margin, m (0 where it keeps it); shape (n_pop,)."""
+        if samples.search:  # the grid with the bound between its samples, and the extra samples alone
+            grid, extra = samples.q[:, : samples.n_grid], samples.q[:, samples.n_grid :]
+            return np.maximum(
+                clearance_deficit(problem, grid, SEARCH_PAD, between=True),
+                clearance_deficit(problem, extra, SEARCH_PAD),
+            )
+        return clearance_deficit(problem, samples.q)
+
+    def rows(self, state: StageState) -> Rows:
+        """Signed distance ≥ margin + CLEARANCE_PAD at every sample of a grid CLEARANCE_REFINE times denser than
+        the torques'. The distances and their derivatives are exact (`scene_distance_jacobians`); between samples
+        the dense re-check decides. One block per (primitive, obstacle) pair."""
+        scene = state.problem.scene
+        n_ordinates = state.C[1:-1].size
+        if scene is None or scene.n_pairs == 0:
+            return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
+        B0 = state.grid.clearance
+        d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
+        g = (np.moveaxis(d, 0, -1) - scene.margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (p, o, s)
+        dC = np.einsum("spoj,sk->poskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
+        return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
+        """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""
+        return closest_approach(problem.robot, problem.scene, trajectory.q)
+
+    def broken(self, problem: Problem, closest: ClosestApproach, trajectory: Trajectory) -> list[str]:
+        """What `verify` reports: the margin broken by more than VERIFY_TOLERANCE m, or nothing."""
+        margin = problem.scene.margin
+        if closest.distance >= margin - VERIFY_TOLERANCE:
+            return []
+        return [
+            f"obstacles: link '{closest.link}' comes within {closest.distance:.6g} m of {closest.obstacle} at "
+            f"t = {trajectory.t[closest.sample]:.6g} s (margin {margin:.6g} m)"
+        ]
+
+
+class ViaPoints(Limit):
+    """The path passes each via point, in order, within its tolerance (README §Via points). The search holds them as
+    fixed path knots, so its representation meets them: this family has no search face."""
+
+    kind = "via"
+    spans_via_times = True
+
+    def active(self, problem: Problem) -> bool:
+        return problem.via is not None
+
+    def residuals(self, state: StageState) -> tuple[np.ndarray, np.ndarray]:
+        """Q(ξ_k) - q_k of every via point (n_via, n_dof), rad or m, and its derivative (n_via, n_dof, n_var)."""
+        n_knots, n_dof = state.C.shape
+        n_via = state.via_xi.size
+        basis = family_basis(rest_spline(n_knots, state.grid.ends), state.via_xi)  # (4, n_via, n_knots)
+        residual = basis[0] @ state.C - state.problem.via.q
+        dC = np.einsum("vk,ij->vikj", basis[0][:, 1:-1], np.eye(n_dof)).reshape(n_via, n_dof, -1)
+        dxi = np.einsum("vi,vw->viw", basis[1] @ state.C, np.eye(n_via))  # ∂/∂ξ_k: Q'(ξ_k), on its own row only
+        return residual, np.concatenate([dC, np.zeros((n_via, n_dof, 1)), dxi], axis=-1)
+
+    def rows_and_equalities(self, state: StageState) -> tuple[Rows, tuple[np.ndarray, np.ndarray]]:
+        """Inequality rows and equality rows, each with its Jacobian. A joint with a tolerance gives
+        |Q_i(ξ_k) - q_ki| ≤ tol_ki (two rows); an exact one (tol = 0) Q_i(ξ_k) = q_ki. The times keep their order:
+        ξ_k+1 - ξ_k ≥ VIA_GAP."""
+        n_var = state.C[1:-1].size + 1 + state.via_xi.size
+        if state.via_xi.size == 0:
+            return (np.zeros(0), np.zeros((0, n_var)), 1), (np.zeros(0), np.zeros((0, n_var)))
+        residual, jacobian = self.residuals(state)
+        tolerance = state.problem.via.tolerance
+        loose = tolerance > 0
+        g = np.concatenate([(tolerance - residual)[loose], (tolerance + residual)[loose]])
+        dg = np.concatenate([-jacobian[loose], jacobian[loose]])
+        n_via = state.via_xi.size
+        order = np.zeros((n_via - 1, n_var))
+        order[:, -n_via:] = np.eye(n_via)[1:] - np.eye(n_via)[:-1]
+        g = np.concatenate([g, np.diff(state.via_xi) - VIA_GAP])
+        dg = np.concatenate([dg, order])
+        return (g, dg, 1), (residual[~loose], jacobian[~loose])
+
+    def rows(self, state: StageState) -> Rows:
+        return self.rows_and_equalities(state)[0]
+
+    def usage(self, problem: Problem, profile: Profile, via_xi: np.ndarray) -> np.ndarray:
+        """Verification face: how far each joint passes beyond each via point's tolerance at its ξ, rad or m, shape
+        (n_via, n_dof) (≤ 0: kept)."""
+        at = sample_profile(profile, via_xi).value
+        return np.abs(at - problem.via.q) - problem.via.tolerance
+
+
+POSITION = PositionLimit()
+VELOCITY = RateLimit("velocity", 1)
+ACCELERATION = RateLimit("acceleration", 2)
+JERK = RateLimit("jerk", 3)
+EFFORT = EffortLimit()
+CLEARANCE = Clearance()
+VIA = ViaPoints()
+RATE_LIMITS: tuple[RateLimit, ...] = (VELOCITY, ACCELERATION, JERK)
+JOINT_LIMITS: tuple[JointLimit, ...] = (POSITION, VELOCITY, ACCELERATION, JERK, EFFORT)  # `LimitUsage`'s order
+LIMITS: tuple[Limit, ...] = (*JOINT_LIMITS, CLEARANCE, VIA)  # the registry: every constraint of a trajectory
+
+
+def _both_sides(X: np.ndarray, dX: np.ndarray, joints: np.ndarray) -> Rows:
+    """Rows 1 - X ≥ 0 and 1 + X ≥ 0 (that is |X| ≤ 1) of the selected joints, joint by joint along the samples."""
+    X, dX = X[:, joints].T, np.moveaxis(dX[:, joints], 0, 1).reshape(-1, dX.shape[-1])  # (joint, sample) order
+    return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), np.concatenate([-dX, dX]), X.shape[1]
+
+
+def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:
+    """How far each profile comes inside the margin of an obstacle, m: max(0, margin + pad - d) over its samples.
+
+    q: shape (n_pop, n_samples, n_dof). Returns shape (n_pop,); 0 where every primitive keeps the margin (and the
+    pad) from every obstacle at every sample (README §Via points and obstacles).
+
+    With ``between``, the samples are in order along the motion and the distance between two of them counts too,
+    by a bound: a primitive whose points move by at most δ from one sample to the next (the larger of its ends'
+    or its centre's displacements) is, anywhere in between, within δ of both poses, so its distance is at least
+    (d₁ + d₂ - δ)/2 (the distance is 1-Lipschitz under a motion of the shape). The search's grid is coarse
+    (an arm's tip moves ~0.1 m between two of its 101 samples): without this, its profiles slip through obstacles
+    between samples.
+
+    Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples: the distances' temporaries take up
+    to ~320 float64 per pair and sample (a capsule against a box), 2.1 GB at once for the UR5's dense re-check.
+    """
+    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * problem.scene.n_pairs))
+    blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]
+    return np.concatenate(blocks) if blocks else np.zeros(0)
+
+
+def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool) -> np.ndarray:
+    scene, model = problem.scene, problem.robot
+    spheres, capsules = scene_primitives(model, scene, q)
+    distance = primitive_distances(spheres, capsules, scene.obstacles).distance  # (n_pop, n_samples, n_p, n_o)
+    low = distance.min(axis=(-3, -2, -1), initial=np.inf)
+    if between and q.shape[-2] > 1:
+        step = np.concatenate(
+            [
+                np.linalg.norm(np.diff(spheres.center, axis=-3), axis=-1),
+                np.maximum(
+                    np.linalg.norm(np.diff(capsules.a, axis=-3), axis=-1),
+                    np.linalg.norm(np.diff(capsules.b, axis=-3), axis=-1),
+                ),
+            ],
+            axis=-1,
+        )  # (n_pop, n_samples - 1, n_p)
+        bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
+        low = np.minimum(low, bound.min(axis=(-3, -2, -1), initial=np.inf))
+    return np.maximum(scene.margin + pad - low, 0.0)
+
+
+def with_violation(admissible: AdmissibleSet, violation: np.ndarray) -> AdmissibleSet:
+    """The admissible set without the profiles that break a limit no T mends (``violation`` > 0): none of their T
+    is admissible, and their violation grows by it (an obstacle's deficit in m is of the order of the normalised
+    limits' for the usual 0.01-0.1 m), so the search ranks them like any other infeasible profile (README §5)."""
+    broken = violation > 0
+    if not broken.any():
+        return admissible
+    return AdmissibleSet(
+        lower=np.where(broken[:, None], np.nan, admissible.lower),
+        upper=np.where(broken[:, None], np.nan, admissible.upper),
+        t_star=admissible.t_star,
+        violation=admissible.violation + violation,
+    )

@@ -1,0 +1,206 @@
+"""One stage of the refinement as data: the spline basis on its grid (`StageGrid`) and a point of its NLP with the
+torques and their exact derivatives (`StageState`; README §Refinement). The limits' rows are computed from it
+(`trajplan.plan.limits`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from trajplan.method.profile import (
+    quadrature_weights,
+    rest_spline,
+    spline_basis,
+    spline_jerk_basis,
+    xi_grid,
+)
+from trajplan.problem.bind import Problem
+from trajplan.robot.dynamics import torque_terms
+from trajplan.terms import Ends
+
+SAMPLES_PER_PIECE = 4  # at least this many grid intervals per spline piece (Q' is quadratic on a piece)
+STATE_STEP = 1e-5  # rad or m: the central-difference step in Q (truncation ~δ², rounding ~ε/δ)
+END_ZONE = 1e-6  # ξ: an extremum this close to an end is the end's (an overshoot there is below ~1e-12 rad)
+# Distances are sampled CLEARANCE_REFINE times more densely than the torques (they cost a forward kinematics, no
+# RNEA), and kept CLEARANCE_PAD above the margin: a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m
+# per unit ξ² for the planar arms' tips: 3.5e-5 m at h = 1/512), which the dense re-check would otherwise catch.
+CLEARANCE_REFINE = 4
+
+
+@dataclass(frozen=True, eq=False)
+class StageGrid:
+    """The fixed matrices of one stage: the spline basis on its ξ grid, at its breakpoints and per piece."""
+
+    ends: Ends
+    xi: np.ndarray  # (n_xi,)
+    basis: np.ndarray  # (3, n_xi, n_knots): Q, Q', Q'' on the grid
+    knot_acceleration: np.ndarray  # (n_breaks, n_knots): Q'' at the breakpoints (its extremes: it is piecewise linear)
+    jerk: np.ndarray  # (n_pieces, n_knots): Q''' of each piece (it is piecewise constant)
+    weights: np.ndarray  # (n_xi,) quadrature
+    clearance: np.ndarray  # (n_c, n_knots): Q on the CLEARANCE_REFINE times denser grid of the distances
+
+
+def stage_grid(n_knots: int, min_samples: int, ends: Ends) -> StageGrid:
+    """The grid of a stage: uniform, with the knots on it and at least ``min_samples`` samples."""
+    pieces = n_knots - 1
+    per_piece = max(SAMPLES_PER_PIECE, math.ceil((min_samples - 1) / pieces))
+    # An even number of intervals, for Simpson's rule; with "acceleration" ends, an even number per piece, so that
+    # the extra breakpoints mid-way into the end intervals are samples too: Q'' has a kink there, and so may the
+    # torque's peak (on the planar 3R, a 5 % overshoot between two samples before this rule).
+    per_piece += (pieces * per_piece) % 2 if ends == "velocity" else per_piece % 2
+    xi = xi_grid(pieces * per_piece + 1)
+    return StageGrid(
+        ends=ends,
+        xi=xi,
+        basis=spline_basis(n_knots, xi, ends)[:3],
+        knot_acceleration=spline_basis(n_knots, rest_spline(n_knots, ends).breaks, ends)[2],
+        jerk=spline_jerk_basis(n_knots, ends),
+        weights=quadrature_weights(xi.size),
+        clearance=spline_basis(n_knots, xi_grid(CLEARANCE_REFINE * (xi.size - 1) + 1), ends)[0],
+    )
+
+
+def torque_jacobians(
+    problem: Problem, Q: np.ndarray, Q1: np.ndarray, Q2: np.ndarray, u: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return τ and its partial derivatives with respect to Q, Q', Q'' at every sample, and ∂τ/∂u (eq. 3.21).
+
+    τ = h(Q, Q', Q'') u² + Fv∘Q' u + G(Q) + Fs∘sign(Q'), with h and G from one batched RNEA pass over the
+    profile and 5 n_dof perturbed copies of it (README §Refinement). Coulomb friction's sign is taken as
+    locally constant.
+
+    Parameters
+    ----------
+    problem : Problem
+    Q, Q1, Q2 : array, shape (n_xi, n_dof)
+        The profile and its ξ-derivatives at the samples.
+    u : float
+        1/T in 1/s.
+
+    Returns
+    -------
+    tau : array, shape (n_xi, n_dof), N·m or N
+    dQ, dQ1, dQ2 : array, shape (n_xi, n_dof (torque i), n_dof (state j))
+    du : array, shape (n_xi, n_dof)
+    """
+    model, n = problem.robot, Q.shape[1]
+    eye = np.eye(n)[:, None]  # (j, 1, n_dof): a unit step of state j at every sample
+
+    def same(x: np.ndarray, k: int) -> np.ndarray:  # k unperturbed copies
+        return np.broadcast_to(x, (k, *x.shape))
+
+    # Stacked states (1 + 5n): the profile; Q'' = e_j with Q' = 0 (h is then column j of M + A); Q' ± e_j;
+    # Q ± δ e_j.
+    q = np.concatenate([Q[None], same(Q, 3 * n), Q + STATE_STEP * eye, Q - STATE_STEP * eye])
+    q1 = np.concatenate([Q1[None], np.zeros((n, *Q.shape)), Q1 + eye, Q1 - eye, same(Q1, 2 * n)])
+    q2 = np.concatenate([Q2[None], np.broadcast_to(eye, (n, *Q.shape)), same(Q2, 4 * n)])
+    terms = torque_terms(model, q, q1, q2, gravity=problem.gravity)
+    h, G = terms.h, terms.G
+    mass, plus1, minus1, plusq, minusq = (slice(1 + m * n, 1 + (m + 1) * n) for m in range(5))
+
+    def joint_last(x: np.ndarray) -> np.ndarray:  # (state j, sample, torque i) → (sample, i, j)
+        return np.moveaxis(x, 0, -1)
+
+    u2 = u * u
+    dQ = joint_last(u2 * (h[plusq] - h[minusq]) + (G[plusq] - G[minusq])) / (2 * STATE_STEP)
+    dQ1 = joint_last(u2 * 0.5 * (h[plus1] - h[minus1])) + u * np.diag(model.viscous)
+    dQ2 = joint_last(u2 * h[mass])
+    tau = h[0] * u2 + model.viscous * Q1 * u + G[0] + model.coulomb * np.sign(Q1)
+    du = 2.0 * u * h[0] + model.viscous * Q1
+    return tau, dQ, dQ1, dQ2, du
+
+
+@dataclass(frozen=True, eq=False)
+class StageState:
+    """One point x = (interior ordinates, T, via ξ) of a stage's NLP: the profile, its torques and derivatives.
+
+    Derivatives with respect to x are on a last axis of n_var = (n_knots - 2) n_dof + 1: the via points' ξ, which
+    only the via rows depend on, are left out there (`stage_model` pads the other families with zero columns).
+    """
+
+    problem: Problem
+    grid: StageGrid
+    C: np.ndarray  # (n_knots, n_dof) all ordinates, ends included
+    T: float  # s
+    tau_bar: np.ndarray  # (n_xi, n_dof) τ/τmax
+    dtau_bar: np.ndarray  # (n_xi, n_dof, n_var)
+    via_xi: np.ndarray  # (n_via,): the via points' ξ, variables after T
+
+    def linear(self, K: np.ndarray, power: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return X = (K @ C) u^power / scale, shape (m, n_dof), and dX/dx, for a matrix K (m, n_knots).
+
+        With K a basis of Q⁽ᵈ⁾ and power d, X is the time derivative q⁽ᵈ⁾ over ``scale``, e.g. q̇/v.
+        """
+        u = 1.0 / self.T
+        factor = u**power / scale
+        X = (K @ self.C) * factor
+        n_dof = self.C.shape[1]
+        dC = np.einsum("sk,ij->sikj", K[:, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
+        return X, np.concatenate([dC, (-power * u * X)[..., None]], axis=-1)
+
+    def extremes(self, derivative: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return Q⁽ᵈ⁾ u^d / scale at every interior knot and stationary point inside a piece, and its derivative.
+
+        For d = 0 (position) and d = 1 (Q', a quadratic per piece) these are all the candidates for the spline's
+        extremes, so bounds on them hold on the whole of [0, 1]. A stationary point moves with x, but Q⁽ᵈ⁾ is
+        stationary there: its derivative is the basis at that point (the envelope theorem). Rows run along ξ,
+        joint by joint: shape (m, n_dof).
+        """
+        n_knots, n_dof = self.C.shape
+        family = rest_spline(n_knots, self.grid.ends)
+        coefficients = family.coefficients  # (4, g, k)
+        c = np.einsum("fgk,kd->fgd", coefficients, self.C)
+        width = family.widths[:, None, None]  # (g, 1, 1)
+        if derivative == 0:  # roots of Q' = 3c₀s² + 2c₁s + c₂ (stable form), as in profile._cubic_extrema
+            c0, c1, c2 = c[0], c[1], c[2]
+            disc = c1 * c1 - 3 * c0 * c2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = -(c1 + np.copysign(np.sqrt(np.maximum(disc, 0.0)), c1))
+                roots = np.stack([q / (3 * c0), c2 / q], axis=1)  # (g, 2, n_dof)
+            roots = np.where(disc[:, None] >= 0, roots, np.nan)  # a monotone piece: its ends are its extremes
+        else:  # the root of Q'' = 6c₀s + 2c₁
+            with np.errstate(divide="ignore", invalid="ignore"):
+                roots = (-c[1] / (3 * c[0]))[:, None]
+        # Clamped to the piece, so that a row follows its point continuously as it enters or leaves the piece; a
+        # piece without a stationary point gives its start.
+        s = np.clip(np.nan_to_num(roots, nan=0.0, posinf=np.inf, neginf=0.0), 0.0, width)
+        s = np.concatenate([np.zeros((c.shape[1], 1, n_dof)), s], axis=1)  # (g, r, d): the piece's start first
+        f = np.arange(4)[:, None, None, None]
+        powers = s[None] ** (3 - f) if derivative == 0 else (3 - f) * s[None] ** np.maximum(2 - f, 0)
+        # K[g, r, i, k]: the basis of Q⁽ᵈ⁾ at candidate r of piece g for joint i. The ends ξ = 0 and 1 are data
+        # (q_start, q_goal, at rest, where Q' = 0 always has a root): a row there has no derivative, so it is zeroed
+        # (X = 0), never a constraint.
+        K = np.einsum("fgk,fgri->grik", coefficients, powers)
+        xi = family.breaks[:-1, None, None] + s
+        K[(xi <= END_ZONE) | (xi >= 1.0 - END_ZONE)] = 0.0
+        K = K.reshape(-1, n_dof, n_knots)
+        u = 1.0 / self.T
+        factor = u**derivative / scale
+        X = np.einsum("mik,ki->mi", K, self.C) * factor
+        dC = np.einsum("mik,ij->mikj", K[:, :, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
+        return X, np.concatenate([dC, (-derivative * u * X)[..., None]], axis=-1)
+
+
+def stage_state(
+    problem: Problem, grid: StageGrid, C: np.ndarray, T: float, via_xi: np.ndarray | None = None
+) -> StageState:
+    """Evaluate the profile of ordinates C (n_knots, n_dof) run in T on a stage's grid, with its derivatives."""
+    B0, B1, B2 = grid.basis
+    u = 1.0 / T
+    tau, dQ, dQ1, dQ2, du = torque_jacobians(problem, B0 @ C, B1 @ C, B2 @ C, u)
+    effort = problem.limits.effort
+    # ∂τ_si/∂C_kj = Σ_d ∂τ_si/∂Q⁽ᵈ⁾_sj B_d[s, k] over the interior knots; ∂τ/∂T = -u² ∂τ/∂u.
+    dC = sum(np.einsum("sij,sk->sikj", D, B[:, 1:-1]) for D, B in ((dQ, B0), (dQ1, B1), (dQ2, B2)))
+    dC = dC.reshape(*tau.shape, -1) / effort[:, None]
+    dT = -(u * u) * du / effort
+    return StageState(
+        problem=problem,
+        grid=grid,
+        C=C,
+        T=T,
+        tau_bar=tau / effort,
+        dtau_bar=np.concatenate([dC, dT[..., None]], axis=-1),
+        via_xi=np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float),
+    )
