@@ -83,7 +83,7 @@ def test_the_registry_holds_every_family_once() -> None:
 
 
 @pytest.mark.parametrize("limit", RATE_LIMITS, ids=lambda limit: limit.kind)
-def test_a_rate_limits_least_T_is_where_its_use_reaches_one(problem, profile, limit) -> None:
+def test_a_rate_limits_least_duration_is_where_its_use_reaches_one(problem, profile, limit) -> None:
     # Search face: T*; verification face at T*: the largest use is 1 (on the same samples: exact up to rounding),
     # and slightly faster breaks it. Refinement face: its rows at T* (exact extremes) are ≥ 0 up to the gap
     # between the grid's samples and the true extremes.
