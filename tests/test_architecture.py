@@ -40,6 +40,7 @@ RESTRICTED = {
     "tomllib": {"io.toml_task"},
     "tomli": {"io.toml_task"},
     "yaml": {"io.moveit"},
+    "threadpoolctl": {"plan.solve"},
     "dask": {"batch.workers"},
     "distributed": {"batch.workers"},
 }

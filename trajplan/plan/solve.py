@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from trajplan.errors import InfeasibleTaskError
 from trajplan.method.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
@@ -150,6 +151,17 @@ def solve_problem(
     InfeasibleTaskError
         No profile satisfies every limit; the message names the binding limit where it can.
     """
+    # One BLAS thread, whatever the machine or the caller set: the refinement's linear algebra then sums in one
+    # fixed order, so the same task and seed give the same result bit for bit on a laptop, a one-CPU container or a
+    # Dask worker (README, Performance). It is also faster: the matrices are small, and with two threads OpenBLAS
+    # spends more on waking the second than it saves (examples 3 and 5: 3x faster with one).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve_problem(problem, settings, progress, raise_on_failure)
+
+
+def _solve_problem(
+    problem: Problem, settings: OptimizerSettings | None, progress: Progress | None, raise_on_failure: bool
+) -> Solution | Failure:
     started = time.perf_counter()
     settings = problem.task.optimizer if settings is None else settings
     layout = chromosome_layout(
