@@ -16,6 +16,7 @@ CLEARANCE_PAD more (on a grid CLEARANCE_REFINE times denser), and `verify` allow
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
@@ -58,6 +59,10 @@ CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening 
 # at h = 1/512), which the dense re-check would otherwise catch.
 CLEARANCE_PAD = 1e-4  # m
 VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
+# `Clearance.between`: bodies moving less than this between two samples need no sample in between (the chord and the
+# arc then differ by ~κδ² ≈ 1e-12 m), and at most this many halvings of an interval (2⁻⁴⁰ of the dense grid's step).
+BETWEEN_STEP = 1e-6  # m
+BETWEEN_LEVELS = 40
 
 # A family's rows in a stage: ``(g, dg/dx, block)``: rows (m,) feasible where ≥ 0, their Jacobian (m, n_var), and
 # the length of the row blocks that sample one function in order (a limit of one joint along the grid, its knots or
@@ -79,6 +84,14 @@ class SearchSamples:
     q: np.ndarray  # Q at the check samples: the grid's n_grid first, in order along the motion, then the extra ones
     n_grid: int
     search: bool  # the search's coarse grid: obstacles kept between samples too, by a bound, with SEARCH_PAD more
+
+
+@dataclass(frozen=True)
+class Between:
+    """The least distance any body comes to any obstacle anywhere on a profile (`Clearance.between`), m, and where."""
+
+    distance: float  # m: a lower bound that is also attained to BETWEEN_STEP (the samples' own distance or less)
+    xi: float  # ξ of the interval where it is reached
 
 
 class Limit:
@@ -216,6 +229,49 @@ class Clearance(Limit):
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""
         return closest_approach(problem.robot, problem.scene, trajectory.q)
 
+    def between(self, problem: Problem, profile: Profile, xi: np.ndarray) -> Between:
+        """Verification face between samples: the least distance any body can come to any obstacle anywhere on the
+        profile, not only at the samples ξ (README §Via points and obstacles).
+
+        Between two neighbouring samples a primitive whose points move by at most δ stays within δ of both poses,
+        so its distance is at least (d₁ + d₂ − δ)/2 there (the distance is 1-Lipschitz), and that bound is never
+        above the samples' own distances. Wherever it falls below the margin (less VERIFY_TOLERANCE) the interval is
+        halved at a new sample of the profile, until the bound clears the margin or the bodies move less than
+        BETWEEN_STEP across it (the chord is then the arc to ~1e-12 m, and the bound is the distance). Only the
+        intervals that come close are refined: a few dozen more profile samples in all.
+        """
+        margin = problem.scene.margin - VERIFY_TOLERANCE
+        lo, hi = np.asarray(xi[:-1], float), np.asarray(xi[1:], float)
+        ends_lo, ends_hi = self._poses(problem, profile, lo), self._poses(problem, profile, hi)
+        lowest, at = math.inf, math.nan
+        for level in range(BETWEEN_LEVELS + 1):
+            bound, step = _interval_bound(ends_lo, ends_hi)
+            refine = (bound < margin) & (step > BETWEEN_STEP) & (level < BETWEEN_LEVELS)
+            done = np.flatnonzero(~refine)
+            if done.size:
+                k = done[np.argmin(bound[done])]
+                if bound[k] < lowest:
+                    lowest, at = float(bound[k]), float(0.5 * (lo[k] + hi[k]))
+            if not refine.any():
+                break
+            lo, hi = lo[refine], hi[refine]
+            ends_lo, ends_hi = (tuple(x[refine] for x in ends) for ends in (ends_lo, ends_hi))
+            mid = 0.5 * (lo + hi)
+            at_mid = self._poses(problem, profile, mid)
+            lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
+            ends_lo = tuple(np.concatenate(pair) for pair in zip(ends_lo, at_mid))
+            ends_hi = tuple(np.concatenate(pair) for pair in zip(at_mid, ends_hi))
+        return Between(distance=lowest, xi=at)
+
+    @staticmethod
+    def _poses(problem: Problem, profile: Profile, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """At ξ (n,): every primitive's distance to every obstacle (n, n_p, n_o), spheres first as the distances
+        order them; the spheres' centres (n, n_s, 3); the capsules' axis ends (n, n_c, 2, 3); q (n, n_dof)."""
+        q = sample_profile(profile, xi).value
+        spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
+        d = primitive_distances(spheres, capsules, problem.scene.obstacles).distance
+        return d, spheres.center, np.stack([capsules.a, capsules.b], axis=-2), q
+
     def broken(self, problem: Problem, closest: ClosestApproach, trajectory: Trajectory) -> list[str]:
         """What `verify` reports: the margin broken by more than VERIFY_TOLERANCE m, or nothing."""
         margin = problem.scene.margin
@@ -292,6 +348,23 @@ def _both_sides(X: np.ndarray, dX: np.ndarray, joints: np.ndarray) -> Rows:
     """Rows 1 - X ≥ 0 and 1 + X ≥ 0 (that is |X| ≤ 1) of the selected joints, joint by joint along the samples."""
     X, dX = X[:, joints].T, np.moveaxis(dX[:, joints], 0, 1).reshape(-1, dX.shape[-1])  # (joint, sample) order
     return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), np.concatenate([-dX, dX]), X.shape[1]
+
+
+def _interval_bound(ends_lo: tuple[np.ndarray, ...], ends_hi: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(d₁ + d₂ − δ)/2 per interval, least over primitives and obstacles, and the largest displacement δ, m.
+
+    δ is a primitive's displacement between the two poses (a rigid motion moves the points of a segment by an
+    affine field: its ends move most), widened by the arc's bulge over that chord: a point turned by θ about an
+    axis leaves its chord c by c·θ/4 at most, and the joints turn by Θ = Σ|Δq| at most, so δ(1 + Θ) bounds it.
+    """
+    (d_lo, s_lo, c_lo, q_lo), (d_hi, s_hi, c_hi, q_hi) = ends_lo, ends_hi
+    chord = np.concatenate(
+        [np.linalg.norm(s_hi - s_lo, axis=-1), np.linalg.norm(c_hi - c_lo, axis=-1).max(axis=-1, initial=0.0)],
+        axis=-1,
+    )  # (n, n_p): a sphere's centre, a capsule's farther-moving end
+    step = chord * (1.0 + np.abs(q_hi - q_lo).sum(axis=-1))[:, None]
+    bound = 0.5 * (d_lo + d_hi - step[..., None])
+    return bound.min(axis=(-2, -1)), step.max(axis=-1, initial=0.0)
 
 
 def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:

@@ -36,6 +36,7 @@ from trajplan.plan.evaluate import (
     sample_trajectory,
     trajectory_usage,
 )
+from trajplan.plan.limits import CLEARANCE, VERIFY_TOLERANCE
 from trajplan.plan.refine import refine_profile, spline_seeds
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
 from trajplan.problem.bind import Problem, build_problem
@@ -205,7 +206,10 @@ def _solve_problem(
             path, motion = decode(layout, genes)
             profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
             via_xi = motion_times(motion[0], layout.via_lam, problem.ends)
-            best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
+            if clear_between(problem, profile, n_dense):
+                best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
+            else:
+                failure = "every feasible profile found comes inside an obstacle's margin between the dense samples"
     search_T = float(best[1].duration[0]) if best is not None else math.nan
     search_J = float(best[1].value[0]) if best is not None else math.nan
     search_time = time.perf_counter() - started
@@ -283,7 +287,8 @@ def refine_search(
     n_dense = dense_samples(settings.samples)
     stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
     dense = evaluate_splines(problem, ordinates[None], n_dense)
-    if dense.admissible.violation[0] > 0:
+    profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
+    if dense.admissible.violation[0] > 0 or not clear_between(problem, profile, n_dense):
         tightened = refine_profile(
             problem,
             [(ordinates, refinement.T, via_xi)],
@@ -295,9 +300,19 @@ def refine_search(
             return None, stages
         stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
         dense = evaluate_splines(problem, ordinates[None], n_dense)
-        if dense.admissible.violation[0] > 0:
+        profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
+        if dense.admissible.violation[0] > 0 or not clear_between(problem, profile, n_dense):
             return None, stages
-    return (SplineProfile(ordinates=ordinates, ends=problem.ends), dense, via_xi), stages
+    return (profile, dense, via_xi), stages
+
+
+def clear_between(problem: Problem, profile: Profile, n_dense: int) -> bool:
+    """Whether every body keeps the margin from every obstacle at every instant, not only at the dense grid's
+    samples (`trajplan.plan.limits.Clearance.between`): what `verify` checks, so that a result that passes is
+    collision-free throughout."""
+    if not CLEARANCE.active(problem):
+        return True
+    return CLEARANCE.between(problem, profile, xi_grid(n_dense)).distance >= problem.scene.margin - VERIFY_TOLERANCE
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")

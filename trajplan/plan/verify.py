@@ -159,7 +159,7 @@ def verify_solution(solution: Solution, problem: Problem | None = None) -> Verif
         problems += _close(f"/solution/usage/{kind}", getattr(solution.usage, kind), getattr(usage, kind))
     problems += _reference_problems(solution, problem)
     problems += _end_problems(solution, problem)
-    clearance, clearance_problems = _clearance_problems(solution, problem, trajectory)
+    clearance, clearance_problems = _clearance_problems(solution, problem, trajectory, xi)
     via_miss, via_problems = _via_problems(solution, problem)
     problems += clearance_problems + via_problems
     return Verification(
@@ -177,14 +177,22 @@ def verify_solution(solution: Solution, problem: Problem | None = None) -> Verif
 
 
 def _clearance_problems(
-    solution: Solution, problem: Problem, trajectory: Trajectory
+    solution: Solution, problem: Problem, trajectory: Trajectory, xi: np.ndarray
 ) -> tuple[ClosestApproach | None, list[str]]:
-    """The obstacles, on the rebuilt dense grid (README §Via points and obstacles), by the clearance limit's own
-    verification face (`trajplan.plan.limits.Clearance`); the stored closest approach is the recomputed one."""
+    """The obstacles (README §Via points and obstacles), by the clearance limit's own verification faces
+    (`trajplan.plan.limits.Clearance`): the margin at the rebuilt dense grid's samples and between them; the stored
+    closest approach is the recomputed one."""
     if not CLEARANCE.active(problem):
         return None, ([] if solution.clearance is None else ["/clearance: stored, but the task has no obstacle"])
     closest = CLEARANCE.usage(problem, trajectory)
     problems = CLEARANCE.broken(problem, closest, trajectory)
+    if not problems:
+        between = CLEARANCE.between(problem, solution.profile, xi)
+        if between.distance < problem.scene.margin - VERIFY_TOLERANCE:
+            problems.append(
+                f"obstacles: a body comes within {between.distance:.6g} m of an obstacle between two samples, near "
+                f"t = {between.xi * solution.T:.6g} s (margin {problem.scene.margin:.6g} m)"
+            )
     stored = solution.clearance
     if stored is None:
         problems.append("/clearance: missing, but the task has obstacles")

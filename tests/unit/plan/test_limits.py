@@ -161,3 +161,31 @@ def test_every_family_that_applies_gives_rows_for_the_refinement(problem, profil
         assert g.ndim == 1 and dg.shape[0] == g.size and block >= 1, limit.kind
     for limit in (VELOCITY, ACCELERATION, JERK):
         assert limit.rows(state)[0].size > 0
+
+
+@pytest.mark.parametrize("center", [[0.45, 0.55, 0.0], [0.45, 0.85, 0.0]], ids=["crossed", "cleared"])
+def test_between_samples_the_clearance_is_the_true_minimum(center: list[float]) -> None:
+    # A straight joint path of a planar 2R arm through (or past) a 2 cm sphere. On 3 samples the arm is far from the
+    # sphere at every one of them; between them it goes through. Checked against 100,001 exact samples of the
+    # profile (33,000 times finer): the bound is never above the true minimum; where the margin is broken it is
+    # refined down to the true minimum (within 1e-6 m); where it is kept, it is refined only until that is proven.
+    task = {
+        "name": "between",
+        "robot": str(ROOT / "tests" / "data" / "planar2r.urdf"),
+        "motion": {"start": [0.0, 0.3], "goal": [2.0, 0.3]},
+        "obstacle": [{"shape": "sphere", "center": center, "radius": 0.02}],
+        "collision": {"margin": 0.0},
+    }
+    problem = trajplan.check(task).problem
+    profile = SplineProfile(ordinates=np.linspace(problem.start, problem.goal, 5), ends="acceleration")
+    fine = xi_grid(100_001)
+    truth = scene_distances(problem.robot, problem.scene, sample_profile(profile, fine).value).min()
+    coarse = xi_grid(3)
+    at_samples = scene_distances(problem.robot, problem.scene, sample_profile(profile, coarse).value).min()
+    between = CLEARANCE.between(problem, profile, coarse)
+    assert between.distance <= truth + 1e-12
+    if center[1] == 0.55:
+        assert at_samples > 0.07 and truth < -0.05  # the samples alone would pass it
+        assert between.distance >= truth - 1e-6 and between.xi * 1e4 == pytest.approx(3654, abs=1)
+    else:
+        assert truth > 0.0 and between.distance > 0.0
