@@ -238,7 +238,7 @@ def _messages(caught: list[warnings.WarningMessage], rename: dict[str, str]) -> 
     return tuple(dict.fromkeys(_renamed(str(w.message), rename) for w in caught))
 
 
-def _discard_leftovers(job: Job) -> None:
+def discard_leftovers(job: Job) -> None:
     """Remove hidden ``.partial`` / ``.old`` folders that a killed earlier batch left beside this job's folder."""
     folder = Path(job.output_dir)
     if folder.parent.is_dir():

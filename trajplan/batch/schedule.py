@@ -10,7 +10,7 @@ from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 
-from trajplan.batch.jobs import Job, _discard_leftovers, completed_result, run_job
+from trajplan.batch.jobs import Job, completed_result, discard_leftovers, run_job
 from trajplan.batch.summary import RunResult
 from trajplan.batch.workers import Stop, Workers
 
@@ -163,7 +163,7 @@ def run_batch(
             collect(future)
 
     for index, job in enumerate(jobs):
-        _discard_leftovers(job)
+        discard_leftovers(job)
         stored = completed_result(job) if resume else None
         if stored is not None:
             report.reused += 1
@@ -185,7 +185,7 @@ def run_batch(
         for future, index in running.items():
             future.cancel()
             if ended:  # its worker is gone: what it was staging will never be complete
-                _discard_leftovers(jobs[index])
+                discard_leftovers(jobs[index])
             # A solve may have put its folder in place just before its worker was stopped.
             stopped[index] = completed_result(jobs[index]) or _not_run(jobs[index], STOPPED)
     report.interrupted = stop.finish.is_set()

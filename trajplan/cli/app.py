@@ -33,14 +33,14 @@ EXIT_INPUT = 1  # bad input (task, robot or result file), or a result that fails
 EXIT_INFEASIBLE = 3  # no profile satisfies every limit
 
 
-def _bar() -> tuple:
+def progress_columns() -> tuple:
     """The columns of a progress bar: description, bar, done/total, elapsed time."""
     from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 
     return (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
 
 
-def _console(stderr: bool = False) -> Console:
+def terminal(stderr: bool = False) -> Console:
     """A rich console; tables keep their columns when the output is a file or a pipe (no terminal width)."""
     from rich.console import Console
 
@@ -51,7 +51,7 @@ def _console(stderr: bool = False) -> Console:
 TaskArgument = Annotated[Path, typer.Argument(help="Task file (TOML).", show_default=False)]
 
 
-_REFINE_OPTION = typer.Option(
+REFINE_OPTION = typer.Option(
     "--refine/--no-refine",
     help="Refine the search's best locally (default: the task's optimizer.refine, true); "
     "--no-refine is the thesis's method alone.",
@@ -59,7 +59,7 @@ _REFINE_OPTION = typer.Option(
 )
 
 
-_MAX_MEMORY_OPTION = typer.Option(
+MAX_MEMORY_OPTION = typer.Option(
     "--max-memory",
     help="Refuse, before solving, a task whose estimated memory exceeds this size (2G, 500M, …; "
     "default: half the machine's physical memory).",
@@ -67,7 +67,7 @@ _MAX_MEMORY_OPTION = typer.Option(
 )
 
 
-def _memory_bound(text: str | None) -> int | None:
+def memory_bound(text: str | None) -> int | None:
     """The --max-memory option in bytes (None: the default bound); a malformed size is a usage error (exit 2)."""
     from trajplan.plan.budget import parse_size
 
@@ -77,32 +77,32 @@ def _memory_bound(text: str | None) -> int | None:
         raise typer.BadParameter(str(err), param_hint="--max-memory") from err
 
 
-_DPI_OPTION = typer.Option("--dpi", min=1, help="Resolution of PNG plots, pixels per inch.")
+DPI_OPTION = typer.Option("--dpi", min=1, help="Resolution of PNG plots, pixels per inch.")
 
 
-_FORMAT_HELP = "png, svg or pdf"
+FORMAT_HELP = "png, svg or pdf"
 
 
-_TASK_DEFAULT = "default: the task's optimizer.{key}, {value}"
+TASK_DEFAULT = "default: the task's optimizer.{key}, {value}"
 
 
-_POPULATION_HELP = "Individuals per generation ({}).".format(
-    _TASK_DEFAULT.format(key="population", value="40; 200 with --no-refine")
+POPULATION_HELP = "Individuals per generation ({}).".format(
+    TASK_DEFAULT.format(key="population", value="40; 200 with --no-refine")
 )
 
 
-_GENERATIONS_HELP = "Largest number of generations ({}).".format(
-    _TASK_DEFAULT.format(key="generations", value="60; 400 with --no-refine")
+GENERATIONS_HELP = "Largest number of generations ({}).".format(
+    TASK_DEFAULT.format(key="generations", value="60; 400 with --no-refine")
 )
 
 
-_KNOTS_HELP = "Control points per spline of the search, ends included ({}).".format(
-    _TASK_DEFAULT.format(key="knots", value=5)
+KNOTS_HELP = "Control points per spline of the search, ends included ({}).".format(
+    TASK_DEFAULT.format(key="knots", value=5)
 )
 
 
 @contextmanager
-def _reported(quiet: bool = False) -> Iterator[None]:
+def reported(quiet: bool = False) -> Iterator[None]:
     """Turn trajplan's errors into `error: …` on stderr and an exit code; show warnings as `warning: …`."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

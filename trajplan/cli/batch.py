@@ -12,12 +12,12 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from trajplan.cli.app import (
-    _GENERATIONS_HELP,
-    _KNOTS_HELP,
-    _POPULATION_HELP,
-    _REFINE_OPTION,
     EXIT_INFEASIBLE,
     EXIT_INPUT,
+    GENERATIONS_HELP,
+    KNOTS_HELP,
+    POPULATION_HELP,
+    REFINE_OPTION,
     app,
 )
 from trajplan.errors import InputError
@@ -60,10 +60,10 @@ def batch(
         ),
     ] = False,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw each result's figures.")] = True,
-    population: Annotated[int | None, typer.Option(help=_POPULATION_HELP.replace(" (", ", for every task ("))] = None,
-    generations: Annotated[int | None, typer.Option(help=_GENERATIONS_HELP.replace(" (", ", for every task ("))] = None,
-    knots: Annotated[int | None, typer.Option(help=_KNOTS_HELP.replace(" (", ", for every task (", 1))] = None,
-    refine: Annotated[bool | None, _REFINE_OPTION] = None,
+    population: Annotated[int | None, typer.Option(help=POPULATION_HELP.replace(" (", ", for every task ("))] = None,
+    generations: Annotated[int | None, typer.Option(help=GENERATIONS_HELP.replace(" (", ", for every task ("))] = None,
+    knots: Annotated[int | None, typer.Option(help=KNOTS_HELP.replace(" (", ", for every task (", 1))] = None,
+    refine: Annotated[bool | None, REFINE_OPTION] = None,
     retries: Annotated[
         int | None,
         typer.Option(min=0, help="Resubmissions of a job whose worker was lost (default: 1).", show_default=False),

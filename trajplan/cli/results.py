@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from trajplan.cli.app import _DPI_OPTION, _FORMAT_HELP, EXIT_INPUT, _console, _reported, app
+from trajplan.cli.app import DPI_OPTION, EXIT_INPUT, FORMAT_HELP, app, reported, terminal
 from trajplan.terms import DEFAULT_DPI
 
 if TYPE_CHECKING:
@@ -20,8 +20,8 @@ def plot(
     output: Annotated[
         Path | None, typer.Option("--output", "-o", help="Folder for the plots (default: the result's folder).")
     ] = None,
-    fmt: Annotated[str, typer.Option("--format", help=f"Format of the plots: {_FORMAT_HELP}.")] = "png",
-    dpi: Annotated[int, _DPI_OPTION] = DEFAULT_DPI,
+    fmt: Annotated[str, typer.Option("--format", help=f"Format of the plots: {FORMAT_HELP}.")] = "png",
+    dpi: Annotated[int, DPI_OPTION] = DEFAULT_DPI,
 ) -> None:
     """Redraw the plots of a result."""
     from trajplan.terms import PLOT_FORMATS
@@ -32,7 +32,7 @@ def plot(
     from trajplan.errors import RobotError, TaskError
     from trajplan.io.result import read_solution, write_plots
 
-    with _reported():
+    with reported():
         try:
             solution = read_solution(result)
         except (TaskError, RobotError) as err:  # its robot has gone: the series need none, only the arm view does
@@ -56,7 +56,7 @@ def verify(
     from trajplan.terms import LIMIT_KINDS
 
     reuse_freed_memory()  # this process is the command's own
-    with _reported():
+    with reported():
         joint_names = read_solution(result).joint_names
         check = verify_result(result)
         table = Table(title=f"verify {result}")
@@ -65,7 +65,7 @@ def verify(
             table.add_column(name, justify="right")
         for kind in LIMIT_KINDS:
             table.add_row(kind, *(f"{u:.6f}" for u in getattr(check.usage, kind)))
-        _console().print(table)
+        terminal().print(table)
         typer.echo(f"T = {check.T:.6g} s, J = {check.J:.6g} (stored {check.stored_J:.6g})")
         if check.clearance is not None:
             closest = check.clearance
@@ -111,7 +111,7 @@ def export(
     if fmt not in EXPORT_FORMATS:
         choices = f"{', '.join(EXPORT_FORMATS[:-1])} or {EXPORT_FORMATS[-1]}"
         raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
-    with _reported():
+    with reported():
         export_step(rate, dt)  # a bad rate is reported before the file is read
         path = output if output is not None else result.with_suffix(f".{fmt}")
         check_export_path(path)

@@ -9,19 +9,19 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from trajplan.cli.app import (
-    _DPI_OPTION,
-    _GENERATIONS_HELP,
-    _KNOTS_HELP,
-    _MAX_MEMORY_OPTION,
-    _POPULATION_HELP,
-    _REFINE_OPTION,
-    _TASK_DEFAULT,
+    DPI_OPTION,
+    GENERATIONS_HELP,
+    KNOTS_HELP,
+    MAX_MEMORY_OPTION,
+    POPULATION_HELP,
+    REFINE_OPTION,
+    TASK_DEFAULT,
     TaskArgument,
-    _bar,
-    _console,
-    _memory_bound,
-    _reported,
     app,
+    memory_bound,
+    progress_columns,
+    reported,
+    terminal,
 )
 from trajplan.terms import DEFAULT_DPI
 
@@ -38,29 +38,29 @@ def solve(
         typer.Option("--output", "-o", help="Output folder (default: the task's output.directory, outputs/NAME)."),
     ] = None,
     seed: Annotated[
-        int | None, typer.Option(help=f"Seed of the genetic algorithm ({_TASK_DEFAULT.format(key='seed', value=0)}).")
+        int | None, typer.Option(help=f"Seed of the genetic algorithm ({TASK_DEFAULT.format(key='seed', value=0)}).")
     ] = None,
-    population: Annotated[int | None, typer.Option(help=_POPULATION_HELP)] = None,
-    generations: Annotated[int | None, typer.Option(help=_GENERATIONS_HELP)] = None,
-    knots: Annotated[int | None, typer.Option(help=_KNOTS_HELP)] = None,
+    population: Annotated[int | None, typer.Option(help=POPULATION_HELP)] = None,
+    generations: Annotated[int | None, typer.Option(help=GENERATIONS_HELP)] = None,
+    knots: Annotated[int | None, typer.Option(help=KNOTS_HELP)] = None,
     crossover: Annotated[
         float | None,
         typer.Option(
-            help=f"Crossover probability per mating, 0 to 1 ({_TASK_DEFAULT.format(key='crossover', value=0.65)})."
+            help=f"Crossover probability per mating, 0 to 1 ({TASK_DEFAULT.format(key='crossover', value=0.65)})."
         ),
     ] = None,
     mutation: Annotated[
         float | None,
         typer.Option(
-            help=f"Mutation probability per gene, 0 to 1 ({_TASK_DEFAULT.format(key='mutation', value=0.04)})."
+            help=f"Mutation probability per gene, 0 to 1 ({TASK_DEFAULT.format(key='mutation', value=0.04)})."
         ),
     ] = None,
-    refine: Annotated[bool | None, _REFINE_OPTION] = None,
-    dpi: Annotated[int, _DPI_OPTION] = DEFAULT_DPI,
+    refine: Annotated[bool | None, REFINE_OPTION] = None,
+    dpi: Annotated[int, DPI_OPTION] = DEFAULT_DPI,
     quiet: Annotated[
         bool, typer.Option("--quiet", "-q", help="No progress bar, no summary (default: both shown).")
     ] = False,
-    max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None,
+    max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None,
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
     from trajplan.io.result import check_result_folder, write_result
@@ -71,8 +71,8 @@ def solve(
     from trajplan.robot.urdf import load_robot
 
     reuse_freed_memory()  # this process is the command's own
-    bound = _memory_bound(max_memory)
-    with _reported(quiet):
+    bound = memory_bound(max_memory)
+    with reported(quiet):
         overrides = {
             k: v
             for k, v in dict(
@@ -110,8 +110,8 @@ def _solve_with_progress(problem: Problem, quiet: bool) -> Solution:
 
     if quiet:
         return solve_problem(problem)
-    columns = (*_bar(), TextColumn("best J {task.fields[best]}"))
-    with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
+    columns = (*progress_columns(), TextColumn("best J {task.fields[best]}"))
+    with Progress(*columns, console=terminal(stderr=True), transient=True) as bar:
         job = bar.add_task(problem.task.name, total=problem.task.optimizer.generations, best="-")
 
         def advance(generation: int, best: float, mean: float, feasible: float) -> None:
@@ -163,11 +163,11 @@ def _print_summary(solution: Solution, folder: Path) -> None:
     table = Table(title=f"trajplan: {escape(solution.task_name)}", show_header=False)
     for label, value in rows:  # "[s]" would otherwise be read as rich markup (strike-through) and vanish
         table.add_row(escape(label), escape(value))
-    _console().print(table)
+    terminal().print(table)
 
 
 @app.command()
-def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY_OPTION] = None) -> None:
+def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None) -> None:
     """Validate a task and its robot and print them; solve nothing."""
     from rich.table import Table
 
@@ -176,14 +176,14 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, _MAX_MEMORY
     from trajplan.problem.bind import build_problem, ends_notes
     from trajplan.robot.urdf import load_robot
 
-    bound = _memory_bound(max_memory)
-    with _reported():
+    bound = memory_bound(max_memory)
+    with reported():
         task = load_task(task_path)
         robot = load_robot(task.robot_path, task.tip_link)
         problem = build_problem(task, robot)
         memory = check_memory(task, problem.robot.n_dof, bound, _pairs(problem))
         model, limits = problem.robot, problem.limits
-        console = _console()
+        console = terminal()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
         for column in (
             "joint",

@@ -42,7 +42,7 @@ def _reason(err: OSError) -> str:
 
 
 @contextmanager
-def _reported(path: Path, expected: str) -> Iterator[None]:
+def reported_as_output_error(path: Path, expected: str) -> Iterator[None]:
     """Turn an operating-system error (full or read-only disk, no permission, a file in the way) into the error line."""
     try:
         yield
@@ -78,7 +78,7 @@ def _remove(path: Path) -> None:
         Path(path).unlink(missing_ok=True)
 
 
-def _write_new(path: Path, data: bytes) -> None:
+def write_new(path: Path, data: bytes) -> None:
     """Create ``path`` (it must not exist; a symlink there is refused, not followed) holding ``data``."""
     fd = os.open(path, _OPEN_NEW, 0o666)
     try:
@@ -134,7 +134,7 @@ def write_bytes(path: Path, content: bytes) -> Path:
     OutputError
         The file cannot be written (no permission, a full or read-only disk).
     """
-    with _reported(path, "a writable file"), atomic_file(path) as stream:
+    with reported_as_output_error(path, "a writable file"), atomic_file(path) as stream:
         stream.write(content)
     return Path(path)
 

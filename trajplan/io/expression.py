@@ -18,7 +18,7 @@ else:  # pragma: no cover - exercised only on Python 3.10
     pass
 
 
-_EXPRESSION = "a number or an expression in pi (numbers, pi, deg, unary + -, * / + - and parentheses)"
+EXPRESSION = "a number or an expression in pi (numbers, pi, deg, unary + -, * / + - and parentheses)"
 
 
 # Bounds checked on the text before Python's parser sees it: its recursion (and the walk's) grows with the nesting,
@@ -96,7 +96,7 @@ _TOO_DEEP = f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep (parenthe
 _OVERFLOW = 'an expression whose values are all finite (only "inf" itself means no limit)'
 
 
-_OVERFLOW_NUMBER = 'a number within the range of a float (only "inf" itself means no limit)'
+OVERFLOW_NUMBER = 'a number within the range of a float (only "inf" itself means no limit)'
 
 
 def _normalised(text: str) -> str:

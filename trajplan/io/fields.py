@@ -13,7 +13,7 @@ from typing import Any, cast
 import numpy as np
 
 from trajplan.errors import MAX_SHOWN_CHARS, TaskError, shorten
-from trajplan.io.expression import _EXPRESSION, _OVERFLOW_NUMBER, ExpressionBoundError, parse_expression
+from trajplan.io.expression import EXPRESSION, OVERFLOW_NUMBER, ExpressionBoundError, parse_expression
 from trajplan.problem.spec import JointValues
 
 if sys.version_info >= (3, 11):
@@ -37,7 +37,7 @@ def _dotted(section: str, key: str) -> str:
     return f"{section}.{key}" if section else key
 
 
-def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], section: str, path: Path) -> None:
+def check_keys(table: Mapping[str, Any], allowed: Sequence[str], section: str, path: Path) -> None:
     """Reject the first key of ``table`` that is not in ``allowed`` (typos must not be ignored silently)."""
     for key in table:
         if key not in allowed:
@@ -46,7 +46,7 @@ def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], section: str, 
             raise TaskError(path, _dotted(section, name), f"a known key (one of: {', '.join(allowed)})", shorten(key))
 
 
-def _table(doc: Mapping[str, Any], key: str, path: Path, required: bool = False) -> dict[str, Any]:
+def table_field(doc: Mapping[str, Any], key: str, path: Path, required: bool = False) -> dict[str, Any]:
     if key not in doc:
         if required:
             raise TaskError(path, key, f"a [{key}] table (required)")
@@ -57,7 +57,7 @@ def _table(doc: Mapping[str, Any], key: str, path: Path, required: bool = False)
     return value
 
 
-def _string(doc: Mapping[str, Any], key: str, default: str | None, path: Path, section: str = "") -> str | None:
+def string_field(doc: Mapping[str, Any], key: str, default: str | None, path: Path, section: str = "") -> str | None:
     if key not in doc:
         return default
     value = doc[key]
@@ -66,8 +66,8 @@ def _string(doc: Mapping[str, Any], key: str, default: str | None, path: Path, s
     return value
 
 
-def _name(doc: Mapping[str, Any], path: Path) -> str:
-    name = _string(doc, "name", None, path)
+def task_name(doc: Mapping[str, Any], path: Path) -> str:
+    name = string_field(doc, "name", None, path)
     given = name is not None
     name = name if given else path.stem
     if not _SAFE_NAME.fullmatch(name) or name in (".", ".."):
@@ -76,7 +76,7 @@ def _name(doc: Mapping[str, Any], path: Path) -> str:
     return name
 
 
-def _number(
+def number_field(
     value: object, field_: str, path: Path, check: _Check = math.isfinite, expected: str = "a finite number"
 ) -> float:
     """Return a plain TOML number (no expression, no boolean) that passes ``check``."""
@@ -85,14 +85,14 @@ def _number(
     return float(cast(float, value))
 
 
-def _vector(
+def vector_field(
     doc: Mapping[str, Any], key: str, size: int, default: Sequence[float], path: Path, field_: str
 ) -> np.ndarray:
     """Return ``doc[key]`` as ``size`` finite numbers (read-only array), or ``default`` when absent."""
     raw = doc.get(key, default)
     if not isinstance(raw, list | tuple) or len(raw) != size:
         raise TaskError(path, field_, f"a list of {size} numbers", shorten(raw))
-    out = np.array([_number(x, f"{field_}[{k}]", path, expected="a finite number") for k, x in enumerate(raw)])
+    out = np.array([number_field(x, f"{field_}[{k}]", path, expected="a finite number") for k, x in enumerate(raw)])
     out.setflags(write=False)
     return out
 
@@ -109,20 +109,20 @@ def _joint_value(raw: object, field_: str, path: Path, check: _Check, expected: 
             except ExpressionBoundError as err:
                 raise TaskError(path, field_, str(err), shorten(raw)) from err
             except (ValueError, OverflowError) as err:
-                raise TaskError(path, field_, _EXPRESSION, shorten(raw)) from err
+                raise TaskError(path, field_, EXPRESSION, shorten(raw)) from err
     elif isinstance(raw, _Overflowed):
-        raise TaskError(path, field_, _OVERFLOW_NUMBER, raw)
+        raise TaskError(path, field_, OVERFLOW_NUMBER, raw)
     elif _is_number(raw):
         value = _float(cast(float, raw))
     else:
-        raise TaskError(path, field_, _EXPRESSION, shorten(raw))
+        raise TaskError(path, field_, EXPRESSION, shorten(raw))
     # Written as "not check" so that NaN (TOML's nan) fails every rule.
     if not check(value):
         raise TaskError(path, field_, expected, shorten(raw))
     return value
 
 
-def _joint_values(
+def joint_values_field(
     raw: object,
     field_: str,
     path: Path,
@@ -154,14 +154,14 @@ def _joint_values(
     )
 
 
-def _flag(entry: Mapping[str, Any], key: str, field_: str, path: Path) -> bool:
+def boolean_field(entry: Mapping[str, Any], key: str, field_: str, path: Path) -> bool:
     value = entry.get(key, False)
     if not isinstance(value, bool):
         raise TaskError(path, field_, "true or false", shorten(value))
     return value
 
 
-def _array_of_tables(doc: Mapping[str, Any], key: str, field_: str, path: Path, maximum: int) -> list[dict[str, Any]]:
+def array_of_tables(doc: Mapping[str, Any], key: str, field_: str, path: Path, maximum: int) -> list[dict[str, Any]]:
     """An array of tables (``[[motion.via]]``), at most ``maximum`` of them; [] when absent."""
     raw = doc.get(key, [])
     if not isinstance(raw, list) or not all(isinstance(entry, dict) for entry in raw):
@@ -171,7 +171,7 @@ def _array_of_tables(doc: Mapping[str, Any], key: str, field_: str, path: Path, 
     return raw
 
 
-def _integer(raw: Mapping[str, Any], key: str, default: int, minimum: int, path: Path, maximum: int) -> int:
+def integer_field(raw: Mapping[str, Any], key: str, default: int, minimum: int, path: Path, maximum: int) -> int:
     """Return ``raw[key]`` (or ``default``): an integer in [minimum, maximum], no boolean."""
     value = raw.get(key, default)
     if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
@@ -195,7 +195,7 @@ class _Overflowed:
         return self.spelling
 
 
-def _toml_float(spelling: str) -> float | _Overflowed:
+def toml_float(spelling: str) -> float | _Overflowed:
     """tomllib's ``parse_float``: a float as Python reads it, but only ``inf`` itself may be infinite."""
     value = float(spelling)
     if math.isinf(value) and spelling.lstrip("+-") != "inf":

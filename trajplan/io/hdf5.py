@@ -15,7 +15,7 @@ import h5py
 import numpy as np
 
 from trajplan.errors import InputError
-from trajplan.io.atomic import _reported, atomic_file
+from trajplan.io.atomic import atomic_file, reported_as_output_error
 from trajplan.io.toml_task import task_document
 from trajplan.method.admissible import JointLimits, LimitUsage
 from trajplan.method.profile import CompositeProfile, Profile, SplineProfile
@@ -128,7 +128,7 @@ def write_solution(path: Path, solution: Solution) -> Path:
     """
     path = Path(path)
     data = solution_image(solution)
-    with _reported(path, "a writable file"), atomic_file(path) as stream:
+    with reported_as_output_error(path, "a writable file"), atomic_file(path) as stream:
         stream.write(data)
     return path
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from trajplan.errors import TaskError, shorten
-from trajplan.io.fields import _flag, _number, _string
+from trajplan.io.fields import boolean_field, number_field, string_field
 from trajplan.problem.spec import JointValues, LimitOverrides, LimitsFile
 
 if sys.version_info >= (3, 11):
@@ -49,9 +49,9 @@ _MOVEIT_TOP = ("joint_limits", "default_velocity_scaling_factor", "default_accel
 LIMITS_FILE_MAX_BYTES = 1_000_000  # bytes: a joint_limits.yaml is a few kB; refuse anything that is not one
 
 
-def _limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> LimitsFile | None:
+def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> LimitsFile | None:
     """Read ``limits_file``: a MoveIt ``joint_limits.yaml`` relative to the task file (README, limits)."""
-    name = _string(doc, "limits_file", None, path)
+    name = string_field(doc, "limits_file", None, path)
     if name is None:
         return None
     file = (folder / name).resolve()
@@ -82,28 +82,28 @@ def _limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> LimitsFile
         if extra:
             raise TaskError(file, f"{where}.{extra[0]}", f"one of MoveIt's keys ({', '.join(known)})")
         for kind, (flag, key) in _MOVEIT_LIMITS.items():
-            if _flag(entry, flag, f"{where}.{flag}", file):
+            if boolean_field(entry, flag, f"{where}.{flag}", file):
                 if key not in entry:
                     raise TaskError(file, f"{where}.{key}", f"a value, since {flag} is true")
-                tables[kind][str(joint)] = _number(
+                tables[kind][str(joint)] = number_field(
                     entry[key], f"{where}.{key}", file, lambda v: 0 < v < math.inf, "a positive finite number"
                 )
         if (
-            _flag(entry, "has_deceleration_limits", f"{where}.has_deceleration_limits", file)
+            boolean_field(entry, "has_deceleration_limits", f"{where}.has_deceleration_limits", file)
             and "max_deceleration" in entry
         ):
             # trajplan's acceleration limit is symmetric: a stricter deceleration limit bounds both.
             deceleration = abs(
-                _number(
+                number_field(
                     entry["max_deceleration"], f"{where}.max_deceleration", file, lambda v: v != 0, "a non-zero number"
                 )
             )
             tables["acceleration"][str(joint)] = min(tables["acceleration"].get(str(joint), math.inf), deceleration)
-        if _flag(entry, "has_position_limits", f"{where}.has_position_limits", file):
+        if boolean_field(entry, "has_position_limits", f"{where}.has_position_limits", file):
             for bound, key in (("lower", "min_position"), ("upper", "max_position")):
                 if key not in entry:
                     raise TaskError(file, f"{where}.{key}", "a value, since has_position_limits is true")
-                tables[bound][str(joint)] = _number(entry[key], f"{where}.{key}", file)
+                tables[bound][str(joint)] = number_field(entry[key], f"{where}.{key}", file)
     overrides = {
         kind: JointValues(field=f"limits_file ({file.name})", names=tuple(table), values=tuple(table.values()))
         for kind, table in tables.items()

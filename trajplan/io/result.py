@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.errors import InputError, OutputError
-from trajplan.io.atomic import _reported, _write_new, atomic_file, atomic_folder
+from trajplan.io.atomic import atomic_file, atomic_folder, reported_as_output_error, write_new
 from trajplan.io.hdf5 import integrity_problems, read_stored, solution_image
 from trajplan.io.toml_task import parse_document, parse_task
 from trajplan.method.profile import (
@@ -139,7 +139,7 @@ def check_result_folder(folder: Path) -> None:
         ``folder`` is a file or a symlink, holds something other than an earlier result, or cannot be written.
     """
     folder = Path(folder)
-    with _reported(folder, "a folder where the result can be written"):
+    with reported_as_output_error(folder, "a folder where the result can be written"):
         if folder.is_symlink():
             raise OutputError(
                 folder, "a folder for the result", "a symbolic link (results are never written through one)"
@@ -161,12 +161,12 @@ def check_result_folder(folder: Path) -> None:
 def _result_files(folder: Path, files: Mapping[str, bytes]) -> None:
     """Create ``files`` (name → content) in the new staging ``folder``, then the manifest that lists them."""
     for name, data in files.items():
-        _write_new(folder / name, data)
+        write_new(folder / name, data)
     listing = {
         name: {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)} for name, data in sorted(files.items())
     }
     manifest = {"trajplan_version": VERSION, "files": listing}
-    _write_new(folder / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
+    write_new(folder / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
 
 
 def write_result(
@@ -206,7 +206,7 @@ def write_result(
     if plot_format is not None:
         files.update(render_plots(solution, plot_format, dpi))
     files.update({name: text.encode("utf-8") for name, text in (extra_files or {}).items()})
-    with _reported(folder, "a folder where the result can be written"), atomic_folder(folder) as staging:
+    with reported_as_output_error(folder, "a folder where the result can be written"), atomic_folder(folder) as staging:
         _result_files(staging, files)
     return folder
 
@@ -251,7 +251,7 @@ def add_files(
         folder.
     """
     directory = Path(directory)
-    with _reported(directory, expected):
+    with reported_as_output_error(directory, expected):
         directory.mkdir(parents=True, exist_ok=True)
         if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
             kept = {}

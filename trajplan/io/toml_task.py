@@ -16,20 +16,20 @@ from typing import Any, cast, get_args
 import numpy as np
 
 from trajplan.errors import TaskError, shorten
-from trajplan.io.expression import _EXPRESSION
+from trajplan.io.expression import EXPRESSION
 from trajplan.io.fields import (
-    _array_of_tables,
-    _check_keys,
-    _integer,
-    _joint_values,
-    _name,
-    _number,
-    _string,
-    _table,
-    _toml_float,
-    _vector,
+    array_of_tables,
+    check_keys,
+    integer_field,
+    joint_values_field,
+    number_field,
+    string_field,
+    table_field,
+    task_name,
+    toml_float,
+    vector_field,
 )
-from trajplan.io.moveit import _limits_file
+from trajplan.io.moveit import read_limits_file
 from trajplan.problem.spec import (
     DEFAULT_ALPHA,
     DEFAULT_BETA,
@@ -222,7 +222,7 @@ def parse_task(text: str, path: Path) -> Task:
     """
     path = Path(path)
     try:
-        doc = tomllib.loads(text, parse_float=_toml_float)
+        doc = tomllib.loads(text, parse_float=toml_float)
     except tomllib.TOMLDecodeError as err:
         raise TaskError(path, *_decode_error_place(str(err))) from err
     except RecursionError as err:  # tomllib recurses once per nested array or inline table
@@ -239,22 +239,22 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
     """
     if not isinstance(doc, Mapping):
         raise TaskError(path, "document", "a mapping of the task's sections (TOML's structure)", shorten(doc))
-    _check_keys(doc, _TOP_KEYS, "", path)
-    name = _name(doc, path)
-    description = _string(doc, "description", "", path) or ""
-    robot = _string(doc, "robot", None, path)
+    check_keys(doc, _TOP_KEYS, "", path)
+    name = task_name(doc, path)
+    description = string_field(doc, "description", "", path) or ""
+    robot = string_field(doc, "robot", None, path)
     if robot is None:
         raise TaskError(path, "robot", "the path of the robot's URDF file (required)")
     robot_path = (folder / robot).resolve()
     if not robot_path.is_file():
         raise TaskError(path, "robot", "an existing URDF file", shorten(robot))
-    tip_link = _string(doc, "tip_link", None, path)
+    tip_link = string_field(doc, "tip_link", None, path)
     if tip_link == "":
         raise TaskError(path, "tip_link", "a link name", shorten(tip_link))
-    gravity = _vector(doc, "gravity", 3, GRAVITY, path, "gravity")
+    gravity = vector_field(doc, "gravity", 3, GRAVITY, path, "gravity")
 
-    motion = _table(doc, "motion", path, required=True)
-    _check_keys(motion, ("start", "goal", "ends", "via"), "motion", path)
+    motion = table_field(doc, "motion", path, required=True)
+    check_keys(motion, ("start", "goal", "ends", "via"), "motion", path)
     start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
     if start.names is None and goal.names is None and len(start.values) != len(goal.values):
         raise TaskError(
@@ -277,17 +277,17 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
         start=start,
         goal=goal,
         ends=ends,
-        limits_file=_limits_file(doc, folder, path),
-        limits=_limits(_table(doc, "limits", path), path),
-        dynamics=_dynamics(_table(doc, "dynamics", path), path),
+        limits_file=read_limits_file(doc, folder, path),
+        limits=_limits(table_field(doc, "limits", path), path),
+        dynamics=_dynamics(table_field(doc, "dynamics", path), path),
         payload=_payload(doc, path),
-        objective=_objective(_table(doc, "objective", path), path),
-        optimizer=_optimizer(_table(doc, "optimizer", path), path, frozenset()),
-        output=_output(_table(doc, "output", path), name, folder, path),
+        objective=_objective(table_field(doc, "objective", path), path),
+        optimizer=_optimizer(table_field(doc, "optimizer", path), path, frozenset()),
+        output=_output(table_field(doc, "output", path), name, folder, path),
         reference=_reference(doc, path),
         via=_via_points(motion, path),
         obstacles=_obstacles(doc, path),
-        collision=_collision(_table(doc, "collision", path), path),
+        collision=_collision(table_field(doc, "collision", path), path),
     )
 
 
@@ -354,17 +354,17 @@ def _decode_error_place(message: str) -> tuple[str, str, str]:
 def _motion_end(motion: Mapping[str, Any], key: str, path: Path) -> JointValues:
     if key not in motion:
         raise TaskError(path, f"motion.{key}", "joint values (required)")
-    return _joint_values(motion[key], f"motion.{key}", path, math.isfinite, f"a finite value: {_EXPRESSION}")
+    return joint_values_field(motion[key], f"motion.{key}", path, math.isfinite, f"a finite value: {EXPRESSION}")
 
 
 def _limits(table: Mapping[str, Any], path: Path) -> LimitOverrides:
     rates = ("velocity", "acceleration", "jerk")
-    _check_keys(table, (*rates, "effort", "lower", "upper"), "limits", path)
+    check_keys(table, (*rates, "effort", "lower", "upper"), "limits", path)
     read: dict[str, JointValues | None] = dict.fromkeys(("effort", "lower", "upper", *rates))
     for key in rates:
         if key in table:
             # inf is allowed: it removes the robot's limit (T* then ignores that rate).
-            read[key] = _joint_values(
+            read[key] = joint_values_field(
                 table[key],
                 f"limits.{key}",
                 path,
@@ -375,7 +375,7 @@ def _limits(table: Mapping[str, Any], path: Path) -> LimitOverrides:
             )
     if "effort" in table:
         # Effort stays finite: the criterion divides torques by it (eq. 3.14) and every joint needs one (§1).
-        read["effort"] = _joint_values(
+        read["effort"] = joint_values_field(
             table["effort"],
             "limits.effort",
             path,
@@ -385,22 +385,22 @@ def _limits(table: Mapping[str, Any], path: Path) -> LimitOverrides:
             every_joint=True,
         )
     if "lower" in table:
-        read["lower"] = _joint_values(
+        read["lower"] = joint_values_field(
             table["lower"],
             "limits.lower",
             path,
             lambda v: v < math.inf,
-            f'{_EXPRESSION}, or "-inf"',
+            f'{EXPRESSION}, or "-inf"',
             allow_inf=True,
             every_joint=True,
         )
     if "upper" in table:
-        read["upper"] = _joint_values(
+        read["upper"] = joint_values_field(
             table["upper"],
             "limits.upper",
             path,
             lambda v: v > -math.inf,
-            f'{_EXPRESSION}, or "inf"',
+            f'{EXPRESSION}, or "inf"',
             allow_inf=True,
             every_joint=True,
         )
@@ -428,10 +428,12 @@ def _check_order(lower: JointValues | None, upper: JointValues | None, path: Pat
 
 def _dynamics(table: Mapping[str, Any], path: Path) -> DynamicsOverrides:
     keys = ("armature", "coulomb", "viscous")
-    _check_keys(table, keys, "dynamics", path)
+    check_keys(table, keys, "dynamics", path)
     return DynamicsOverrides(
         **{
-            key: _joint_values(table[key], f"dynamics.{key}", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0")
+            key: joint_values_field(
+                table[key], f"dynamics.{key}", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0"
+            )
             for key in keys
             if key in table
         }
@@ -441,15 +443,15 @@ def _dynamics(table: Mapping[str, Any], path: Path) -> DynamicsOverrides:
 def _via_points(motion: Mapping[str, Any], path: Path) -> tuple[ViaPoint, ...]:
     """``[[motion.via]]``: ``q`` (joint values, required) and ``tolerance`` (≥ 0 per joint or one for all)."""
     points = []
-    for k, entry in enumerate(_array_of_tables(motion, "via", "motion.via", path, MAX_VIA_POINTS)):
+    for k, entry in enumerate(array_of_tables(motion, "via", "motion.via", path, MAX_VIA_POINTS)):
         field_ = f"motion.via[{k}]"
-        _check_keys(entry, ("q", "tolerance"), field_, path)
+        check_keys(entry, ("q", "tolerance"), field_, path)
         if "q" not in entry:
             raise TaskError(path, f"{field_}.q", "joint values (required)")
-        q = _joint_values(entry["q"], f"{field_}.q", path, math.isfinite, f"a finite value: {_EXPRESSION}")
+        q = joint_values_field(entry["q"], f"{field_}.q", path, math.isfinite, f"a finite value: {EXPRESSION}")
         tolerance = None
         if "tolerance" in entry:
-            tolerance = _joint_values(
+            tolerance = joint_values_field(
                 entry["tolerance"],
                 f"{field_}.tolerance",
                 path,
@@ -471,24 +473,24 @@ _OBSTACLE_KEYS: dict[str, tuple[str, ...]] = {
 def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
     """``[[obstacle]]``: a sphere (center, radius), a box (center, size, rpy) or a capsule (a, b, radius), in m."""
     obstacles = []
-    for k, entry in enumerate(_array_of_tables(doc, "obstacle", "obstacle", path, MAX_OBSTACLES)):
+    for k, entry in enumerate(array_of_tables(doc, "obstacle", "obstacle", path, MAX_OBSTACLES)):
         field_ = f"obstacle[{k}]"
         shape = entry.get("shape")
         if shape not in _OBSTACLE_KEYS:
             raise TaskError(path, f"{field_}.shape", '"sphere", "box" or "capsule"', shorten(shape))
         keys = _OBSTACLE_KEYS[shape]
-        _check_keys(entry, ("shape", *keys), field_, path)
+        check_keys(entry, ("shape", *keys), field_, path)
         for key in keys:
             if key not in entry and key != "rpy":
                 raise TaskError(path, f"{field_}.{key}", f"a value (required for a {shape})")
         read: dict[str, Any] = {}
         for key in ("center", "a", "b", "rpy", "size"):
             if key in keys and (key in entry or key == "rpy"):
-                read[key] = _vector(entry, key, 3, (0.0, 0.0, 0.0), path, f"{field_}.{key}")
+                read[key] = vector_field(entry, key, 3, (0.0, 0.0, 0.0), path, f"{field_}.{key}")
         if "size" in read and not np.all(read["size"] > 0):
             raise TaskError(path, f"{field_}.size", "3 edge lengths > 0 (m)", shorten(list(read["size"])))
         if "radius" in keys:
-            read["radius"] = _number(
+            read["radius"] = number_field(
                 entry["radius"], f"{field_}.radius", path, lambda v: 0 < v < math.inf, "a finite number > 0 (m)"
             )
         obstacles.append(Obstacle(field=field_, shape=shape, **read))
@@ -497,17 +499,17 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
 
 def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
     """``[collision]``: ``margin`` (m, ≥ 0) and ``[[collision.link]]`` spheres (name, spheres = [[x, y, z, r], …])."""
-    _check_keys(table, ("margin", "link"), "collision", path)
+    check_keys(table, ("margin", "link"), "collision", path)
     margin = DEFAULT_MARGIN
     if "margin" in table:
-        margin = _number(
+        margin = number_field(
             table["margin"], "collision.margin", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0 (m)"
         )
     links, named = [], set()
-    for k, entry in enumerate(_array_of_tables(table, "link", "collision.link", path, MAX_OBSTACLES)):
+    for k, entry in enumerate(array_of_tables(table, "link", "collision.link", path, MAX_OBSTACLES)):
         field_ = f"collision.link[{k}]"
-        _check_keys(entry, ("name", "spheres"), field_, path)
-        name = _string(entry, "name", None, path, field_)
+        check_keys(entry, ("name", "spheres"), field_, path)
+        name = string_field(entry, "name", None, path, field_)
         if not name:
             raise TaskError(path, f"{field_}.name", "the name of a link of the robot (required)", shorten(name))
         if name in named:
@@ -522,7 +524,7 @@ def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
                 shorten(raw),
             )
         spheres = np.array(
-            [_vector({"s": s}, "s", 4, (), path, f"{field_}.spheres[{m}]") for m, s in enumerate(raw)], dtype=float
+            [vector_field({"s": s}, "s", 4, (), path, f"{field_}.spheres[{m}]") for m, s in enumerate(raw)], dtype=float
         )
         bad = np.flatnonzero(spheres[:, 3] <= 0)
         if bad.size:
@@ -536,22 +538,24 @@ def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
 def _payload(doc: Mapping[str, Any], path: Path) -> Payload | None:
     if "payload" not in doc:
         return None
-    table = _table(doc, "payload", path)
-    _check_keys(table, ("mass", "com", "inertia"), "payload", path)
+    table = table_field(doc, "payload", path)
+    check_keys(table, ("mass", "com", "inertia"), "payload", path)
     if "mass" not in table:
         raise TaskError(path, "payload.mass", "a mass in kg (required in [payload])")
-    mass = _number(table["mass"], "payload.mass", path, lambda v: 0 < v < math.inf, "a positive finite number")
-    com = _vector(table, "com", 3, (0.0, 0.0, 0.0), path, "payload.com")
-    ixx, iyy, izz, ixy, ixz, iyz = _vector(table, "inertia", 6, (0.0,) * 6, path, "payload.inertia")
+    mass = number_field(table["mass"], "payload.mass", path, lambda v: 0 < v < math.inf, "a positive finite number")
+    com = vector_field(table, "com", 3, (0.0, 0.0, 0.0), path, "payload.com")
+    ixx, iyy, izz, ixy, ixz, iyz = vector_field(table, "inertia", 6, (0.0,) * 6, path, "payload.inertia")
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     inertia.setflags(write=False)
     return Payload(mass=mass, com=com, inertia=inertia)
 
 
 def _objective(table: Mapping[str, Any], path: Path) -> Objective:
-    _check_keys(table, ("alpha", "beta"), "objective", path)
+    check_keys(table, ("alpha", "beta"), "objective", path)
     weights = {
-        key: _number(table.get(key, default), f"objective.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
+        key: number_field(
+            table.get(key, default), f"objective.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]"
+        )
         for key, default in (("alpha", DEFAULT_ALPHA), ("beta", DEFAULT_BETA))
     }
     return Objective(**weights)
@@ -561,10 +565,10 @@ def _optimizer(
     raw: Mapping[str, Any], path: Path, explicit: frozenset[str], explicit_from_raw: bool = True
 ) -> OptimizerSettings:
     """Validate ``[optimizer]`` (also used again by `with_overrides`, with every key present in ``raw``)."""
-    _check_keys(raw, _OPTIMIZER_KEYS, "optimizer", path)
+    check_keys(raw, _OPTIMIZER_KEYS, "optimizer", path)
     if explicit_from_raw:
         explicit = frozenset(raw)
-    knots = _integer(raw, "knots", DEFAULT_KNOTS, 3, path, MAX_KNOTS)
+    knots = integer_field(raw, "knots", DEFAULT_KNOTS, 3, path, MAX_KNOTS)
     refine = raw.get("refine", DEFAULT_REFINE)
     if not isinstance(refine, bool):
         raise TaskError(path, "optimizer.refine", "true or false", shorten(refine))
@@ -573,12 +577,12 @@ def _optimizer(
         if refine
         else (DEFAULT_POPULATION, DEFAULT_GENERATIONS, DEFAULT_STALL_GENERATIONS)
     )
-    population = _integer(raw, "population", budget[0], 4, path, MAX_POPULATION)
-    samples = _integer(raw, "samples", DEFAULT_SAMPLES, 5, path, MAX_SAMPLES)
+    population = integer_field(raw, "population", budget[0], 4, path, MAX_POPULATION)
+    samples = integer_field(raw, "samples", DEFAULT_SAMPLES, 5, path, MAX_SAMPLES)
     if samples % 2 == 0:
         # Composite Simpson on the ξ grid needs an even number of intervals.
         raise TaskError(path, "optimizer.samples", "an odd integer ≥ 5", samples)
-    elitism = _integer(raw, "elitism", DEFAULT_ELITISM, 0, path, MAX_POPULATION)
+    elitism = integer_field(raw, "elitism", DEFAULT_ELITISM, 0, path, MAX_POPULATION)
     if elitism >= population:
         raise TaskError(path, "optimizer.elitism", f"an integer below optimizer.population ({population})", elitism)
     survival = raw.get("survival", DEFAULT_SURVIVAL)
@@ -586,22 +590,22 @@ def _optimizer(
         rules = " or ".join(f'"{rule}"' for rule in get_args(Survival))
         raise TaskError(path, "optimizer.survival", rules, shorten(survival))
     probability = {
-        key: _number(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
+        key: number_field(raw.get(key, default), f"optimizer.{key}", path, lambda v: 0 <= v <= 1, "a number in [0, 1]")
         for key, default in (("crossover", DEFAULT_CROSSOVER), ("mutation", DEFAULT_MUTATION))
     }
     return OptimizerSettings(
         knots=knots,
-        path_knots=_integer(raw, "path_knots", knots, 3, path, MAX_KNOTS),
-        motion_knots=_integer(raw, "motion_knots", knots, 3, path, MAX_KNOTS),
+        path_knots=integer_field(raw, "path_knots", knots, 3, path, MAX_KNOTS),
+        motion_knots=integer_field(raw, "motion_knots", knots, 3, path, MAX_KNOTS),
         population=population,
-        generations=_integer(raw, "generations", budget[1], 1, path, MAX_GENERATIONS),
-        stall_generations=_integer(raw, "stall_generations", budget[2], 1, path, MAX_GENERATIONS),
+        generations=integer_field(raw, "generations", budget[1], 1, path, MAX_GENERATIONS),
+        stall_generations=integer_field(raw, "stall_generations", budget[2], 1, path, MAX_GENERATIONS),
         elitism=elitism,
         survival=survival,
         samples=samples,
-        seed=_integer(raw, "seed", DEFAULT_SEED, 0, path, MAX_SEED),
+        seed=integer_field(raw, "seed", DEFAULT_SEED, 0, path, MAX_SEED),
         refine=refine,
-        refine_tolerance=_number(
+        refine_tolerance=number_field(
             raw.get("refine_tolerance", DEFAULT_REFINE_TOLERANCE),
             "optimizer.refine_tolerance",
             path,
@@ -626,11 +630,11 @@ def _refine_knots(raw: Mapping[str, Any], path: Path) -> int:
 
 
 def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> OutputSettings:
-    _check_keys(table, ("directory", "format"), "output", path)
-    directory = _string(table, "directory", None, path, "output")
+    check_keys(table, ("directory", "format"), "output", path)
+    directory = string_field(table, "directory", None, path, "output")
     if directory == "":
         raise TaskError(path, "output.directory", "a folder path", shorten(directory))
-    fmt = _string(table, "format", DEFAULT_FORMAT, path, "output")
+    fmt = string_field(table, "format", DEFAULT_FORMAT, path, "output")
     if fmt not in PLOT_FORMATS:
         raise TaskError(path, "output.format", f"one of {', '.join(PLOT_FORMATS)}", shorten(fmt))
     # Given: relative to the task file, so a task folder is self-contained. Defaulted: relative to the
@@ -642,15 +646,15 @@ def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> Ou
 def _reference(doc: Mapping[str, Any], path: Path) -> Reference | None:
     if "reference" not in doc:
         return None
-    table = _table(doc, "reference", path)
-    _check_keys(table, ("source", "T", "J"), "reference", path)
-    source = _string(table, "source", None, path, "reference")
+    table = table_field(doc, "reference", path)
+    check_keys(table, ("source", "T", "J"), "reference", path)
+    source = string_field(table, "source", None, path, "reference")
     if not source:
         raise TaskError(
             path, "reference.source", "a non-empty string naming the publication (required)", shorten(source)
         )
     values = {
-        key: _number(table[key], f"reference.{key}", path, lambda v: 0 < v < math.inf, "a positive finite number")
+        key: number_field(table[key], f"reference.{key}", path, lambda v: 0 < v < math.inf, "a positive finite number")
         if key in table
         else None
         for key in ("T", "J")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from trajplan.errors import InfeasibleTaskError
 from trajplan.method.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
@@ -156,8 +157,15 @@ def solve_problem(
     # fixed order, so the same task and seed give the same result bit for bit on a laptop, a one-CPU container or a
     # Dask worker (README, Performance). It is also faster: the matrices are small, and with two threads OpenBLAS
     # spends more on waking the second than it saves (examples 3 and 5: 3x faster with one).
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _thread_pools().limit(limits=1, user_api="blas"):
         return _solve_problem(problem, settings, progress, raise_on_failure)
+
+
+@functools.cache
+def _thread_pools() -> ThreadpoolController:
+    # Scanning the loaded libraries takes ~2 ms (tens of ms the first time in a process): once per process is enough,
+    # since the BLAS a process has loaded does not change once numpy is in.
+    return ThreadpoolController()
 
 
 def _solve_problem(

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.plan.solution import Solution
-from trajplan.plots.style import COLORS, FONT_SIZE, _page, _panel_width, _styled, _title
+from trajplan.plots.style import COLORS, FONT_SIZE, figure_title, page_figure, panel_width, with_style
 from trajplan.robot.collision import scene_primitives
 from trajplan.robot.dynamics import link_poses
 
@@ -484,7 +484,7 @@ def _task_layers(solution: Solution, problem: object, robot: RobotModel) -> list
     return layers
 
 
-@_styled
+@with_style
 def figure_arm(
     solution: Solution,
     robot: RobotModel | None = None,
@@ -554,12 +554,12 @@ def figure_arm(
     pad = 0.05 * max(float(np.max(high - low)), 1e-3)  # m: the arm clear of the frame
     low, high = low - pad, high + pad
     if view.planar:
-        panel = _panel_width(ARM_WIDTH, 1)
+        panel = panel_width(ARM_WIDTH, 1)
         height = float(np.clip(panel * (high[1] - low[1]) / (high[0] - low[0]), *ARM_HEIGHTS))
     else:
         height = SPATIAL_HEIGHT
-    fig, axes = _page(
-        ARM_WIDTH, [height], 1, _title(solution, "arm motion"), (handles, labels),
+    fig, axes = page_figure(
+        ARM_WIDTH, [height], 1, figure_title(solution, "arm motion"), (handles, labels),
         xlabel=view.labels[0] if view.planar else "", panel_titles=False, sharex=False,
         projection=None if view.planar else "3d",
     )  # fmt: skip

@@ -8,7 +8,7 @@ from typing import IO, TYPE_CHECKING
 from trajplan.plan.solution import Solution
 from trajplan.plots.arm import figure_arm
 from trajplan.plots.series import figure_convergence, figure_series, figure_summary, figure_usage
-from trajplan.plots.style import _styled
+from trajplan.plots.style import with_style
 from trajplan.terms import DEFAULT_DPI, PlotFormat
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = Tru
     return result
 
 
-@_styled
+@with_style
 def save_figure(fig: Figure, target: Path | IO[bytes], fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> None:
     """Render ``fig`` to a file or a binary stream in ``fmt`` (``dpi`` px per inch for PNG; SVG keeps its text as
     text), not atomically: see `write_plots`."""

@@ -9,9 +9,6 @@ import numpy as np
 
 from trajplan.plan.solution import Solution
 from trajplan.plots.style import (
-    _LABELS,
-    _LIMITS,
-    _SYMBOLS,
     COLORS,
     FONT_SIZE,
     KIND_COLORS,
@@ -21,11 +18,14 @@ from trajplan.plots.style import (
     PANEL_LEGEND,
     REFERENCE_SPAN,
     REFERENCE_STYLE,
-    _page,
-    _panel_width,
-    _styled,
-    _title,
+    SERIES_LABELS,
+    SERIES_LIMITS,
+    SERIES_SYMBOLS,
+    figure_title,
     fit_label,
+    page_figure,
+    panel_width,
+    with_style,
 )
 from trajplan.terms import LIMIT_KINDS, Series
 
@@ -60,7 +60,7 @@ def limit_lines(solution: Solution, series: Series, i: int) -> tuple[float, floa
     """The (lower, upper) limit of joint ``i`` on the panel of ``series`` (±inf: none)."""
     if series == "q":
         return float(solution.limits.lower[i]), float(solution.limits.upper[i])
-    bound = float(getattr(solution.limits, _LIMITS[series])[i])
+    bound = float(getattr(solution.limits, SERIES_LIMITS[series])[i])
     return -bound, bound
 
 
@@ -105,7 +105,7 @@ def _draw_series(axes: np.ndarray, solution: Solution, series: Series, titles: l
         if reference_T is not None:
             ax.axvline(reference_T, **REFERENCE_STYLE)
         ax.set_title(titles[i])
-        ax.set_ylabel(f"{_SYMBOLS[series]} [{unit}]")
+        ax.set_ylabel(f"{SERIES_SYMBOLS[series]} [{unit}]")
         ax.yaxis.set_offset_position("right")  # a "×10⁻⁵" or "+1.57" stays clear of the title on the left
     axes[-1].set_xlim(0.0, max(t[-1], reference_T or 0.0))
 
@@ -123,7 +123,7 @@ def _series_legend(solution: Solution, series: tuple[Series, ...]) -> tuple[list
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=COLORS["motion"])]
-    labels = ["trajectory" if len(series) > 1 else _LABELS[series[0]]]
+    labels = ["trajectory" if len(series) > 1 else SERIES_LABELS[series[0]]]
     if any(np.isfinite(limit_lines(solution, s, i)).any() for s in series for i in range(len(solution.joint_names))):
         handles.append(Line2D([], [], **LIMIT_STYLE))
         labels.append("limits")
@@ -138,17 +138,17 @@ def _series_legend(solution: Solution, series: tuple[Series, ...]) -> tuple[list
 PANEL_HEIGHT = 1.15  # in, of one joint's panel
 
 
-@_styled
+@with_style
 def figure_series(solution: Solution, series: Series) -> Figure:
     """One panel per joint of q, q̇, q̈, q⃛ or τ against time, with a legend; the near limits dashed."""
     n_dof = len(solution.joint_names)
     width = 7.0
-    titles, full = _joint_titles(solution, 72.0 * _panel_width(width, 1))
-    fig, axes = _page(
+    titles, full = _joint_titles(solution, 72.0 * panel_width(width, 1))
+    fig, axes = page_figure(
         width,
         [PANEL_HEIGHT] * n_dof,
         1,
-        _title(solution, f"joint {_LABELS[series]}"),
+        figure_title(solution, f"joint {SERIES_LABELS[series]}"),
         _series_legend(solution, (series,)),
         xlabel="time [s]",
         caption=_caption(full),
@@ -157,18 +157,18 @@ def figure_series(solution: Solution, series: Series) -> Figure:
     return fig
 
 
-@_styled
+@with_style
 def figure_summary(solution: Solution) -> Figure:
     """q, q̇ and τ of every joint on one page, for a report."""
     n_dof = len(solution.joint_names)
     width = 11.0
     columns: tuple[Series, ...] = ("q", "qd", "tau")
-    titles, full = _joint_titles(solution, 72.0 * _panel_width(width, 3))
-    fig, axes = _page(
+    titles, full = _joint_titles(solution, 72.0 * panel_width(width, 3))
+    fig, axes = page_figure(
         width,
         [PANEL_HEIGHT] * n_dof,
         3,
-        _title(solution, "position, velocity, torque") + f"\nbinding: {solution.binding}",
+        figure_title(solution, "position, velocity, torque") + f"\nbinding: {solution.binding}",
         _series_legend(solution, columns),
         xlabel="time [s]",
         caption=_caption(full),
@@ -194,7 +194,7 @@ def _present(solution: Solution, kind: str) -> np.ndarray:
     return np.isfinite(getattr(limits, kind))
 
 
-@_styled
+@with_style
 def figure_usage(solution: Solution) -> Figure:
     """One bar per joint and limit kind: the largest normalised use of the limit (1 = on it), binding ones hatched.
 
@@ -206,7 +206,7 @@ def figure_usage(solution: Solution) -> Figure:
     n_dof = len(solution.joint_names)
     kinds = [kind for kind in LIMIT_KINDS if _present(solution, kind).any()]
     width = max(6.0, 0.9 * n_dof + 2.0)
-    slot = 72.0 * _panel_width(width, 1) / n_dof - 6.0  # pt per joint, less a gap between neighbouring names
+    slot = 72.0 * panel_width(width, 1) / n_dof - 6.0  # pt per joint, less a gap between neighbouring names
     names, full = [], {}
     for name in solution.joint_names:
         label, cut = fit_label(name, slot, FONT_SIZE - 1, max_lines=2)
@@ -217,8 +217,8 @@ def figure_usage(solution: Solution) -> Figure:
     handles += [Patch(facecolor="white", edgecolor="black", hatch="////"), Line2D([], [], **LIMIT_STYLE)]
     labels = [*kinds, "binding", "limit (use = 1)"]
     tick_lines = max(label.count("\n") + 1 for label in names)
-    fig, axes = _page(
-        width, [2.6], 1, _title(solution, "limit usage"), (handles, labels), caption=_caption(full),
+    fig, axes = page_figure(
+        width, [2.6], 1, figure_title(solution, "limit usage"), (handles, labels), caption=_caption(full),
         panel_titles=False, tick_lines=tick_lines, sharex=False,
     )  # fmt: skip
     ax = axes[0, 0]
@@ -261,7 +261,7 @@ def criterion_ticks(
     return ticks, [f"{v:.4g}" for v in ticks]
 
 
-@_styled
+@with_style
 def figure_convergence(solution: Solution) -> Figure:
     """Best and mean J per generation, the refinement's stages after them, the reference J, the feasible fraction.
 
@@ -273,7 +273,7 @@ def figure_convergence(solution: Solution) -> Figure:
     history = solution.history
     generation = np.arange(history.best.size)
     title = f"{solution.task_name}: convergence ({history.evaluations} evaluations), final J = {solution.J:.4g}"
-    fig, axes = _page(7.0, [2.9, 1.2], 1, title, ([], []), xlabel="generation", panel_titles=False)
+    fig, axes = page_figure(7.0, [2.9, 1.2], 1, title, ([], []), xlabel="generation", panel_titles=False)
     ax_j, ax_f = axes[:, 0]
     ax_j.plot(generation, history.best, color=COLORS["motion"], label="best J")
     ax_j.plot(generation, history.mean, color=COLORS["mean"], label="mean J (feasible)")

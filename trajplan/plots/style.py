@@ -83,13 +83,13 @@ PANEL_LEGEND = {"loc": "best", "frameon": True, "facecolor": "white", "framealph
 KIND_COLORS = dict(zip(LIMIT_KINDS, ("C0", "C1", "C2", "C4", "C3")))  # the usage figure's bars, one per kind
 
 
-_LABELS = {"q": "position", "qd": "velocity", "qdd": "acceleration", "qddd": "jerk", "tau": "torque"}
+SERIES_LABELS = {"q": "position", "qd": "velocity", "qdd": "acceleration", "qddd": "jerk", "tau": "torque"}
 
 
-_SYMBOLS = {"q": "$q$", "qd": r"$\dot{q}$", "qdd": r"$\ddot{q}$", "qddd": r"$\dddot{q}$", "tau": r"$\tau$"}
+SERIES_SYMBOLS = {"q": "$q$", "qd": r"$\dot{q}$", "qdd": r"$\ddot{q}$", "qddd": r"$\dddot{q}$", "tau": r"$\tau$"}
 
 
-_LIMITS = {"qd": "velocity", "qdd": "acceleration", "qddd": "jerk", "tau": "effort"}
+SERIES_LIMITS = {"qd": "velocity", "qdd": "acceleration", "qddd": "jerk", "tau": "effort"}
 
 
 _ELLIPSIS = "…"
@@ -101,7 +101,7 @@ _P = ParamSpec("_P")
 _R = TypeVar("_R")
 
 
-def _styled(draw: Callable[_P, _R]) -> Callable[_P, _R]:
+def with_style(draw: Callable[_P, _R]) -> Callable[_P, _R]:
     """Run ``draw`` inside ``rc_context(STYLE)``."""
 
     @functools.wraps(draw)
@@ -197,12 +197,12 @@ def _legend_columns(labels: list[str], width: float) -> int:
     return 1
 
 
-def _panel_width(width: float, n_columns: int) -> float:
+def panel_width(width: float, n_columns: int) -> float:
     """Width (in) of one panel of a page ``width`` in wide with ``n_columns`` columns."""
     return (width - _LEFT - _RIGHT - (n_columns - 1) * _COLUMN_GAP) / n_columns
 
 
-def _page(
+def page_figure(
     width: float,
     heights: list[float],
     n_columns: int,
@@ -262,7 +262,7 @@ def _page(
             top=1.0 - top / height,
             bottom=bottom / height,
             hspace=gap / (sum(heights) / n_rows),
-            wspace=_COLUMN_GAP / _panel_width(width, n_columns),
+            wspace=_COLUMN_GAP / panel_width(width, n_columns),
         ),
     )
     fig.suptitle("\n".join(title_lines), y=1.0 - _PAD / height, va="top")
@@ -276,5 +276,5 @@ def _page(
     return fig, axes
 
 
-def _title(solution: Solution, what: str) -> str:
+def figure_title(solution: Solution, what: str) -> str:
     return f"{solution.task_name}: {what} (T = {solution.T:.4g} s, J = {solution.J:.4g})"

@@ -9,7 +9,7 @@ import numpy as np
 
 from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.method.admissible import JointLimits
-from trajplan.problem.scene import ViaPoints, _scene, check_clearance
+from trajplan.problem.scene import ViaPoints, bind_scene, check_clearance
 from trajplan.problem.spec import JointValues, LimitOverrides, Task
 from trajplan.robot.collision import Scene
 from trajplan.robot.dynamics import gravity_torques
@@ -112,7 +112,7 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
     gravity = np.asarray(task.gravity, float)
     check_rest_torques(model, start, goal, limits.effort, gravity, task.ends)
     via = _via_points(task, names, limits)
-    scene, link_geometry = _scene(task, model)
+    scene, link_geometry = bind_scene(task, model)
     if scene is not None:
         check_clearance(model, scene, start, goal, via)
     return Problem(

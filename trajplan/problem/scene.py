@@ -65,7 +65,7 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
     )
 
 
-def _scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple[str, str], ...]]:
+def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple[str, str], ...]]:
     """The robot's collision primitives and the task's obstacles (README §Via points and obstacles), or None.
 
     Each link's geometry is the task's ``[[collision.link]]`` spheres where given (they replace the URDF's), else

@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.errors import RobotError
-from trajplan.robot.model import CollisionGeometry, _combine
+from trajplan.robot.model import CollisionGeometry, combine_rigid
 
-_ACTUATED = ("revolute", "continuous", "prismatic")
+ACTUATED = ("revolute", "continuous", "prismatic")
 # Relative tolerance on principal moments for the realisability check: CAD exports and decimal tables
 # round to ~1e-6 relative, so only a clear violation, not rounding at 1e-12, is worth a warning.
 _INERTIA_RTOL = 1e-9
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     pass
 
 
-def _tree(path: Path, links: dict, joints: dict) -> tuple[str, dict, dict]:
+def link_tree(path: Path, links: dict, joints: dict) -> tuple[str, dict, dict]:
     """Return the root link, each link's parent joint, and each link's child joints; check it is a tree."""
     parent_joint: dict[str, object] = {}
     children: dict[str, list] = {name: [] for name in links}
@@ -69,19 +69,19 @@ def _subtree(link: str, children: dict) -> tuple[list[str], bool]:
     leaves, actuated, stack = [], False, [link]
     while stack:
         current = stack.pop()
-        actuated = actuated or any(joint.type in _ACTUATED for joint in children[current])
+        actuated = actuated or any(joint.type in ACTUATED for joint in children[current])
         if not children[current]:
             leaves.append(current)
         stack.extend(joint.child for joint in children[current])
     return leaves, actuated
 
 
-def _default_tip(path: Path, root: str, links: dict, children: dict) -> str:
+def default_tip(path: Path, root: str, links: dict, children: dict) -> str:
     """Walk the unique actuated chain from the root (module docstring: "The default tip link")."""
     current, last_joint_child = root, None
     while True:
         group = _rigid_group(current, children)
-        leaving = [joint for link in group for joint in children[link] if joint.type in _ACTUATED]
+        leaving = [joint for link in group for joint in children[link] if joint.type in ACTUATED]
         if len(leaving) == 1:
             current = last_joint_child = leaving[0].child
             continue
@@ -101,7 +101,7 @@ def _default_tip(path: Path, root: str, links: dict, children: dict) -> str:
     return group_leaves[0] if len(group_leaves) == 1 else last_joint_child
 
 
-def _path_joints(tip: str, parent_joint: dict) -> list:
+def path_joints(tip: str, parent_joint: dict) -> list:
     """The joints from the root down to ``tip``, root first."""
     chain, link = [], tip
     while link in parent_joint:
@@ -111,11 +111,13 @@ def _path_joints(tip: str, parent_joint: dict) -> list:
     return chain[::-1]
 
 
-def _origin(matrix: np.ndarray | None) -> np.ndarray:
+def origin_matrix(matrix: np.ndarray | None) -> np.ndarray:
     return np.eye(4) if matrix is None else np.asarray(matrix, dtype=float)
 
 
-def _bodies(root: str, children: dict, chain_index: dict[str, int]) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+def chain_bodies(
+    root: str, children: dict, chain_index: dict[str, int]
+) -> tuple[dict[str, int], dict[str, np.ndarray]]:
     """Assign every link to its body (0 = root, i + 1 = child of chain joint i) and give its pose in that body.
 
     Joints off the chain are locked at q = 0, where a joint's motion is the identity, so a link's
@@ -128,12 +130,12 @@ def _bodies(root: str, children: dict, chain_index: dict[str, int]) -> tuple[dic
             if joint.name in chain_index:
                 owner[joint.child], pose[joint.child] = chain_index[joint.name] + 1, np.eye(4)
             else:
-                owner[joint.child], pose[joint.child] = owner[link], pose[link] @ _origin(joint.origin)
+                owner[joint.child], pose[joint.child] = owner[link], pose[link] @ origin_matrix(joint.origin)
             stack.append(joint.child)
     return owner, pose
 
 
-def _body_inertias(
+def body_inertias(
     path: Path, n_dof: int, links: dict, owner: dict[str, int], pose: dict[str, np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
     """Mass, centre of mass and inertia about it of bodies 1..n, in body frames; warn on unrealisable links."""
@@ -145,7 +147,7 @@ def _body_inertias(
             if body > 0:
                 massless.append(name)
             continue
-        frame = pose[name] @ _origin(link.inertial.origin)  # body ← link ← inertial frame
+        frame = pose[name] @ origin_matrix(link.inertial.origin)  # body ← link ← inertial frame
         rotation = frame[:3, :3]
         inertia = np.asarray(link.inertial.inertia, dtype=float)
         _warn_unrealisable(path, name, inertia)
@@ -153,11 +155,11 @@ def _body_inertias(
     masses, coms, inertias = np.zeros(n_dof), np.zeros((n_dof, 3)), np.zeros((n_dof, 3, 3))
     for i in range(n_dof):
         if parts[i + 1]:
-            masses[i], coms[i], inertias[i] = _combine(*zip(*parts[i + 1], strict=True))
+            masses[i], coms[i], inertias[i] = combine_rigid(*zip(*parts[i + 1], strict=True))
     return masses, coms, inertias, tuple(massless)
 
 
-def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.ndarray]) -> CollisionGeometry:
+def collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.ndarray]) -> CollisionGeometry:
     """Collect every link's collision primitives in its body's frame; cylinders become capsules that contain them.
 
     The sizes were checked on the raw XML (`_check_collisions`): one finite number > 0 each.
@@ -182,7 +184,7 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
                 kind.append("capsule")
                 size.append([geometry.cylinder.radius, geometry.cylinder.length, 0.0])
             body.append(owner[name])
-            poses.append(pose[name] @ _origin(collision.origin))  # body ← link ← collision frame
+            poses.append(pose[name] @ origin_matrix(collision.origin))  # body ← link ← collision frame
             link_of.append(name)
             n_found += 1
         if n_found == 0:
@@ -207,7 +209,7 @@ def _collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.n
     )
 
 
-def _axis(path: Path, joint: object) -> np.ndarray:
+def joint_axis(path: Path, joint: object) -> np.ndarray:
     axis = np.asarray(joint.axis, dtype=float)
     norm = float(np.linalg.norm(axis))
     if not (np.all(np.isfinite(axis)) and norm > _AXIS_MIN_NORM):
@@ -215,7 +217,7 @@ def _axis(path: Path, joint: object) -> np.ndarray:
     return axis / norm
 
 
-def _joint_data(path: Path, chain: list) -> tuple[np.ndarray, ...]:
+def joint_data(path: Path, chain: list) -> tuple[np.ndarray, ...]:
     """Limits and friction of the chain joints, +inf where a limit is absent or URDF's placeholder 0."""
     n_dof = len(chain)
     lower, upper = np.full(n_dof, -np.inf), np.full(n_dof, np.inf)

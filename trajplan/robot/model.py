@@ -167,7 +167,7 @@ def attach_payload(model: RobotModel, mass: float, com: np.ndarray, inertia: np.
     rotation, offset = model.tip_offset[:3, :3], model.tip_offset[:3, 3]
     payload_com = rotation @ np.asarray(com, dtype=float).reshape(3) + offset
     payload_inertia = rotation @ np.asarray(inertia, dtype=float).reshape(3, 3) @ rotation.T
-    m, c, inertia_c = _combine(
+    m, c, inertia_c = combine_rigid(
         [model.masses[-1], float(mass)], [model.coms[-1], payload_com], [model.inertias[-1], payload_inertia]
     )
     masses, coms, inertias = model.masses.copy(), model.coms.copy(), model.inertias.copy()
@@ -175,7 +175,7 @@ def attach_payload(model: RobotModel, mass: float, com: np.ndarray, inertia: np.
     return dataclasses.replace(model, masses=masses, coms=coms, inertias=inertias)
 
 
-def _combine(masses: list, coms: list, inertias: list) -> tuple[float, np.ndarray, np.ndarray]:
+def combine_rigid(masses: list, coms: list, inertias: list) -> tuple[float, np.ndarray, np.ndarray]:
     """Merge rigid parts given in one frame: total mass, common centre of mass, inertia about it.
 
     Parallel-axis theorem: ``I = Σ I_k + m_k (|d_k|² 1 − d_k d_kᵀ)``, ``d_k = c_k − c``.

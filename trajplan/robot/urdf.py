@@ -14,16 +14,16 @@ import numpy as np
 
 from trajplan.errors import RobotError
 from trajplan.robot.chain import (
-    _ACTUATED,
-    _axis,
-    _bodies,
-    _body_inertias,
-    _collision_geometry,
-    _default_tip,
-    _joint_data,
-    _origin,
-    _path_joints,
-    _tree,
+    ACTUATED,
+    body_inertias,
+    chain_bodies,
+    collision_geometry,
+    default_tip,
+    joint_axis,
+    joint_data,
+    link_tree,
+    origin_matrix,
+    path_joints,
 )
 
 if TYPE_CHECKING:
@@ -126,23 +126,23 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
     links = {link.name: link for link in urdf.robot.links}
     _check_inertials(path, raw_links)
     for joint in joints.values():
-        if joint.type not in (*_ACTUATED, "fixed"):
+        if joint.type not in (*ACTUATED, "fixed"):
             raise RobotError(
                 path,
                 f"joint '{joint.name}' type",
                 "revolute, continuous, prismatic or fixed (not supported)",
                 joint.type,
             )
-        if joint.type in _ACTUATED:
-            _axis(path, joint)
-    root, parent_joint, children = _tree(path, links, joints)
+        if joint.type in ACTUATED:
+            joint_axis(path, joint)
+    root, parent_joint, children = link_tree(path, links, joints)
     if tip_link is None:
-        tip_link = _default_tip(path, root, links, children)
+        tip_link = default_tip(path, root, links, children)
     elif tip_link not in links:
         raise RobotError(path, "tip_link", f"a link of the URDF ({', '.join(sorted(links))})", tip_link)
 
-    chain = _path_joints(tip_link, parent_joint)
-    chain = [joint for joint in chain if joint.type in _ACTUATED]
+    chain = path_joints(tip_link, parent_joint)
+    chain = [joint for joint in chain if joint.type in ACTUATED]
     if not chain:
         raise RobotError(path, "tip_link", "a link reached from the root through an actuated joint", tip_link)
     for joint in chain:
@@ -151,14 +151,14 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
                 path, f"joint '{joint.name}' <mimic>", "no mimic joint on the root → tip chain", joint.mimic.joint
             )
 
-    owner, pose = _bodies(root, children, {joint.name: i for i, joint in enumerate(chain)})
+    owner, pose = chain_bodies(root, children, {joint.name: i for i, joint in enumerate(chain)})
     n_dof = len(chain)
     origins = np.empty((n_dof, 4, 4))
     for i, joint in enumerate(chain):
         # body i-1 → joint parent link (fixed or locked joints) → joint frame
-        origins[i] = pose[joint.parent] @ _origin(joint.origin)
-    masses, coms, inertias, massless = _body_inertias(path, n_dof, links, owner, pose)
-    lower, upper, velocity, effort, coulomb, viscous, unset = _joint_data(path, chain)
+        origins[i] = pose[joint.parent] @ origin_matrix(joint.origin)
+    masses, coms, inertias, massless = body_inertias(path, n_dof, links, owner, pose)
+    lower, upper, velocity, effort, coulomb, viscous, unset = joint_data(path, chain)
     acceleration, jerk = _drake_limits(path, [raw_joints[joint.name] for joint in chain])
     return RobotModel(
         name=urdf.robot.name,
@@ -169,7 +169,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         joint_types=tuple(joint.type for joint in chain),
         link_names=tuple(joint.child for joint in chain),
         origins=origins,
-        axes=np.array([_axis(path, joint) for joint in chain]),
+        axes=np.array([joint_axis(path, joint) for joint in chain]),
         masses=masses,
         coms=coms,
         inertias=inertias,
@@ -185,7 +185,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         tip_offset=pose[tip_link],
         massless_links=massless,
         unset_limits=unset,
-        collision=_collision_geometry(links, owner, pose),
+        collision=collision_geometry(links, owner, pose),
         sha256=sha256,
     )
 
