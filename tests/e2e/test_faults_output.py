@@ -189,7 +189,7 @@ def test_a_failure_while_staging_removes_the_staging_folder(
 ) -> None:
     extra = {f"note{k}.txt": str(k) for k in range(4)}
     folder = write_result(tmp_path / "r", solution, plot_format=None, extra_files=extra)
-    real_write_new, files = io_result._write_new, []
+    real_write_new, files = io_result.write_new, []
 
     def killed_at_the_fourth(path: Path, data: bytes) -> None:
         if len(files) == 3:
@@ -197,7 +197,7 @@ def test_a_failure_while_staging_removes_the_staging_folder(
         files.append(path)
         real_write_new(path, data)
 
-    monkeypatch.setattr(io_result, "_write_new", killed_at_the_fourth)
+    monkeypatch.setattr(io_result, "write_new", killed_at_the_fourth)
     with pytest.raises(KeyboardInterrupt):
         write_result(folder, other, plot_format=None, extra_files=extra)
     assert files[0].parent.name.startswith(".r.") and not files[0].parent.exists()
@@ -214,13 +214,13 @@ def test_kill_9_during_a_resolve_leaves_the_old_folder_whole(solution: Solution,
 import os, pickle, signal, sys
 from trajplan.io import atomic, hdf5
 from trajplan.io import result as io_result
-real, count = io_result._write_new, []
+real, count = io_result.write_new, []
 def write_new(path, data):
     if len(count) == 3:
         os.kill(os.getpid(), signal.SIGKILL)
     count.append(path)
     real(path, data)
-io_result._write_new = write_new
+io_result.write_new = write_new
 extra = {f"note{k}.txt": "new" for k in range(4)}
 io_result.write_result(sys.argv[1], pickle.load(sys.stdin.buffer), plot_format=None, extra_files=extra)
 """
@@ -298,7 +298,7 @@ def test_a_staged_file_is_never_opened_through_a_symlink(tmp_path: Path) -> None
     victim.write_text("precious")
     (tmp_path / "q.png").symlink_to(victim)
     with pytest.raises(FileExistsError):
-        io_result._write_new(tmp_path / "q.png", b"png")
+        io_result.write_new(tmp_path / "q.png", b"png")
     assert victim.read_text() == "precious"
 
 

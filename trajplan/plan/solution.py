@@ -139,6 +139,11 @@ class Solution:
     clearance: ClosestApproach | None = None  # the closest approach to the obstacles on the dense grid; None: none
 
     @property
+    def success(self) -> bool:
+        """Always True: a solve that finds no feasible profile returns a `trajplan.plan.solve.Failure` instead."""
+        return True
+
+    @property
     def via_times(self) -> np.ndarray:
         """The times at which the via points are passed, s, shape (n_via,)."""
         return self.via_xi * self.T
