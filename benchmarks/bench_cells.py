@@ -1,0 +1,81 @@
+"""Solve every task of a folder of cells (an arm among obstacles: MotionBenchMaker problems as trajplan tasks) and
+report, per task: the outcome, T, whether `verify` passes (the margin kept at every instant, not only at the samples),
+the wall time of the solve and the peak memory of its process.
+
+Run: ``python benchmarks/bench_cells.py DIR [--timeout S] [NAME_SUBSTRING ...]``. Each task runs in a fresh process
+(``python -c``), so its peak resident size is its own; the machine's load is printed before and after, since the
+times depend on it. No assertions: the tests check the numbers, this measures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+# One solve in a fresh interpreter: the result as one JSON line on stdout.
+_ONE = r"""
+import json, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import trajplan
+from trajplan.plan.solve import reuse_freed_memory
+reuse_freed_memory()
+started = time.perf_counter()
+result = trajplan.solve(sys.argv[1], raise_on_failure=False)
+wall = time.perf_counter() - started
+out = {"wall": wall, "success": result.success, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+if result.success:
+    check = trajplan.verify(result)
+    out |= {"T": result.T, "ok": check.ok, "problems": list(check.problems[:2]),
+            "clearance": None if result.clearance is None else result.clearance.distance,
+            "search": result.history.search_time, "stages": len(result.history.stages)}
+else:
+    out |= {"reason": result.reason[:120]}
+print(json.dumps(out))
+"""
+
+
+def main(folder: Path, selection: list[str], timeout: float) -> None:
+    tasks = sorted(p for p in folder.glob("*.toml") if not selection or any(s in p.stem for s in selection))
+    print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
+    print(
+        f"{'task':34} {'outcome':10} {'T [s]':>8} {'verify':>7} {'clear [m]':>10} {'wall [s]':>9} {'search':>7} {'RSS':>8}"
+    )
+    for task in tasks:
+        started = time.perf_counter()
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", _ONE, str(task)], capture_output=True, text=True, timeout=timeout, check=False
+            )
+        except subprocess.TimeoutExpired:
+            print(f"{task.stem:34} {'timeout':10} {'':>8} {'':>7} {'':>10} {time.perf_counter() - started:9.1f}")
+            continue
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or ["?"])[-1]
+            print(f"{task.stem:34} {'error':10} {last[:60]}")
+            continue
+        r = json.loads(done.stdout.strip().splitlines()[-1])
+        rss = f"{r['rss'] / 2**20:.0f} MB"
+        if r["success"]:
+            clearance = "-" if r["clearance"] is None else f"{r['clearance']:.4f}"
+            print(
+                f"{task.stem:34} {'solved':10} {r['T']:8.4f} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
+                f"{r['search']:7.1f} {rss:>8}"
+            )
+        else:
+            print(f"{task.stem:34} {'infeasible':10} {'':>8} {'':>7} {'':>10} {r['wall']:9.1f} {'':>7} {rss:>8}")
+            print(f"    {r['reason']}")
+    print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path, help="a folder of task files (TOML)")
+    parser.add_argument("names", nargs="*", help="only the tasks whose name contains one of these")
+    parser.add_argument("--timeout", type=float, default=900.0, help="s per task (default 900)")
+    args = parser.parse_args()
+    main(args.folder, args.names, args.timeout)
