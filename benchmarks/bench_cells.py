@@ -42,9 +42,8 @@ print(json.dumps(out))
 def main(folder: Path, selection: list[str], timeout: float) -> None:
     tasks = sorted(p for p in folder.glob("*.toml") if not selection or any(s in p.stem for s in selection))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
-    print(
-        f"{'task':34} {'outcome':10} {'T [s]':>8} {'verify':>7} {'clear [m]':>10} {'wall [s]':>9} {'search':>7} {'RSS':>8}"
-    )
+    header = ("T [s]", "verify", "clear [m]", "wall [s]", "search", "RSS")
+    print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, (8, 7, 10, 9, 7, 8))))
     for task in tasks:
         started = time.perf_counter()
         try:
