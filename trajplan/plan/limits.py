@@ -36,7 +36,7 @@ from trajplan.plan.stage import StageState
 from trajplan.robot.collision import (
     ClosestApproach,
     closest_approach,
-    primitive_distances,
+    near_distances,
     scene_distance_jacobians,
     scene_primitives,
 )
@@ -242,7 +242,22 @@ class Clearance(Limit):
         """
         margin = problem.scene.margin - VERIFY_TOLERANCE
         lo, hi = np.asarray(xi[:-1], float), np.asarray(xi[1:], float)
-        ends_lo, ends_hi = self._poses(problem, profile, lo), self._poses(problem, profile, hi)
+        # The broad phase's reach: a pair farther apart than the margin plus the widest interval's δ at both ends of
+        # an interval clears it there, and halving only narrows δ.
+        q = sample_profile(profile, np.asarray(xi, float)).value
+        spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
+        chord = np.concatenate(
+            [
+                np.linalg.norm(np.diff(spheres.center, axis=-3), axis=-1),
+                np.linalg.norm(np.diff(np.stack([capsules.a, capsules.b], axis=-2), axis=-4), axis=-1).max(
+                    axis=-1, initial=0.0
+                ),
+            ],
+            axis=-1,
+        )
+        turn = np.abs(np.diff(q, axis=0)).sum(axis=-1)
+        reach = margin + float((chord * (1.0 + turn[:, None])).max(initial=0.0))
+        ends_lo, ends_hi = self._poses(problem, profile, lo, reach), self._poses(problem, profile, hi, reach)
         lowest, at = math.inf, math.nan
         for level in range(BETWEEN_LEVELS + 1):
             bound, step = _interval_bound(ends_lo, ends_hi)
@@ -257,19 +272,19 @@ class Clearance(Limit):
             lo, hi = lo[refine], hi[refine]
             ends_lo, ends_hi = (tuple(x[refine] for x in ends) for ends in (ends_lo, ends_hi))
             mid = 0.5 * (lo + hi)
-            at_mid = self._poses(problem, profile, mid)
+            at_mid = self._poses(problem, profile, mid, reach)
             lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
             ends_lo = tuple(np.concatenate(pair) for pair in zip(ends_lo, at_mid))
             ends_hi = tuple(np.concatenate(pair) for pair in zip(at_mid, ends_hi))
         return Between(distance=lowest, xi=at)
 
     @staticmethod
-    def _poses(problem: Problem, profile: Profile, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _poses(problem: Problem, profile: Profile, xi: np.ndarray, reach: float) -> tuple[np.ndarray, ...]:
         """At ξ (n,): every primitive's distance to every obstacle (n, n_p, n_o), spheres first as the distances
         order them; the spheres' centres (n, n_s, 3); the capsules' axis ends (n, n_c, 2, 3); q (n, n_dof)."""
         q = sample_profile(profile, xi).value
         spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
-        d = primitive_distances(spheres, capsules, problem.scene.obstacles).distance
+        d = near_distances(spheres, capsules, problem.scene.obstacles, reach)
         return d, spheres.center, np.stack([capsules.a, capsules.b], axis=-2), q
 
     def broken(self, problem: Problem, closest: ClosestApproach, trajectory: Trajectory) -> list[str]:
@@ -391,8 +406,7 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
 def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool) -> np.ndarray:
     scene, model = problem.scene, problem.robot
     spheres, capsules = scene_primitives(model, scene, q)
-    distance = primitive_distances(spheres, capsules, scene.obstacles).distance  # (n_pop, n_samples, n_p, n_o)
-    low = distance.min(axis=(-3, -2, -1), initial=np.inf)
+    reach = scene.margin + pad  # what the deficit asks: only pairs that may come within it need exact distances
     if between and q.shape[-2] > 1:
         step = np.concatenate(
             [
@@ -404,8 +418,13 @@ def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: boo
             ],
             axis=-1,
         )  # (n_pop, n_samples - 1, n_p)
+        # a pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too
+        distance = near_distances(spheres, capsules, scene.obstacles, reach + 0.5 * float(step.max(initial=0.0)))
         bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
-        low = np.minimum(low, bound.min(axis=(-3, -2, -1), initial=np.inf))
+        low = np.minimum(distance.min(axis=(-3, -2, -1), initial=np.inf), bound.min(axis=(-3, -2, -1), initial=np.inf))
+    else:
+        distance = near_distances(spheres, capsules, scene.obstacles, reach)  # (n_pop, n_samples, n_p, n_o)
+        low = distance.min(axis=(-3, -2, -1), initial=np.inf)
     return np.maximum(scene.margin + pad - low, 0.0)
 
 

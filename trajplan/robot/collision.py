@@ -259,6 +259,144 @@ def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacl
     )
 
 
+def obstacle_bounds(obstacles: Obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each obstacle's bounding sphere (centre (n_o, 3), radius (n_o,)) and the radius of a ball about that centre
+    inside it (n_o,), m, in the distance matrix's column order: spheres, boxes, capsules (the broad phase's bounds)."""
+    centers, outer, inner = [np.zeros((0, 3))], [np.zeros(0)], [np.zeros(0)]
+    if obstacles.spheres is not None:
+        r = np.broadcast_to(obstacles.spheres.radius, obstacles.spheres.center.shape[:-1])
+        centers.append(obstacles.spheres.center), outer.append(r), inner.append(r)
+    if obstacles.boxes is not None:
+        half = obstacles.boxes.half_size
+        centers.append(obstacles.boxes.center)
+        outer.append(np.linalg.norm(half, axis=-1)), inner.append(half.min(axis=-1))
+    if obstacles.capsules is not None:
+        a, b = obstacles.capsules.a, obstacles.capsules.b
+        r = np.broadcast_to(obstacles.capsules.radius, a.shape[:-1])
+        centers.append(0.5 * (a + b)), outer.append(0.5 * np.linalg.norm(b - a, axis=-1) + r), inner.append(r)
+    return np.concatenate(centers), np.concatenate(outer), np.concatenate(inner)
+
+
+def primitive_bounds(spheres: Spheres, capsules: Capsules) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each robot primitive's bounding sphere (centre (..., n_p, 3), radius (..., n_p)) and the radius of a ball
+    about that centre inside it, m: the spheres themselves, then each capsule about its axis' midpoint."""
+    batch = np.broadcast_shapes(spheres.center.shape[:-2], capsules.a.shape[:-2], capsules.b.shape[:-2])
+    s_r = np.broadcast_to(spheres.radius, (*batch, spheres.center.shape[-2]))
+    c_r = np.broadcast_to(capsules.radius, (*batch, capsules.a.shape[-2]))
+    centers = np.concatenate(
+        [np.broadcast_to(spheres.center, (*batch, *spheres.center.shape[-2:])), 0.5 * (capsules.a + capsules.b)],
+        axis=-2,
+    )
+    half = 0.5 * np.linalg.norm(capsules.b - capsules.a, axis=-1)
+    return centers, np.concatenate([s_r, half + c_r], axis=-1), np.concatenate([s_r, c_r], axis=-1)
+
+
+def near_distances(
+    spheres: Spheres, capsules: Capsules, obstacles: Obstacles, reach: float | None = None
+) -> np.ndarray:
+    """The signed distance of every robot primitive to every obstacle (..., n_p, n_o), computed exactly only where it
+    can be below ``reach`` (m); elsewhere the bounding spheres' distance, a lower bound that is ≥ ``reach``.
+
+    The broad phase: a primitive and an obstacle whose bounding spheres are farther apart than ``reach`` need no
+    exact distance (the search and the re-checks only ask whether the margin is kept, so ``reach`` is the margin
+    and what they keep besides). ``reach`` None: whatever the closest pair is, which is then exact — every pair whose
+    lower bound is at most the least upper bound (the distance of the balls inside the two shapes). Same values as
+    `primitive_distances` where exact, for a fraction of the cost and memory when most pairs are far apart.
+    """
+    p_center, p_outer, p_inner = primitive_bounds(spheres, capsules)
+    o_center, o_outer, o_inner = obstacle_bounds(obstacles)
+    gap = np.linalg.norm(p_center[..., :, None, :] - o_center, axis=-1)  # (..., n_p, n_o)
+    lower = gap - p_outer[..., None] - o_outer
+    if reach is None:
+        reach = float(np.min(gap - p_inner[..., None] - o_inner, initial=np.inf))
+    near = lower < reach
+    n_near = np.count_nonzero(near)
+    if n_near == near.size:
+        return primitive_distances(spheres, capsules, obstacles).distance
+    out = np.array(lower)
+    if n_near == 0:
+        return out
+    batch, n_s = lower.shape[:-2], spheres.center.shape[-2]
+    index = np.nonzero(near.reshape(-1, *lower.shape[-2:]))  # (flat batch, primitive, obstacle)
+    flat, p, o = index
+    columns = _obstacle_columns(obstacles)
+    values = np.empty(n_near)
+    for kind, (first, count) in columns.items():
+        for robot_kind in ("sphere", "capsule"):
+            pick = (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
+            if not pick.any():
+                continue
+            values[pick] = _pair_distances(
+                spheres, capsules, obstacles, batch, flat[pick], p[pick], o[pick] - first, robot_kind, kind
+            )
+    out.reshape(-1, *lower.shape[-2:])[index] = values
+    return out
+
+
+def _obstacle_columns(obstacles: Obstacles) -> dict[str, tuple[int, int]]:
+    """(first column, count) of each kind of obstacle in the distance matrix."""
+    columns, first = {}, 0
+    for kind, shapes in (("sphere", obstacles.spheres), ("box", obstacles.boxes), ("capsule", obstacles.capsules)):
+        if shapes is not None:
+            count = len(shapes.a if isinstance(shapes, Capsules) else shapes.center)
+            columns[kind], first = (first, count), first + count
+    return columns
+
+
+def _pair_distances(
+    spheres: Spheres,
+    capsules: Capsules,
+    obstacles: Obstacles,
+    batch: tuple[int, ...],
+    flat: np.ndarray,
+    p: np.ndarray,
+    o: np.ndarray,
+    robot_kind: str,
+    kind: str,
+) -> np.ndarray:
+    """The exact signed distances of the listed (sample, primitive, obstacle) triples of one pair of kinds, by the
+    same routines as `primitive_distances`."""
+    n_s = spheres.center.shape[-2]
+
+    def gathered(x: np.ndarray, n: int, k: np.ndarray) -> np.ndarray:  # rows of a posed (..., n, 3) array
+        return np.broadcast_to(x, (*batch, n, x.shape[-1])).reshape(-1, n, x.shape[-1])[flat, k]
+
+    def radius(r: np.ndarray, n: int, k: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(r, (*batch, n)).reshape(-1, n)[flat, k]
+
+    if robot_kind == "sphere":
+        center = gathered(spheres.center, n_s, p)
+        own = radius(spheres.radius, n_s, p)
+        if kind == "sphere":
+            d = (
+                _point_point(center, obstacles.spheres.center[o])[0]
+                - np.broadcast_to(obstacles.spheres.radius, (len(obstacles.spheres.center),))[o]
+            )
+        elif kind == "box":
+            box = obstacles.boxes
+            d = _point_box(center, box.center[o], box.half_size[o], box.rotation[o])[0]
+        else:
+            caps = obstacles.capsules
+            d = _point_segment(center, caps.a[o], caps.b[o])[0] - np.broadcast_to(caps.radius, (len(caps.a),))[o]
+        return d - own
+    k = p - n_s
+    n_c = capsules.a.shape[-2]
+    a, b = gathered(capsules.a, n_c, k), gathered(capsules.b, n_c, k)
+    own = radius(capsules.radius, n_c, k)
+    if kind == "sphere":
+        d = (
+            _segment_point(a, b, obstacles.spheres.center[o])[0]
+            - np.broadcast_to(obstacles.spheres.radius, (len(obstacles.spheres.center),))[o]
+        )
+    elif kind == "box":
+        box = obstacles.boxes
+        d = _segment_box(a, b, box.center[o], box.half_size[o], box.rotation[o])[0]
+    else:
+        caps = obstacles.capsules
+        d = _segment_segment(a, b, caps.a[o], caps.b[o])[0] - np.broadcast_to(caps.radius, (len(caps.a),))[o]
+    return d - own
+
+
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", u, v)
 
@@ -553,6 +691,7 @@ class ClosestApproach:
 
 def closest_approach(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestApproach:
     """The smallest signed distance over samples q (n_t, n_dof), with the link, the obstacle and the sample."""
-    d = scene_distances(model, scene, np.atleast_2d(q))  # (n_t, n_p, n_o)
+    spheres, capsules = scene_primitives(model, scene, np.atleast_2d(q))
+    d = near_distances(spheres, capsules, scene.obstacles)  # (n_t, n_p, n_o): exact for the closest pair
     t, p, o = np.unravel_index(int(np.argmin(d)), d.shape)
     return ClosestApproach(float(d[t, p, o]), scene.primitive_links[p], scene.obstacle_names[o], int(t))
