@@ -32,11 +32,12 @@ from trajplan.method.admissible import (
     torque_band,
 )
 from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
-from trajplan.plan.stage import StageState
+from trajplan.plan.stage import StageGrid, StageState
 from trajplan.robot.collision import (
     ClosestApproach,
     closest_approach,
     near_distances,
+    pair_distance_jacobians,
     scene_distance_jacobians,
     scene_primitives,
 )
@@ -58,6 +59,9 @@ CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening 
 # a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m per unit ξ² for the planar arms' tips: 3.5e-5 m
 # at h = 1/512), which the dense re-check would otherwise catch.
 CLEARANCE_PAD = 1e-4  # m
+# m: a refinement stage keeps rows for the pairs that come within this of the margin at its start (`stage_pairs`):
+# the rows of the others would cost memory and time (a Panda in a cell has ~700 pairs, most far apart at every sample).
+STAGE_INFLUENCE = 0.1
 VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
 # `Clearance.between`: bodies moving less than this between two samples need no sample in between (the chord and the
 # arc then differ by ~κδ² ≈ 1e-12 m), and at most this many halvings of an interval (2⁻⁴⁰ of the dense grid's step).
@@ -220,10 +224,27 @@ class Clearance(Limit):
         if scene is None or scene.n_pairs == 0:
             return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
         B0 = state.grid.clearance
-        d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
-        g = (np.moveaxis(d, 0, -1) - scene.margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (p, o, s)
-        dC = np.einsum("spoj,sk->poskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
+        if state.grid.pairs is None:
+            d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
+            d, dd = d.reshape(d.shape[0], -1), dd.reshape(dd.shape[0], -1, dd.shape[-1])
+        else:  # the pairs that came near at the stage's start: the others cannot reach the margin within it
+            d, dd = pair_distance_jacobians(state.problem.robot, scene, B0 @ state.C, state.grid.pairs)  # (s, m)
+        g = (d.T - scene.margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (m, s): one block per pair
+        dC = np.einsum("smj,sk->mskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
         return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
+
+    def stage_pairs(self, problem: Problem, grid: StageGrid, C: np.ndarray) -> np.ndarray:
+        """The pairs that get rows in a stage started from ordinates C: those whose distance comes within
+        STAGE_INFLUENCE of the margin somewhere on the stage's distance grid, shape (m, 2) (primitive, obstacle).
+
+        A pair farther than that at the start would have to move STAGE_INFLUENCE within one stage to break the
+        margin; if one does, the dense re-check after the refinement catches it and refines again, from there.
+        """
+        scene = problem.scene
+        spheres, capsules = scene_primitives(problem.robot, scene, grid.clearance @ C)
+        reach = scene.margin + CLEARANCE_PAD + STAGE_INFLUENCE
+        near = near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach  # (p, o)
+        return np.argwhere(near)
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""

@@ -46,7 +46,7 @@ from trajplan.method.profile import (
     rest_spline,
     xi_grid,
 )
-from trajplan.plan.limits import LIMITS, VIA, VIA_GAP
+from trajplan.plan.limits import CLEARANCE, LIMITS, VIA, VIA_GAP
 from trajplan.plan.solution import RefinementStage
 from trajplan.plan.stage import StageGrid, StageState, stage_grid, stage_state
 from trajplan.problem.bind import STILL, Problem
@@ -165,6 +165,8 @@ def optimise_stage(
     via_xi = np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float)
     n_via, n_ordinates = via_xi.size, (n_knots - 2) * n_dof
     grid = stage_grid(n_knots, min_samples, problem.ends)
+    if CLEARANCE.active(problem):
+        grid = dataclasses.replace(grid, pairs=CLEARANCE.stage_pairs(problem, grid, ordinates))
     start, goal = ordinates[0], ordinates[-1]
     limits = problem.limits
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T], via_xi])

@@ -40,6 +40,9 @@ class StageGrid:
     jerk: np.ndarray  # (n_pieces, n_knots): Q''' of each piece (it is piecewise constant)
     weights: np.ndarray  # (n_xi,) quadrature
     clearance: np.ndarray  # (n_c, n_knots): Q on the CLEARANCE_REFINE times denser grid of the distances
+    # (m, 2) int: the (robot primitive, obstacle) pairs that get distance rows in this stage, those that come near at
+    # its start (`trajplan.plan.limits.Clearance.stage_pairs`); None: every pair
+    pairs: np.ndarray | None = None
 
 
 def stage_grid(n_knots: int, min_samples: int, ends: Ends) -> StageGrid:

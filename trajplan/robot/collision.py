@@ -679,6 +679,79 @@ def scene_distance_jacobians(model: RobotModel, scene: Scene, q: np.ndarray) -> 
     return d.distance, np.concatenate([sphere, capsule], axis=-3)
 
 
+def pair_distance_jacobians(
+    model: RobotModel, scene: Scene, q: np.ndarray, pairs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`scene_distance_jacobians` for the listed (primitive, obstacle) pairs only: distances (..., m), m, and their
+    derivatives with respect to q (..., m, n_dof), the same values for a fraction of the work when few pairs matter.
+
+    ``pairs``: shape (m, 2), int: rows of the distance matrix (spheres first, then capsules) and its columns.
+    """
+    frames = _body_frames(link_poses(model, q))
+    batch = q.shape[:-1]
+    n_s, columns = scene.sphere_body.size, _obstacle_columns(scene.obstacles)
+    d = np.empty((*batch, len(pairs)))
+    dd = np.empty((*batch, len(pairs), model.n_dof))
+    p, o = pairs[:, 0], pairs[:, 1]
+    for kind, (first, count) in columns.items():
+        for robot_kind in ("sphere", "capsule"):
+            pick = np.flatnonzero(
+                (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
+            )
+            if pick.size == 0:
+                continue
+            k = o[pick] - first
+            if robot_kind == "sphere":
+                body = scene.sphere_body[p[pick]]
+                center = _placed(frames, body, scene.sphere_center[p[pick]])
+                d[..., pick], n = _sphere_pair(center, scene.obstacles, kind, k)
+                d[..., pick] -= scene.sphere_radius[p[pick]]
+                J = point_jacobians(model, frames, body, center)
+                dd[..., pick, :] = np.einsum("...ma,...maj->...mj", n, J)
+            else:
+                c = p[pick] - n_s
+                body = scene.capsule_body[c]
+                a = _placed(frames, body, scene.capsule_a[c])
+                b = _placed(frames, body, scene.capsule_b[c])
+                d[..., pick], s, n = _capsule_pair(a, b, scene.obstacles, kind, k)
+                d[..., pick] -= scene.capsule_radius[c]
+                J_a, J_b = point_jacobians(model, frames, body, a), point_jacobians(model, frames, body, b)
+                dd[..., pick, :] = np.einsum("...ma,...maj->...mj", (1.0 - s)[..., None] * n, J_a) + np.einsum(
+                    "...ma,...maj->...mj", s[..., None] * n, J_b
+                )
+    return d, dd
+
+
+def _sphere_pair(center: np.ndarray, obstacles: Obstacles, kind: str, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of points (..., m, 3) to obstacles ``k`` (m,) of one kind (radius of the obstacle subtracted) and the
+    unit vector along which it grows, as in `primitive_distances`."""
+    if kind == "sphere":
+        d, n = _point_point(center, obstacles.spheres.center[k])
+        return d - np.broadcast_to(obstacles.spheres.radius, (len(obstacles.spheres.center),))[k], n
+    if kind == "box":
+        box = obstacles.boxes
+        return _point_box(center, box.center[k], box.half_size[k], box.rotation[k])
+    caps = obstacles.capsules
+    d, n = _point_segment(center, caps.a[k], caps.b[k])
+    return d - np.broadcast_to(caps.radius, (len(caps.a),))[k], n
+
+
+def _capsule_pair(
+    a: np.ndarray, b: np.ndarray, obstacles: Obstacles, kind: str, k: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance of segments [a, b] (..., m, 3) to obstacles ``k`` (m,) of one kind (its radius subtracted), the
+    parameter of the segment's closest point and the unit vector, as in `primitive_distances`."""
+    if kind == "sphere":
+        d, s, n = _segment_point(a, b, obstacles.spheres.center[k])
+        return d - np.broadcast_to(obstacles.spheres.radius, (len(obstacles.spheres.center),))[k], s, n
+    if kind == "box":
+        box = obstacles.boxes
+        return _segment_box(a, b, box.center[k], box.half_size[k], box.rotation[k])
+    caps = obstacles.capsules
+    d, s, n = _segment_segment(a, b, caps.a[k], caps.b[k])
+    return d - np.broadcast_to(caps.radius, (len(caps.a),))[k], s, n
+
+
 @dataclass(frozen=True, eq=False)
 class ClosestApproach:
     """Where a motion comes closest to the obstacles: the smallest signed distance of any primitive to any obstacle."""
