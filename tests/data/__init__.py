@@ -1,4 +1,5 @@
-"""Data made for the tests: TOML tasks, URDFs, golden values, and the closed-form arm of `data.arm2r`.
+"""Data made for the tests: TOML tasks, URDFs, golden values, the closed-form arm of `data.arm2r`, and the
+hand-built solution and figure-text checks of `data.plots`.
 
 Test modules import this package as ``data`` (pytest puts ``tests/`` on ``sys.path`` for its conftest.py).
 """

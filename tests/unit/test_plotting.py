@@ -14,21 +14,17 @@ from dataclasses import replace
 import matplotlib
 import numpy as np
 import pytest
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from data.plots import PANDA_NAMES, cut_off, overlapping, synthetic_solution, text_boxes
 from matplotlib.patches import Rectangle
-from matplotlib.text import Text
 from PIL import Image
 
-from trajplan.method.admissible import JointLimits, limit_usage
-from trajplan.plan.solution import History, RefinementStage, Solution, Trajectory
+from trajplan.plan.solution import Solution
 from trajplan.plots.figures import figures, save_figure
 from trajplan.plots.series import criterion_ticks, figure_convergence, figure_series, figure_usage, shown_limits
 from trajplan.plots.style import STYLE, fit_label
 from trajplan.problem.spec import Reference
 from trajplan.terms import DEFAULT_DPI, LIMIT_KINDS
 
-PANDA_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
 LONG_NAMES = (  # longer than any panel title or bar slot: they must be wrapped or abbreviated
     "base_rotation_joint_of_the_left_arm_assembly_long_name",
     "shoulder_lift_joint_of_the_left_arm_assembly_long_name",
@@ -40,140 +36,12 @@ LONG_NAMES = (  # longer than any panel title or bar slot: they must be wrapped 
 )
 
 
-def _quintic(start: np.ndarray, goal: np.ndarray, T: float, n_t: int = 401) -> Trajectory:
-    """The rest-to-rest quintic q = q0 + Δ (10s³ - 15s⁴ + 6s⁵), s = t/T, and its exact derivatives; τ = q̈ + 2."""
-    t = np.linspace(0.0, T, n_t)
-    s = (t / T)[:, None]
-    delta = goal - start
-    q = start + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
-    qd = delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
-    qdd = delta * (60 * s - 180 * s**2 + 120 * s**3) / T**2
-    qddd = delta * (60 - 360 * s + 360 * s**2) / T**3
-    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, tau=qdd + 2.0)
-
-
-def _solution(
-    names: tuple[str, ...] = PANDA_NAMES,
-    position_limit: float = 2 * np.pi,
-    reference: Reference | None = None,
-    history: History | None = None,
-) -> Solution:
-    """A 7-joint-like solution: each joint moves by up to 1.57 rad in T = 0.8 s; limits ±``position_limit``;
-    joint 0's velocity limit equals its peak (binding), the others have twice theirs; jerk limits on even joints."""
-    n_dof = len(names)
-    start = np.zeros(n_dof)
-    goal = np.linspace(1.57, -0.4, n_dof)
-    T = 0.8
-    traj = _quintic(start, goal, T)
-    peak_qd = np.max(np.abs(traj.qd), axis=0)
-    peak_qddd = np.max(np.abs(traj.qddd), axis=0)
-    limits = JointLimits(
-        lower=np.full(n_dof, -position_limit),
-        upper=np.full(n_dof, position_limit),
-        velocity=np.where(np.arange(n_dof) == 0, peak_qd, 2 * peak_qd),
-        acceleration=np.full(n_dof, np.inf),
-        jerk=np.where(np.arange(n_dof) % 2 == 0, 1.5 * peak_qddd, np.inf),
-        effort=np.full(n_dof, 50.0),
-    )
-    usage = limit_usage(traj.q, traj.qd, traj.qdd, traj.qddd, traj.tau, limits)
-    if history is None:
-        best = np.array([np.inf, 0.9, 0.7, 0.62, 0.61, 0.61])
-        history = History(
-            best=best,
-            mean=np.array([np.nan, 3.1, 1.5, 0.9, 0.7, 0.65]),
-            feasible=np.array([0.0, 0.2, 0.5, 0.8, 0.9, 1.0]),
-            evaluations=120,
-            generations=5,
-            wall_time=1.0,
-            stages=(
-                RefinementStage(knots=9, samples=101, T=T, J=0.6051, iterations=8, status="converged", seconds=0.1),
-                RefinementStage(knots=17, samples=201, T=T, J=0.60327, iterations=5, status="converged", seconds=0.2),
-            ),
-        )
-    return Solution(
-        problem=None,  # a stand-in: the series figures read the solution alone
-        task_name="synthetic",
-        task_text="",
-        task_path="synthetic.toml",
-        robot_path="robot.urdf",
-        robot_sha256="",
-        joint_names=names,
-        joint_units=("rad",) * n_dof,
-        trajectory=traj,
-        limits=limits,
-        profile=None,  # type: ignore[arg-type]  # not read by the plots
-        xi=None,  # type: ignore[arg-type]
-        T=T,
-        J=0.603271,
-        alpha=0.5,
-        beta=1.0,
-        interval=(T, np.inf),
-        binding=f"velocity of joint '{names[0]}'",
-        usage=usage,
-        history=history,
-        settings=None,  # type: ignore[arg-type]
-        reference=reference,
-    )
-
-
-def _renderer(fig: Figure):  # noqa: ANN202 (an Agg renderer)
-    """Lay ``fig`` out as a draw would, without rasterising it, and return an Agg renderer for text extents.
-
-    The figure gets an Agg canvas of its own (no pyplot); `draw_without_rendering` places every tick label.
-    """
-    canvas = FigureCanvasAgg(fig)
-    fig.draw_without_rendering()
-    return canvas.get_renderer()
-
-
-def _texts(fig: Figure) -> list[Text]:
-    """Every visible, non-empty text of a drawn figure: titles, labels, tick labels, legends, captions."""
-    found = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
-    hidden = _hidden_tick_labels(fig)
-    return [t for t in found if t not in hidden]
-
-
-def _hidden_tick_labels(fig: Figure) -> set[Text]:
-    """Tick labels that matplotlib keeps but does not draw: their tick lies outside the axis."""
-    hidden = set()
-    for ax in fig.axes:
-        for labels, (low, high), coordinate in (
-            (ax.get_xticklabels(), sorted(ax.get_xlim()), 0),
-            (ax.get_yticklabels(), sorted(ax.get_ylim()), 1),
-        ):
-            hidden |= {t for t in labels if not low - 1e-12 <= t.get_position()[coordinate] <= high + 1e-12}
-    return hidden
-
-
-def _boxes(fig: Figure) -> tuple[list[str], np.ndarray]:
-    """The texts of a figure drawn once, and their rendered boxes, shape (n, 4): x0, y0, x1, y1 in pixels."""
-    renderer = _renderer(fig)
-    texts = _texts(fig)
-    return [t.get_text() for t in texts], np.array([t.get_window_extent(renderer).extents for t in texts])
-
-
-def _overlaps(names: list[str], boxes: np.ndarray) -> list[tuple[str, str]]:
-    """Pairs of texts whose rendered boxes (see `_boxes`) overlap by more than half a pixel."""
-    x0, y0, x1, y1 = boxes.T
-    apart = (x0[:, None] >= x1[None, :] - 0.5) | (x1[:, None] <= x0[None, :] + 0.5)
-    apart |= (y0[:, None] >= y1[None, :] - 0.5) | (y1[:, None] <= y0[None, :] + 0.5)
-    i, j = np.nonzero(np.triu(~apart, k=1))
-    return [(names[a], names[b]) for a, b in zip(i, j)]
-
-
-def _outside(fig: Figure, names: list[str], boxes: np.ndarray) -> list[str]:
-    """Texts that stick out of the figure by more than half a pixel (they would be cut off)."""
-    width, height = fig.bbox.width, fig.bbox.height
-    out = (boxes[:, 0] < -0.5) | (boxes[:, 1] < -0.5) | (boxes[:, 2] > width + 0.5) | (boxes[:, 3] > height + 0.5)
-    return [name for name, o in zip(names, out) if o]
-
-
 # ------------------------------------------------------------------------------------------------------ legends
 
 
 def test_series_legend_names_the_limits_and_the_reference() -> None:
     reference = Reference(source="Bendali 2012, figure 4.6", T=0.9, J=0.62)
-    fig = figure_series(_solution(reference=reference), "qd")
+    fig = figure_series(synthetic_solution(reference=reference), "qd")
     (legend,) = fig.legends
     labels = [t.get_text() for t in legend.get_texts()]
     assert labels == ["velocity", "limits", "reference T = 0.9 s (Bendali 2012, figure 4.6)"]
@@ -182,12 +50,12 @@ def test_series_legend_names_the_limits_and_the_reference() -> None:
         assert any(line.get_xdata()[0] == 0.9 and line.get_linestyle() == ":" for line in ax.lines)
         assert ax.get_xlim()[1] == pytest.approx(0.9, rel=0, abs=1e-12)
     # without a reference there is no such entry
-    labels = [t.get_text() for t in figure_series(_solution(), "qd").legends[0].get_texts()]
+    labels = [t.get_text() for t in figure_series(synthetic_solution(), "qd").legends[0].get_texts()]
     assert labels == ["velocity", "limits"]
 
 
 def test_a_far_reference_time_is_named_off_scale_and_stretches_nothing() -> None:
-    fig = figure_series(_solution(reference=Reference(source="paper", T=4.0)), "q")
+    fig = figure_series(synthetic_solution(reference=Reference(source="paper", T=4.0)), "q")
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[-1] == "reference T = 4 s (paper, off scale)"
     assert fig.axes[0].get_xlim()[1] == pytest.approx(0.8, rel=0, abs=1e-12)
@@ -197,7 +65,7 @@ def test_a_far_reference_time_is_named_off_scale_and_stretches_nothing() -> None
 
 
 def test_far_position_limits_leave_the_axis_on_the_motion() -> None:
-    solution = _solution(position_limit=2 * np.pi)
+    solution = synthetic_solution(position_limit=2 * np.pi)
     fig = figure_series(solution, "q")
     for i, ax in enumerate(fig.axes):
         q = solution.trajectory.q[:, i]
@@ -210,7 +78,7 @@ def test_far_position_limits_leave_the_axis_on_the_motion() -> None:
 
 
 def test_near_position_limits_are_drawn_and_inside_the_axis() -> None:
-    solution = _solution(position_limit=2.0)  # within one motion span of joint 0's 0..1.57 rad
+    solution = synthetic_solution(position_limit=2.0)  # within one motion span of joint 0's 0..1.57 rad
     ax = figure_series(solution, "q").axes[0]
     levels = sorted(line.get_ydata()[0] for line in ax.lines[1:])
     assert levels == [-2.0, 2.0]
@@ -238,11 +106,11 @@ def test_shown_limits(values: np.ndarray, bounds: tuple[float, float], drawn: li
 
 @pytest.mark.parametrize("names", [PANDA_NAMES, LONG_NAMES, ("j1", "j2")])
 def test_no_two_texts_overlap_and_none_is_cut_off(names: tuple[str, ...]) -> None:
-    solution = _solution(names=names, reference=Reference(source="Bendali 2012, figure 4.17", T=0.85, J=0.7))
+    solution = synthetic_solution(names=names, reference=Reference(source="Bendali 2012, figure 4.17", T=0.85, J=0.7))
     for stem, fig in figures(solution, arm=False).items():  # no robot: the arm view is test_plotting_arm.py's
-        texts, boxes = _boxes(fig)
-        assert _overlaps(texts, boxes) == [], stem
-        assert _outside(fig, texts, boxes) == [], stem
+        texts, boxes = text_boxes(fig)
+        assert overlapping(texts, boxes) == [], stem
+        assert cut_off(fig, texts, boxes) == [], stem
         # every joint's full name is on the figure: as a title or a tick label (wrapped or not), or spelt out
         # in the caption when it had to be abbreviated (the convergence plot names no joint)
         shown = {text.replace("\n", "") for text in texts}
@@ -264,7 +132,7 @@ def test_fit_label() -> None:
 
 def test_svg_keeps_the_joint_names_as_text() -> None:
     before = dict(matplotlib.rcParams)
-    fig = figure_series(_solution(), "q")
+    fig = figure_series(synthetic_solution(), "q")
     buffer = io.BytesIO()
     save_figure(fig, buffer, "svg")
     texts = ["".join(element.itertext()) for element in ET.fromstring(buffer.getvalue()).iter()
@@ -276,7 +144,7 @@ def test_svg_keeps_the_joint_names_as_text() -> None:
 
 def test_png_is_200_dpi_by_default() -> None:
     assert DEFAULT_DPI == 200 == STYLE["savefig.dpi"]
-    fig = figure_usage(_solution())
+    fig = figure_usage(synthetic_solution())
     width, height = fig.get_size_inches()
     for dpi, buffer in ((DEFAULT_DPI, io.BytesIO()), (72, io.BytesIO())):
         if dpi == DEFAULT_DPI:
@@ -293,7 +161,7 @@ def test_png_is_200_dpi_by_default() -> None:
 
 
 def test_the_set_has_the_jerk_and_usage_figures() -> None:
-    solution = _solution()
+    solution = synthetic_solution()
     drawn = figures(solution, arm=False)  # a hand-built solution has no robot to draw
     assert list(drawn) == ["q", "qd", "qdd", "qddd", "tau", "usage", "convergence", "summary"]
     jerk = drawn["qddd"]
@@ -310,7 +178,7 @@ def test_the_set_has_the_jerk_and_usage_figures() -> None:
 
 
 def test_usage_has_one_bar_per_joint_and_present_limit_and_hatches_the_binding_one() -> None:
-    solution = _solution()
+    solution = synthetic_solution()
     ax = figure_usage(solution).axes[0]
     bars = [p for p in ax.patches if isinstance(p, Rectangle)]
     limits = solution.limits
@@ -343,7 +211,7 @@ def _criterion_axis(solution: Solution):  # noqa: ANN202 (an Axes)
 @pytest.mark.parametrize("scale", ["linear", "log"])
 def test_convergence_labels_the_final_criterion(scale: str) -> None:
     mean = np.array([np.nan, 3.1, 1.5, 0.9, 0.7, 0.65]) if scale == "log" else np.array([np.nan, 0.95] + [0.7] * 4)
-    base = _solution()
+    base = synthetic_solution()
     history = replace(base.history, mean=mean * (30 if scale == "log" else 1))
     solution = replace(base, history=history, reference=Reference(source="thesis", J=0.65))
     ax = _criterion_axis(solution)
@@ -356,7 +224,7 @@ def test_convergence_labels_the_final_criterion(scale: str) -> None:
     # the refinement's stages after the search, one point each
     (stages,) = [line for line in ax.lines if line.get_label() == "refinement stages (knots)"]
     np.testing.assert_array_equal(stages.get_ydata(), [0.6051, 0.60327])
-    assert _overlaps(*_boxes(ax.figure)) == []
+    assert overlapping(*text_boxes(ax.figure)) == []
 
 
 def test_criterion_ticks_drop_the_neighbours_of_the_final_value() -> None:

@@ -15,15 +15,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
+# the text-overlap helpers of the other figures' tests (tests/unit is on the path: pytest's default import mode)
+from data.plots import agg_renderer, cut_off, overlapping, text_boxes, visible_texts
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from matplotlib.text import Text
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-# the text-overlap helpers of the other figures' tests (tests/unit is on the path: pytest's default import mode)
-from test_plotting import _boxes, _outside, _overlaps, _renderer, _texts
 
 import trajplan
 from trajplan import save
@@ -198,26 +198,26 @@ def test_the_3d_view_saves_in_every_format(puma: Solution, fmt: str) -> None:
 
 def test_no_two_texts_overlap_and_none_is_cut_off(planar: Solution) -> None:
     fig = figure_arm(planar)
-    texts, boxes = _boxes(fig)
-    assert _overlaps(texts, boxes) == []
-    assert _outside(fig, texts, boxes) == []
+    texts, boxes = text_boxes(fig)
+    assert overlapping(texts, boxes) == []
+    assert cut_off(fig, texts, boxes) == []
 
 
 def test_the_3d_axes_clear_the_title_and_legend_and_stay_on_the_page(puma: Solution) -> None:
     # A 3-D axis places its tick labels only while it draws (in its projection's coordinates), so their extents
     # read afterwards are meaningless; each axis's tight box, which the axis computes itself, stands for them.
     fig = figure_arm(puma)
-    renderer = _renderer(fig)
+    renderer = agg_renderer(fig)
     ax = fig.axes[0]
     own = set(ax.findobj(Text))
-    page = [text for text in _texts(fig) if text not in own]  # the title and the legend's
+    page = [text for text in visible_texts(fig) if text not in own]  # the title and the legend's
     names = [text.get_text() for text in page] + ["x axis", "y axis", "z axis"]
     boxes = np.array([text.get_window_extent(renderer).extents for text in page]
                      + [axis.get_tightbbox(renderer).extents for axis in (ax.xaxis, ax.yaxis, ax.zaxis)])  # fmt: skip
-    assert _outside(fig, names, boxes) == []
+    assert cut_off(fig, names, boxes) == []
     # the axes' boxes are rectangles around slanted axes, which meet at the box's corners: only the page's texts
     # against each other and against the axes count
-    clashes = [pair for pair in _overlaps(names, boxes) if not all(name.endswith(" axis") for name in pair)]
+    clashes = [pair for pair in overlapping(names, boxes) if not all(name.endswith(" axis") for name in pair)]
     assert clashes == []
 
 
@@ -353,7 +353,7 @@ def test_the_axes_take_in_the_obstacles_at_one_scale(planar: Solution, puma: Sol
     far = Obstacles(spheres=Spheres(center=np.array([[3.0, -2.5, 0.0]]), radius=np.array([0.5])))
     fig = figure_arm(planar, layers=[obstacle_layer(far)])
     ax = fig.axes[0]
-    _renderer(fig)  # the equal aspect on "datalim" sets the limits when it draws
+    agg_renderer(fig)  # the equal aspect on "datalim" sets the limits when it draws
     (x_low, x_high), (y_low, _) = ax.get_xlim(), ax.get_ylim()
     assert x_high >= 3.5 and y_low <= -3.0 and x_low <= -1.7  # the obstacle and the arm (it reaches x = -1.7 m)
     assert ax.get_aspect() == 1.0
@@ -383,7 +383,7 @@ def test_the_3d_view_draws_the_obstacles_as_surfaces(puma: Solution) -> None:
     drawn = {c.get_gid(): c for c in fig.axes[0].collections if str(c.get_gid()).startswith("obstacle-")}
     assert set(drawn) == {"obstacle-0", "obstacle-1", "obstacle-2"}
     assert all(isinstance(c, Poly3DCollection) for c in drawn.values())
-    _renderer(fig)  # a 3-D collection has its 2-D paths once projected, as it draws
+    agg_renderer(fig)  # a 3-D collection has its 2-D paths once projected, as it draws
     assert len(drawn["obstacle-1"].get_paths()) == 6  # the box's faces
     # which are four of its corners each, all on one side of one of its axes, each side once
     corners = box_corners(obstacles.boxes.center, obstacles.boxes.half_size, obstacles.boxes.rotation)[0]
@@ -452,8 +452,8 @@ def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solut
     distance = _segment_distance(_vertices(start), *link1)
     assert np.all(distance <= 0.04 + 1e-8) and np.all(distance >= 0.04 * np.cos(np.pi / SECTION_POINTS) - 1e-8)
     assert start.get_facecolor()[3] == 0.0  # an outline only
-    texts, boxes = _boxes(fig)
-    assert _overlaps(texts, boxes) == [] and _outside(fig, texts, boxes) == []
+    texts, boxes = text_boxes(fig)
+    assert overlapping(texts, boxes) == [] and cut_off(fig, texts, boxes) == []
 
 
 def test_without_a_scene_or_via_times_nothing_more_is_drawn(planar: Solution) -> None:
