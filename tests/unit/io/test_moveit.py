@@ -16,7 +16,7 @@ from trajplan.io.toml_task import load_task
 from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 DATA = ROOT / "tests" / "data"
 PANDA = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
 PANDA = PANDA / "panda_description" / "urdf" / "panda.urdf"

@@ -14,7 +14,7 @@ from trajplan.problem.bind import build_problem
 from trajplan.robot.model import replace_joint_data
 from trajplan.robot.urdf import load_robot
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 IBM = ROOT / "robots" / "ibm7535.urdf"
 TEXT = task_text("ibm-small.toml")
 

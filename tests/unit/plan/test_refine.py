@@ -17,7 +17,7 @@ from trajplan.plan.verify import verify_solution
 from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
 
 NO_VIA = np.zeros(0)  # seeds of a task without via points pass none

@@ -22,7 +22,7 @@ from trajplan.robot.collision import scene_distance_jacobians, scene_distances, 
 from trajplan.robot.dynamics import collision_poses
 from trajplan.robot.urdf import load_robot
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 ARM = DATA / "collision_arm.urdf"  # revolute, revolute, prismatic; boxes, spheres, cylinders, a mesh-only link
 L3_SPHERES = '[[collision.link]]\nname = "l3"\nspheres = [[0.05, 0, 0, 0.03], [0.1, 0.01, 0, 0.02]]\n'
 OBSTACLES = """

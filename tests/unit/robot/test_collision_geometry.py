@@ -23,7 +23,7 @@ from trajplan.robot.dynamics import collision_poses, link_poses
 from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
 from trajplan.robot.urdf import load_robot
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 ARM = DATA / "collision_arm.urdf"
 # example-robot-data (a test dependency) installs its URDFs as package data, without a Python module;
 # its meshes are found through package://example-robot-data/..., relative to the `share` folder.

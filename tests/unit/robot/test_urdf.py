@@ -24,7 +24,7 @@ from trajplan.robot.chain import InertiaWarning
 from trajplan.robot.model import replace_joint_data
 from trajplan.robot.urdf import MAX_URDF_BYTES, load_robot
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE_ROBOTS = Path(
     str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots"))
 )
