@@ -19,11 +19,9 @@ from trajplan.cli.app import app
 from trajplan.errors import MAX_SHOWN_CHARS, TaskError
 from trajplan.io.expression import MAX_EXPRESSION_CHARS
 from trajplan.io.toml_task import MAX_GENERATIONS, MAX_KNOTS, MAX_POPULATION, MAX_SAMPLES, load_task, with_overrides
-from trajplan.plan import evaluate, refine, solve
 from trajplan.plan.solve import solve_problem
-from trajplan.problem import budget
 from trajplan.problem.bind import Problem, build_problem
-from trajplan.problem.budget import check_memory, estimate_memory, parse_size
+from trajplan.problem.budget import check_memory, estimate_memory
 from trajplan.robot.urdf import load_robot
 
 SMALL_TASK = task_text("ibm-small.toml")  # IBM 7535, 2 joints: 20 individuals, 15 generations, 31 samples
@@ -217,45 +215,6 @@ def test_max_memory_bounds_solve_and_check(tmp_path: Path) -> None:
         result = runner.invoke(app, ["check", str(task), "--max-memory", bad])
         assert result.exit_code == 2, (bad, result.output)  # a usage error, as click reports it
         assert "--max-memory" in result.output
-
-
-@pytest.mark.parametrize(
-    ("text", "size"),
-    [
-        ("2G", 2 * 2**30),
-        ("500M", 500 * 2**20),
-        ("500m", 500 * 2**20),
-        ("1.5GiB", 3 * 2**29),
-        ("1.5 GB", 3 * 2**29),
-        ("64K", 65536),
-        ("4096", 4096),
-        ("4096B", 4096),
-        ("1T", 2**40),
-    ],
-)
-def test_parse_size(text: str, size: int) -> None:
-    assert parse_size(text) == size
-
-
-@pytest.mark.parametrize("text", ["", "G", "2X", "-1G", "0", "0.1B", "1e3", "2 G B", "inf"])
-def test_parse_size_refuses(text: str) -> None:
-    with pytest.raises(ValueError, match="expected a size"):
-        parse_size(text)
-
-
-def test_the_default_bound_is_half_the_physical_memory() -> None:
-    import os
-
-    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    assert budget.default_memory_bound() == total // 2
-
-
-def test_the_budget_mirrors_the_solver_constants() -> None:
-    # budget.py models the solver's arrays without importing it (the module map): the sizes must agree.
-    assert budget.DENSE_FACTOR == evaluate.DENSE_FACTOR
-    assert budget.RECHECK_CANDIDATES == solve.RECHECK_CANDIDATES
-    assert budget.SAMPLES_PER_PIECE == refine.SAMPLES_PER_PIECE
-    assert budget.CLEARANCE_REFINE == refine.CLEARANCE_REFINE
 
 
 def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> None:

@@ -1,25 +1,24 @@
-"""Task files: a full task parses to the values written, defaults apply, and every bad input names file and field."""
+"""Task files: a full task parses to the values written, defaults apply, and every bad input names file and field,
+the [[obstacle]], [[motion.via]] and [collision] keys included."""
 
 from __future__ import annotations
 
 import hashlib
 import math
 import re
-from dataclasses import MISSING, fields
 from pathlib import Path
 
 import numpy as np
 import pytest
+from data import DATA
 
 from trajplan import terms
 from trajplan.errors import TaskError
-from trajplan.io import expression
-from trajplan.io.expression import MAX_EXPRESSION_CHARS, MAX_EXPRESSION_DEPTH, ExpressionBoundError, parse_expression
 from trajplan.io.toml_task import load_task, parse_task, task_hash, with_overrides
-from trajplan.method import genetic
 from trajplan.problem import spec as task_module
-from trajplan.problem.spec import JointValues, LimitOverrides, Task
+from trajplan.problem.spec import Task
 
+ARM = DATA / "collision_arm.urdf"  # for the obstacle keys: a robot with collision geometry
 JOINTS = ("j1", "j2", "j3")
 
 FULL = """\
@@ -189,188 +188,6 @@ def test_parse_task_resolves_against_the_given_folder(tmp_path: Path) -> None:
     assert task.name == "virtual"
 
 
-def test_resolve_list_full_table_and_partial_table() -> None:
-    path = Path("t.toml")
-    as_list = JointValues(field="limits.velocity", names=None, values=(1.0, 2.0, 3.0))
-    np.testing.assert_array_equal(as_list.resolve(JOINTS, path), [1.0, 2.0, 3.0])
-    # A table may list joints in any order: values land by name.
-    table = JointValues(field="limits.velocity", names=("j3", "j1", "j2"), values=(3.0, 1.0, 2.0))
-    np.testing.assert_array_equal(table.resolve(JOINTS, path), [1.0, 2.0, 3.0])
-    partial = JointValues(field="limits.velocity", names=("j2",), values=(9.0,))
-    default = np.array([1.0, 2.0, 3.0])
-    np.testing.assert_array_equal(partial.resolve(JOINTS, path, default=default, partial=True), [1.0, 9.0, 3.0])
-    np.testing.assert_array_equal(default, [1.0, 2.0, 3.0])  # the default is copied, not written into
-    with pytest.raises(
-        TaskError, match=r"^t\.toml: limits\.velocity: expected a value for every joint .*missing j1, j3"
-    ):
-        partial.resolve(JOINTS, path)
-
-
-def test_parse_expression_matches_python_on_random_expressions() -> None:
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        a, b, c = (f"{x:.6g}" for x in rng.uniform(-10, 10, size=3))
-        text = f"-({a}) + {b}*pi/({c} - 2*pi) * -pi"
-        expected = -(float(a)) + float(b) * math.pi / (float(c) - 2 * math.pi) * -math.pi
-        # Same operations in the same order as Python's own evaluation: identical floats.
-        assert parse_expression(text) == expected
-    assert parse_expression("5*pi/9") == 5 * math.pi / 9
-    assert parse_expression("-7*pi/36") == -7 * math.pi / 36
-    assert parse_expression(" pi/2 + 0.1 ") == math.pi / 2 + 0.1
-    assert parse_expression("1e-3") == 1e-3
-    assert parse_expression("--+1") == 1.0
-    for bad in ("", "pi pi", "2**3", "pi(1)", "e", "1/0", "(1", "1)", "sin(pi)", "٣"):
-        with pytest.raises(ValueError):
-            parse_expression(bad)
-
-
-def test_parse_expression_keeps_the_grammar_of_the_former_parser() -> None:
-    # Python's parser refuses these, the grammar (any whitespace between tokens, integers with leading zeros,
-    # numbers like "1." or ".5e1") allows them; each value is the one Python gives the plain spelling.
-    assert parse_expression("05*pi") == 5 * math.pi
-    assert parse_expression("-007.5") == -7.5
-    assert parse_expression("00") == 0.0
-    assert parse_expression("1e05") == 1e5
-    assert parse_expression(".05") == 0.05
-    assert parse_expression("1.e3") == 1e3
-    assert parse_expression("\tpi/2\n+ 1") == math.pi / 2 + 1
-    assert parse_expression("2\u00a0*\u00a0pi") == 2 * math.pi  # no-break spaces: Unicode whitespace, as before
-    assert parse_expression("1" * 200) == float("1" * 200)  # read like float("1…1"), not float(int)
-    # An overflow is refused wherever it happens: only the literal "inf" means "no limit" (issue 12).
-    for overflow in ("1e999", "1e308*10", "-1e308*10", "1/(1e308*10)", "1e308*10 - 1e308*10", "1" * 400):
-        with pytest.raises(ExpressionBoundError):
-            parse_expression(overflow)
-
-
-# Each is valid Python that the walk must refuse, by node type: nothing of it may be evaluated.
-REFUSED = {
-    "name": "x",
-    "name e": "e",
-    "builtin name": "__import__",
-    "full-width pi (NFKC-normalised to pi by Python)": "\uff50\uff49",
-    "call": "abs(-1)",
-    "import call": "__import__('os')",
-    "import and call": "__import__('os').system('true')",
-    "attribute": "pi.real",
-    "dunder attribute": "(1).__class__",
-    "subscript": "pi[0]",
-    "slice": "(1, 2)[0:1]",
-    "lambda": "lambda: pi",
-    "called lambda": "(lambda: pi)()",
-    "list comprehension": "[x for x in (1, 2)]",
-    "generator": "sum(x for x in (1, 2))",
-    "set comprehension": "{x for x in ()}",
-    "dict": "{1: 2}",
-    "tuple": "(pi, 1)",
-    "empty tuple": "()",
-    "list": "[pi]",
-    "string": "'pi'",
-    "bytes": "b'1'",
-    "f-string": "f'{pi}'",
-    "True": "True",
-    "None": "None",
-    "Ellipsis": "...",
-    "complex": "1j",
-    "hexadecimal": "0x10",
-    "octal": "0o7",
-    "binary": "0b1",
-    "underscores": "1_000",
-    "power": "pi ** 2",
-    "floor division": "7 // 2",
-    "modulo": "7 % 2",
-    "matrix product": "pi @ pi",
-    "shift": "1 << 2",
-    "bitwise": "1 | 2",
-    "invert": "~1",
-    "not": "not pi",
-    "boolean operator": "pi and 1",
-    "comparison": "pi > 3",
-    "conditional": "pi if pi else 0",
-    "walrus": "(x := pi)",
-    "await": "await pi",
-    "starred": "[*pi]",
-    "comment": "pi # a comment is not in the tree",
-}
-
-
-@pytest.mark.parametrize("text", REFUSED.values(), ids=REFUSED.keys())
-def test_parse_expression_refuses_every_other_python_expression(text: str) -> None:
-    with pytest.raises(ValueError, match=r"^(unexpected|not an expression)"):
-        parse_expression(text)
-
-
-def test_parse_expression_never_evaluates(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # Were any of these run, the file would exist; eval and exec are replaced so that a call would fail loudly.
-    def forbidden(*args: object) -> None:
-        raise AssertionError("eval/exec called")
-
-    monkeypatch.setattr("builtins.eval", forbidden)
-    monkeypatch.setattr("builtins.exec", forbidden)
-    target = tmp_path / "written"
-    for text in (f"open({str(target)!r}, 'w')", f"__import__('pathlib').Path({str(target)!r}).touch()"):
-        with pytest.raises(ValueError, match="^unexpected"):
-            parse_expression(text)
-    assert not target.exists()
-    assert parse_expression("2*pi/3") == 2 * math.pi / 3
-
-
-def test_parse_expression_refuses_deep_nesting_with_a_value_error() -> None:
-    # Python's parser would run out of stack (MemoryError, RecursionError): the text's length and nesting are
-    # bounded before it is parsed, and either is reported as a bad expression, never as a crash.
-    for text in ("-" * 100_000 + "1", "(" * 1000 + "1" + ")" * 1000, "+".join(["1"] * 5000)):
-        with pytest.raises(ExpressionBoundError, match=f"at most {MAX_EXPRESSION_CHARS} characters"):
-            parse_expression(text)
-    for text in ("-" * 33 + "1", "(" * 33 + "1" + ")" * 33, "-(" * 16 + "-1" + ")" * 16):
-        with pytest.raises(ExpressionBoundError, match=f"nested at most {MAX_EXPRESSION_DEPTH} deep"):
-            parse_expression(text)
-
-
-@pytest.mark.parametrize(
-    ("text", "depth"),
-    [
-        ("1", 0),
-        ("-1", 1),
-        ("-(-(1))", 4),
-        ("-1 - -1", 1),
-        ("(1)*(2)+((3))", 2),
-        ("-(1) * -(2)", 2),
-        ("--+1", 3),
-        ("-(pi/2 + -(1e-3))", 4),
-        ("1e-3 - 2E+4", 0),
-        ("1)(", 1),  # unbalanced: counted without failing, the parser refuses it
-    ],
-)
-def test_expression_nesting_counts_parentheses_and_pending_unary_signs(text: str, depth: int) -> None:
-    assert expression._nesting(expression._normalised(text)) == depth
-
-
-def test_parse_expression_accepts_the_bounds_and_refuses_one_more() -> None:
-    # At the bounds: 200 characters, 32 levels (of parentheses, of unary signs, and of both mixed).
-    longest = "+".join(["1"] * 100)  # 199 characters
-    assert parse_expression(longest + " ") == 100.0 and len(longest + " ") == MAX_EXPRESSION_CHARS
-    with pytest.raises(ExpressionBoundError):
-        parse_expression(longest + "  ")
-    for at_bound, over in (
-        ("(" * 32 + "pi" + ")" * 32, "(" * 33 + "pi" + ")" * 33),
-        ("-" * 32 + "pi", "-" * 33 + "pi"),
-        ("-(" * 16 + "pi" + ")" * 16, "-(" * 16 + "-pi" + ")" * 16),
-    ):
-        assert parse_expression(at_bound) == math.pi  # an even number of minus signs in each
-        with pytest.raises(ExpressionBoundError):
-            parse_expression(over)
-    assert parse_expression("1e308") == 1e308 and parse_expression("1e308*1.7") == 1e308 * 1.7  # finite, kept
-
-
-def test_the_task_is_the_one_source_of_the_genetic_settings_it_gives() -> None:
-    # Every setting of the GA without a default of its own is a task setting of the same name (the solver
-    # passes them all), and the GA gives no default for any task setting: one default, the task's.
-    task_names = {f.name for f in fields(task_module.OptimizerSettings)}
-    ga_fields = {f.name: f for f in fields(genetic.GeneticSettings)}
-    required = {name for name, f in ga_fields.items() if f.default is MISSING and f.default_factory is MISSING}
-    assert required <= task_names
-    assert not {name for name in ga_fields.keys() & task_names if name not in required}
-
-
 def test_with_overrides_revalidates_and_knots_follow(tmp_path: Path) -> None:
     task = load_task(_write(tmp_path, MINIMAL + "[optimizer]\nmotion_knots = 4\n"))
     new = with_overrides(task, population=10, generations=3, knots=7, crossover=0.5, mutation=0.1, seed=9, samples=None)
@@ -396,12 +213,6 @@ def test_task_hash_is_sha256_of_the_text(tmp_path: Path) -> None:
     assert task_hash(task) == hashlib.sha256(MINIMAL.encode("utf-8")).hexdigest()
     other = parse_task(MINIMAL + "\n", task.path)
     assert task_hash(other) != task_hash(task)
-
-
-def test_limits_resolve_position_checks_overrides_against_the_robot() -> None:
-    limits = LimitOverrides(lower=JointValues(field="limits.lower", names=("j2",), values=(2.0,)))
-    with pytest.raises(TaskError, match=r"^t\.toml: limits\.lower: expected lower < upper for joint 'j2'"):
-        limits.resolve_position(JOINTS, Path("t.toml"), np.full(3, -1.0), np.full(3, 1.0))
 
 
 # Each case: a change to MINIMAL (replace one line, or append text), and the dotted field the message must name.
@@ -518,46 +329,33 @@ def test_bad_refinement_settings(tmp_path: Path, line: str, field: str) -> None:
         load_task(path)
 
 
-def _random_expression(rng: np.random.Generator, budget: int) -> str:
-    """A random expression of the grammar (numbers, pi, unary signs, parentheses, + - * /), about ``budget`` long."""
-    kind = rng.integers(4) if budget > 0 else 0
-    if kind == 0:
-        return str(rng.choice(["pi", "1", "0.5", "3e2", "1e308", "7"]))
-    run = int(rng.integers(1, 12))  # runs of signs and parentheses: nesting adds up to the depth bound
-    if kind == 1:
-        return "".join(rng.choice(["-", "+"], size=run)) + _random_expression(rng, budget - run)
-    if kind == 2:
-        return "(" * run + _random_expression(rng, budget - 2 * run) + ")" * run
-    split = int(rng.integers(budget))
-    operator = str(rng.choice(["+", "-", "*", "/"]))
-    return _random_expression(rng, split) + operator + _random_expression(rng, budget - split - 1)
+# ---------------------------------------------------------------------- obstacles, via points and collision keys
 
 
-def test_parse_expression_gives_a_finite_float_or_a_bound_error_on_random_expressions() -> None:
-    # Random expressions of the grammar, from short to well over the bounds: each is either a finite float within
-    # both bounds, or refused for a bound (length, depth, overflow), or a division by zero; never a crash.
-    rng = np.random.default_rng(12)
-    outcomes: dict[str, int] = {}
-    for _ in range(2000):
-        text = _random_expression(rng, int(rng.integers(1, 250)))
-        try:
-            value = parse_expression(text)
-        except ExpressionBoundError as err:
-            outcome = str(err).split(" (")[0]
-        except ValueError as err:
-            assert str(err) == "division by zero", (text, err)
-            outcome = "division by zero"
-        else:
-            assert math.isfinite(value), text
-            assert len(text) <= MAX_EXPRESSION_CHARS
-            assert expression._nesting(expression._normalised(text)) <= MAX_EXPRESSION_DEPTH
-            outcome = "accepted"
-        outcomes[outcome] = outcomes.get(outcome, 0) + 1
-    # Every outcome occurs, so the test exercises each bound.
-    assert set(outcomes) == {
-        "accepted",
-        f"an expression of at most {MAX_EXPRESSION_CHARS} characters",
-        f"an expression nested at most {MAX_EXPRESSION_DEPTH} deep",
-        "an expression whose values are all finite",
-        "division by zero",
-    }, outcomes
+@pytest.mark.parametrize(
+    "body, field",
+    [
+        ('[[obstacle]]\nshape = "cone"\n', "obstacle[0].shape"),
+        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0, 0]\n', "obstacle[0].radius"),
+        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0]\nradius = 1\n', "obstacle[0].center"),
+        ('[[obstacle]]\nshape = "box"\ncenter = [0, 0, 0]\nsize = [1, 0, 1]\n', "obstacle[0].size"),
+        ('[[obstacle]]\nshape = "capsule"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = -1\n', "obstacle[0].radius"),
+        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0, 0]\nradius = 1\nsize = [1, 1, 1]\n', "obstacle[0].size"),
+        ("[collision]\nmargin = -0.1\n", "collision.margin"),
+        ('[[collision.link]]\nname = "l1"\nspheres = [[0, 0, 0, 0]]\n', "collision.link[0].spheres[0][3]"),
+        ('[[collision.link]]\nname = "l1"\nspheres = []\n', "collision.link[0].spheres"),
+        ("[[motion.via]]\ntolerance = 0.1\n", "motion.via[0].q"),
+        ('[[motion.via]]\nq = [0, "pi/"]\n', "motion.via[0].q[1]"),
+        ("[[motion.via]]\nq = [0, 0, 0]\ntolerance = -1\n", "motion.via[0].tolerance"),
+        ("[[motion.via]]\nq = [0, 0, 0]\nspeed = 1\n", "motion.via[0].speed"),
+    ],
+)
+def test_bad_obstacle_via_and_collision_keys_name_the_field(tmp_path: Path, body: str, field: str) -> None:
+    path = tmp_path / "bad.toml"
+    text = f'robot = "{ARM}"\n[motion]\nstart = [0, 0, 0]\ngoal = [1, 0, 0]\n{body}'
+    if body.startswith("[[motion.via]]"):  # a sub-table of [motion]: written inside it
+        text = f'robot = "{ARM}"\n[motion]\nstart = [0, 0, 0]\ngoal = [1, 0, 0]\n' + body
+    path.write_text(text)
+    with pytest.raises(TaskError) as info:
+        load_task(path)
+    assert str(path) in str(info.value) and f"{field}:" in str(info.value)

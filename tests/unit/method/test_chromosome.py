@@ -1,4 +1,4 @@
-"""Genes ↔ control ordinates: layout, bounds, decode/encode, seed individuals."""
+"""Genes ↔ control ordinates: layout, bounds, decode/encode, seed individuals, via points fixed in the path."""
 
 from __future__ import annotations
 
@@ -110,3 +110,24 @@ def test_seed_without_or_with_one_motion_gene(motion_knots: int) -> None:
     # Both motions give λ(½) = ½, so the two seeds coincide and only one is returned.
     assert seeds.shape == (1, layout.n_genes)
     np.testing.assert_allclose(seeds[0, :3], 0.5 * (START + GOAL), rtol=0, atol=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------------- via points
+
+
+def test_via_knots_are_fixed_in_the_path_and_the_seed_runs_through_them() -> None:
+    start, goal = np.array([0.0, 1.0]), np.array([2.0, -1.0])
+    via = np.array([[0.5, 2.0], [1.5, 0.0]])
+    layout = chromosome_layout(start, goal, np.full(2, -np.inf), np.full(2, np.inf), 5, 5, via=via)
+    assert layout.path_knots == 13 and list(layout.fixed_knots) == [4, 8]  # 3 segments of 4 intervals
+    np.testing.assert_allclose(layout.via_lam, [1 / 3, 2 / 3], rtol=0, atol=1e-15)
+    genes = np.random.default_rng(2).uniform(layout.gene_lower, layout.gene_upper, (6, layout.n_genes))
+    path, motion = decode(layout, genes)
+    np.testing.assert_array_equal(path[:, [0, 4, 8, 12]], np.broadcast_to([start, *via, goal], (6, 4, 2)))
+    np.testing.assert_array_equal(
+        encode(layout, path, motion), np.concatenate([genes[:, :18], np.sort(genes[:, 18:], axis=-1)], axis=-1)
+    )
+    seed_path, _ = decode(layout, seed_individuals(layout)[:1])
+    np.testing.assert_allclose(seed_path[0, 2], 0.5 * (start + via[0]), rtol=0, atol=1e-15)  # linear per segment
+    # gene bounds span the via points too (joint 1 reaches 2.0 at via 0, above both ends)
+    assert layout.gene_upper[1] >= 2.0

@@ -1,24 +1,34 @@
-"""Splines, chain rule, grid and quadrature of the profile, against scipy per individual and finite differences."""
+"""Splines, chain rule, grid and quadrature of the profile, against scipy per individual and finite differences;
+the spline families at rest (README, ends), the knot crossings and the motion times, against brute force."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq
 
 from trajplan.method.profile import (
     Derivatives,
     breakpoint_jerk,
     compose,
+    family_basis,
+    knot_crossing_samples,
     motion_derivatives,
     motion_slope_minimum,
+    motion_times,
     path_derivatives,
     path_range,
     profile_derivatives,
     quadrature_weights,
+    resample_spline,
+    rest_spline,
+    spline_profile_derivatives,
+    spline_range,
     time_scale,
     xi_grid,
 )
+from trajplan.terms import ENDS
 
 
 def random_population(rng: np.random.Generator, n_pop: int = 7, n_knots: int = 6, n_motion: int = 5, n_dof: int = 3):
@@ -225,3 +235,137 @@ def test_breakpoint_jerk_gives_both_one_sided_values_at_every_knot() -> None:
         np.testing.assert_allclose(got[2 * n_m + n_knots - 2 :], expected_right[n_m:], rtol=0, atol=1e-5 * scale)
         # and the two sides differ: these are real jumps a single sample cannot see both of
         assert np.all(np.abs(got[:n_m] - got[n_m : 2 * n_m]) > 1e-3 * scale)
+
+
+# --------------------------------------------------------------------------- knot crossings, against a root find
+
+
+def _profiles(rng: np.random.Generator, n_pop: int, n_path: int, n_motion: int) -> tuple[np.ndarray, np.ndarray]:
+    """Random paths, and motions near the rest-to-rest cubic λ = 3ξ² − 2ξ³ (monotone, checked below)."""
+    start, goal = np.array([0.0, 0.5, -1.0]), np.array([1.2, -0.6, 0.4])
+    path = np.linspace(start, goal, n_path) + rng.normal(0.0, 0.3, (n_pop, n_path, 3))
+    path[:, 0], path[:, -1] = start, goal
+    xi_k = np.linspace(0.0, 1.0, n_motion)
+    motion = 3 * xi_k**2 - 2 * xi_k**3 + rng.uniform(-0.03, 0.03, (n_pop, n_motion))
+    motion[:, 0], motion[:, -1] = 0.0, 1.0
+    return path, motion
+
+
+def test_knot_crossings_match_a_brute_force_root_find() -> None:
+    rng = np.random.default_rng(2012)
+    n_pop, n_path, n_motion = 6, 6, 5
+    path, motion = _profiles(rng, n_pop, n_path, n_motion)
+    fine = np.linspace(0.0, 1.0, 4001)
+    assert np.all(motion_derivatives(motion, fine).first[:, 1:-1] > 0)  # monotone: one crossing per knot
+    got = knot_crossing_samples(path, motion)
+    assert got.value.shape == (n_pop, n_path - 2, 3)
+    for p in range(n_pop):
+
+        def lam(xi: float, p: int = p) -> float:
+            return float(motion_derivatives(motion[p : p + 1], np.array([xi])).value[0, 0])
+
+        for k in range(1, n_path - 1):
+            level = k / (n_path - 1)
+            # Brent's method to the last bit of ξ, independent of the solver's own root polishing.
+            xi_k = brentq(lambda x, level=level: lam(x) - level, 0.0, 1.0, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+            Q, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k]))
+            # Q, Q', Q'' are continuous across the knot: equal up to the rounding of ξ_k (|Q'''| ≲ 100, δξ ~ 1e-16).
+            for name in ("value", "first", "second"):
+                np.testing.assert_allclose(
+                    getattr(got, name)[p, k - 1], getattr(Q, name)[0, 0], rtol=0, atol=1e-10, err_msg=name
+                )
+            # Q''' jumps there; the crossing sample holds its left-hand value: the limit from below the knot.
+            below, _ = profile_derivatives(path[p : p + 1], motion[p : p + 1], np.array([xi_k - 1e-7]))
+            scale = np.max(np.abs(below.third))
+            np.testing.assert_allclose(got.third[p, k - 1], below.third[0, 0], rtol=0, atol=1e-4 * scale)
+
+
+# -------------------------------------------------------------------- the spline families at rest (README, ends)
+
+
+FINE = np.linspace(0.0, 1.0, 200_001)  # brute-force grid: Δξ = 5e-6
+
+
+@pytest.mark.parametrize("n_knots", [2, 3, 5, 9, 17])
+def test_acceleration_family_interpolates_and_rests_with_zero_acceleration(n_knots: int) -> None:
+    family = rest_spline(n_knots, "acceleration")
+    knots = np.linspace(0.0, 1.0, n_knots)
+    basis = family_basis(family, knots)
+    np.testing.assert_allclose(basis[0], np.eye(n_knots), rtol=0, atol=1e-13)  # cardinal: through the knots
+    ends = family_basis(family, np.array([0.0, 1.0]))
+    assert np.max(np.abs(ends[1])) <= 1e-12 and np.max(np.abs(ends[2])) <= 1e-11  # S' = S'' = 0 at both ends
+    # C²: value, slope and curvature of the piece on the left equal those of the piece on the right at every break
+    c, widths = family.coefficients, family.widths
+    for g in range(widths.size - 1):
+        s = widths[g]
+        left = [((c[0, g] * s + c[1, g]) * s + c[2, g]) * s + c[3, g], (3 * c[0, g] * s + 2 * c[1, g]) * s + c[2, g]]
+        left.append(6 * c[0, g] * s + 2 * c[1, g])
+        right = [c[3, g + 1], c[2, g + 1], 2 * c[1, g + 1]]
+        np.testing.assert_allclose(left, right, rtol=0, atol=1e-9 * max(1.0, np.abs(c).max()))
+
+
+def test_velocity_family_is_scipys_clamped_spline() -> None:
+    y = np.random.default_rng(0).normal(size=(7, 2))
+    reference = CubicSpline(np.linspace(0.0, 1.0, 7), y, bc_type="clamped")
+    xi = np.linspace(0.0, 1.0, 1001)
+    Q = spline_profile_derivatives(y[None], xi, "velocity")
+    for d, value in enumerate((Q.value, Q.first, Q.second, Q.third)):
+        np.testing.assert_allclose(value[0], reference(xi, d), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("ends", ENDS)
+def test_a_spline_doubled_is_the_same_spline(ends: str) -> None:
+    C = np.random.default_rng(1).normal(size=(9, 3))
+    finer = resample_spline(C, 17, ends)
+    a = spline_profile_derivatives(C[None], FINE[::40], ends)
+    b = spline_profile_derivatives(finer[None], FINE[::40], ends)
+    for x, y in zip((a.value, a.first, a.second), (b.value, b.first, b.second), strict=True):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-10 * max(1.0, np.abs(x).max()))
+
+
+@pytest.mark.parametrize("ends", ENDS)
+def test_exact_ranges_and_slopes_match_brute_force(ends: str) -> None:
+    rng = np.random.default_rng(2)
+    C = rng.normal(size=(4, 9, 2))
+    low, high = spline_range(C, ends)
+    Q = spline_profile_derivatives(C, FINE, ends).value
+    # exact extremes ≤ / ≥ the sampled ones, and within the grid's resolution (Δξ² |Q''| / 8) of them
+    assert np.all(low <= Q.min(axis=1) + 1e-12) and np.all(high >= Q.max(axis=1) - 1e-12)
+    np.testing.assert_allclose(low, Q.min(axis=1), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(high, Q.max(axis=1), rtol=0, atol=1e-7)
+    motion = np.sort(rng.uniform(0.0, 1.0, size=(4, 5)), axis=1)
+    motion[:, 0], motion[:, -1] = 0.0, 1.0
+    lam1 = profile_derivatives(rng.normal(size=(4, 5, 1)), motion, FINE, ends)[1].first
+    np.testing.assert_allclose(motion_slope_minimum(motion, ends), lam1.min(axis=1), rtol=0, atol=1e-7)
+
+
+def test_knot_crossings_and_breakpoint_jerk_with_acceleration_ends() -> None:
+    rng = np.random.default_rng(3)
+    path = rng.normal(size=(1, 5, 2))
+    motion = np.array([[0.0, 0.15, 0.45, 0.8, 1.0]])
+    ends = "acceleration"
+    Q, lam = profile_derivatives(path, motion, FINE, ends)
+    lam_of = CubicSpline(FINE, lam.value[0])
+    at = knot_crossing_samples(path, motion, ends)
+    for k, level in enumerate((0.25, 0.5, 0.75)):
+        xi = brentq(lambda x, level=level: lam_of(x) - level, 0.0, 1.0, xtol=1e-14)
+        i = int(np.searchsorted(FINE, xi))
+        np.testing.assert_allclose(at.value[0, k], Q.value[0, i], rtol=0, atol=1e-4)  # grid's Δξ times |Q'|
+    # the one-sided jerks at the breakpoints: the sampled jerk just left and right of each lies among them
+    jerk = breakpoint_jerk(path, motion, ends)[0]
+    for xi in rest_spline(5, ends).breaks[1:-1]:
+        for side in (-1, 1):
+            i = int(np.searchsorted(FINE, xi)) + side * 2
+            assert np.min(np.max(np.abs(jerk - Q.third[0, i]), axis=1)) <= 1e-3 * np.abs(Q.third).max()
+
+
+# -------------------------------------------------------------------------------------------------- motion times
+
+
+def test_motion_times_invert_the_motion_spline() -> None:
+    ordinates = np.array([0.0, 0.05, 0.3, 0.8, 1.0])
+    lam = np.array([0.0, 0.2, 1 / 3, 0.9, 1.0])
+    xi = motion_times(ordinates, lam, "acceleration")
+    back = motion_derivatives(ordinates[None], xi, "acceleration").value[0]
+    np.testing.assert_allclose(back, lam, rtol=0, atol=1e-14)
+    assert np.all(np.diff(xi) > 0)

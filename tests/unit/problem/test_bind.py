@@ -1,15 +1,17 @@
-"""`build_problem`: the task bound to its robot, and each of its error branches naming the file and the field."""
+"""`build_problem`: the task bound to its robot, and each of its error branches naming the file and the field; the
+limits from the URDF, a limits file and the task, and where each came from; rest torques beyond the efforts refused."""
 
 from __future__ import annotations
 
+from importlib.metadata import distribution
 from pathlib import Path
 
 import numpy as np
 import pytest
-from data import task_text
+from data import DATA, task_text
 
-from trajplan.errors import TaskError
-from trajplan.io.toml_task import parse_task
+from trajplan.errors import InfeasibleTaskError, TaskError
+from trajplan.io.toml_task import load_task, parse_task
 from trajplan.problem.bind import build_problem
 from trajplan.robot.model import replace_joint_data
 from trajplan.robot.urdf import load_robot
@@ -17,6 +19,10 @@ from trajplan.robot.urdf import load_robot
 ROOT = Path(__file__).resolve().parents[3]
 IBM = ROOT / "robots" / "ibm7535.urdf"
 TEXT = task_text("ibm-small.toml")
+PANDA = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
+PANDA = PANDA / "panda_description" / "urdf" / "panda.urdf"
+PANDA_START = "[0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5]"
+PANDA_GOAL = "[1.0, 0.3, 0.4, -1.2, 0.5, 2.2, -0.5]"
 
 
 def _task(tmp_path: Path, old: str = "", new: str = ""):
@@ -78,3 +84,63 @@ def test_every_joint_needs_an_effort_limit(tmp_path: Path) -> None:
     # ... which the task may give
     fixed = _task(tmp_path, "[objective]", "[limits]\neffort = { j2 = 9.0 }\n\n[objective]")
     np.testing.assert_array_equal(build_problem(fixed, unlimited).limits.effort, [25.0, 9.0])
+
+
+# -------------------------------------------------------------------- limits from the URDF, a limits file and the task
+
+
+def _panda_task(tmp_path: Path, body: str, name: str = "task.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(
+        f'name = "t"\nrobot = "{PANDA.as_posix()}"\n[motion]\nstart = {PANDA_START}\ngoal = {PANDA_GOAL}\n{body}'
+    )
+    return path
+
+
+def _load_problem(path: Path):
+    task = load_task(path)
+    return build_problem(task, load_robot(task.robot_path, task.tip_link))
+
+
+def test_the_tasks_limits_override_the_file(tmp_path: Path) -> None:
+    path = _panda_task(tmp_path, "[limits]\nacceleration = { panda_joint2 = 3.0 }\n")
+    path.write_text(f'limits_file = "{(DATA / "panda_joint_limits.yaml").as_posix()}"\n' + path.read_text())
+    problem = _load_problem(path)
+    assert problem.limits.acceleration[1] == 3.0 and problem.limits.acceleration[0] == 15.0
+    assert problem.limit_sources["acceleration"][:2] == ("panda_joint_limits.yaml", "task")
+
+
+def test_one_value_applies_to_every_joint(tmp_path: Path) -> None:
+    problem = _load_problem(_panda_task(tmp_path, '[limits]\nacceleration = 10\njerk = "2*pi*100"\n'))
+    np.testing.assert_array_equal(problem.limits.acceleration, np.full(7, 10.0))
+    np.testing.assert_allclose(problem.limits.jerk, np.full(7, 200 * np.pi), rtol=1e-15)
+    assert problem.limit_sources["jerk"] == ("task",) * 7 and problem.limit_sources["velocity"] == ("URDF",) * 7
+    with pytest.raises(TaskError, match=r"limits\.acceleration: expected a positive number"):
+        load_task(_panda_task(tmp_path, "[limits]\nacceleration = -1\n"))
+
+
+def test_drake_acceleration_attributes_are_limits(tmp_path: Path) -> None:
+    urdf = (DATA / "one_joint.urdf").read_text()
+    assert "<limit " in urdf
+    urdf = urdf.replace("<robot ", '<robot xmlns:drake="http://drake.mit.edu" ', 1)
+    urdf = urdf.replace("<limit ", '<limit drake:acceleration="4.5" ', 1)
+    (tmp_path / "drake.urdf").write_text(urdf)
+    (tmp_path / "t.toml").write_text('name = "t"\nrobot = "drake.urdf"\n[motion]\nstart = [0.0]\ngoal = [1.0]\n')
+    problem = _load_problem(tmp_path / "t.toml")
+    assert problem.limits.acceleration[0] == 4.5
+    assert problem.limit_sources["acceleration"] == ("URDF drake:acceleration",)
+    assert problem.limit_sources["jerk"] == ("none",)
+
+
+def test_coulomb_friction_counts_when_the_motion_must_leave_with_zero_acceleration(tmp_path: Path) -> None:
+    # one joint without gravity torque: leaving the start needs |±Fs| ≤ τmax with "acceleration" ends only
+    for ends, refused in (("acceleration", True), ("velocity", False)):
+        (tmp_path / "t.toml").write_text(
+            f'name = "t"\nrobot = "{(DATA / "one_joint.urdf").as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.0]\n'
+            f'ends = "{ends}"\n[limits]\neffort = [2.0]\n[dynamics]\ncoulomb = [2.5]\n'
+        )
+        if refused:
+            with pytest.raises(InfeasibleTaskError, match="gravity torque with Coulomb friction"):
+                _load_problem(tmp_path / "t.toml")
+        else:
+            _load_problem(tmp_path / "t.toml")

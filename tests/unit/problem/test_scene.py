@@ -1,8 +1,9 @@
 """The robot in its cell (README §Via points and obstacles): the scene built from a task, its distances and their
-joint Jacobians, and the task's [[obstacle]], [[motion.via]] and [collision] keys.
+joint Jacobians, and what the task's [[obstacle]] and [collision] keys refuse. (Their parsing, and [[motion.via]]'s:
+tests/unit/io/test_toml_task.py; via points in the chromosome: tests/unit/method/test_chromosome.py.)
 
 Independent references: the scene's primitives against `dynamics.collision_poses` (itself checked against
-Pinocchio's geometry placements in test_collision_geometry.py), the Jacobians against central differences, a
+Pinocchio's geometry placements in tests/unit/robot/test_dynamics.py), the Jacobians against central differences, a
 box's containing capsule against its corners, the distances against brute-force point sampling.
 """
 
@@ -15,8 +16,6 @@ import pytest
 
 from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.io.toml_task import load_task
-from trajplan.method.chromosome import chromosome_layout, decode, encode, seed_individuals
-from trajplan.method.profile import motion_derivatives, motion_times
 from trajplan.problem.bind import build_problem
 from trajplan.robot.collision import scene_distance_jacobians, scene_distances, scene_primitives
 from trajplan.robot.dynamics import collision_poses
@@ -150,59 +149,3 @@ def test_a_goal_inside_an_obstacle_is_infeasible_naming_link_and_obstacle(tmp_pa
     body = f'[[obstacle]]\nshape = "sphere"\ncenter = [{centre}]\nradius = 0.01\n' + L3_SPHERES
     with pytest.raises(InfeasibleTaskError, match=r"motion\.goal: link '\w+' is inside obstacle\[0\] \(sphere\)"):
         _problem(tmp_path, body)
-
-
-@pytest.mark.parametrize(
-    "body, field",
-    [
-        ('[[obstacle]]\nshape = "cone"\n', "obstacle[0].shape"),
-        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0, 0]\n', "obstacle[0].radius"),
-        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0]\nradius = 1\n', "obstacle[0].center"),
-        ('[[obstacle]]\nshape = "box"\ncenter = [0, 0, 0]\nsize = [1, 0, 1]\n', "obstacle[0].size"),
-        ('[[obstacle]]\nshape = "capsule"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = -1\n', "obstacle[0].radius"),
-        ('[[obstacle]]\nshape = "sphere"\ncenter = [0, 0, 0]\nradius = 1\nsize = [1, 1, 1]\n', "obstacle[0].size"),
-        ("[collision]\nmargin = -0.1\n", "collision.margin"),
-        ('[[collision.link]]\nname = "l1"\nspheres = [[0, 0, 0, 0]]\n', "collision.link[0].spheres[0][3]"),
-        ('[[collision.link]]\nname = "l1"\nspheres = []\n', "collision.link[0].spheres"),
-        ("[[motion.via]]\ntolerance = 0.1\n", "motion.via[0].q"),
-        ('[[motion.via]]\nq = [0, "pi/"]\n', "motion.via[0].q[1]"),
-        ("[[motion.via]]\nq = [0, 0, 0]\ntolerance = -1\n", "motion.via[0].tolerance"),
-        ("[[motion.via]]\nq = [0, 0, 0]\nspeed = 1\n", "motion.via[0].speed"),
-    ],
-)
-def test_bad_obstacle_via_and_collision_keys_name_the_field(tmp_path: Path, body: str, field: str) -> None:
-    path = tmp_path / "bad.toml"
-    text = f'robot = "{ARM}"\n[motion]\nstart = [0, 0, 0]\ngoal = [1, 0, 0]\n{body}'
-    if body.startswith("[[motion.via]]"):  # a sub-table of [motion]: written inside it
-        text = f'robot = "{ARM}"\n[motion]\nstart = [0, 0, 0]\ngoal = [1, 0, 0]\n' + body
-    path.write_text(text)
-    with pytest.raises(TaskError) as info:
-        load_task(path)
-    assert str(path) in str(info.value) and f"{field}:" in str(info.value)
-
-
-def test_via_knots_are_fixed_in_the_path_and_the_seed_runs_through_them() -> None:
-    start, goal = np.array([0.0, 1.0]), np.array([2.0, -1.0])
-    via = np.array([[0.5, 2.0], [1.5, 0.0]])
-    layout = chromosome_layout(start, goal, np.full(2, -np.inf), np.full(2, np.inf), 5, 5, via=via)
-    assert layout.path_knots == 13 and list(layout.fixed_knots) == [4, 8]  # 3 segments of 4 intervals
-    np.testing.assert_allclose(layout.via_lam, [1 / 3, 2 / 3], rtol=0, atol=1e-15)
-    genes = np.random.default_rng(2).uniform(layout.gene_lower, layout.gene_upper, (6, layout.n_genes))
-    path, motion = decode(layout, genes)
-    np.testing.assert_array_equal(path[:, [0, 4, 8, 12]], np.broadcast_to([start, *via, goal], (6, 4, 2)))
-    np.testing.assert_array_equal(
-        encode(layout, path, motion), np.concatenate([genes[:, :18], np.sort(genes[:, 18:], axis=-1)], axis=-1)
-    )
-    seed_path, _ = decode(layout, seed_individuals(layout)[:1])
-    np.testing.assert_allclose(seed_path[0, 2], 0.5 * (start + via[0]), rtol=0, atol=1e-15)  # linear per segment
-    # gene bounds span the via points too (joint 1 reaches 2.0 at via 0, above both ends)
-    assert layout.gene_upper[1] >= 2.0
-
-
-def test_motion_times_invert_the_motion_spline() -> None:
-    ordinates = np.array([0.0, 0.05, 0.3, 0.8, 1.0])
-    lam = np.array([0.0, 0.2, 1 / 3, 0.9, 1.0])
-    xi = motion_times(ordinates, lam, "acceleration")
-    back = motion_derivatives(ordinates[None], xi, "acceleration").value[0]
-    np.testing.assert_allclose(back, lam, rtol=0, atol=1e-14)
-    assert np.all(np.diff(xi) > 0)

@@ -1,0 +1,49 @@
+"""The memory budget (issue 12): sizes as a user writes them, the default bound, and the solver's constants that the
+estimate mirrors without importing the solver. The estimate against measured peaks: feature/test_faults_input.py."""
+
+from __future__ import annotations
+
+import pytest
+
+from trajplan.plan import evaluate, refine, solve
+from trajplan.problem import budget
+from trajplan.problem.budget import parse_size
+
+
+@pytest.mark.parametrize(
+    ("text", "size"),
+    [
+        ("2G", 2 * 2**30),
+        ("500M", 500 * 2**20),
+        ("500m", 500 * 2**20),
+        ("1.5GiB", 3 * 2**29),
+        ("1.5 GB", 3 * 2**29),
+        ("64K", 65536),
+        ("4096", 4096),
+        ("4096B", 4096),
+        ("1T", 2**40),
+    ],
+)
+def test_parse_size(text: str, size: int) -> None:
+    assert parse_size(text) == size
+
+
+@pytest.mark.parametrize("text", ["", "G", "2X", "-1G", "0", "0.1B", "1e3", "2 G B", "inf"])
+def test_parse_size_refuses(text: str) -> None:
+    with pytest.raises(ValueError, match="expected a size"):
+        parse_size(text)
+
+
+def test_the_default_bound_is_half_the_physical_memory() -> None:
+    import os
+
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert budget.default_memory_bound() == total // 2
+
+
+def test_the_budget_mirrors_the_solver_constants() -> None:
+    # budget.py models the solver's arrays without importing it (the module map): the sizes must agree.
+    assert budget.DENSE_FACTOR == evaluate.DENSE_FACTOR
+    assert budget.RECHECK_CANDIDATES == solve.RECHECK_CANDIDATES
+    assert budget.SAMPLES_PER_PIECE == refine.SAMPLES_PER_PIECE
+    assert budget.CLEARANCE_REFINE == refine.CLEARANCE_REFINE
