@@ -1,5 +1,5 @@
-"""Data made for the tests: TOML tasks, URDFs, golden values, the closed-form arm of `data.arm2r`, and the
-hand-built solution and figure-text checks of `data.plots`.
+"""Data made for the tests: TOML tasks, URDFs, golden values, the closed-form arm of `data.arm2r`, the URDF texts
+and published arms of `data.urdfs`, and the hand-built solution and figure-text checks of `data.plots`.
 
 Test modules import this package as ``data`` (pytest puts ``tests/`` on ``sys.path`` for its conftest.py).
 """

@@ -1,13 +1,18 @@
-"""Batched Newton–Euler against analytic models, its own per-state loop, and the power identity."""
+"""Batched Newton–Euler against analytic models, its own per-state loop, and the power identity; the collision
+primitives' poses at q against Pinocchio's geometry placements (tests/data/collision_arm.urdf, example-robot-data's
+UR5 and Panda)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from data.urdfs import COLLISION_ARM, EXAMPLE_SHARE, PANDA, PANDA_PRIMITIVES, UR5, load_quietly
 
 from trajplan.robot.dynamics import (
+    collision_poses,
     friction_torques,
     gravity_torques,
     inverse_dynamics,
@@ -196,3 +201,99 @@ def test_tip_pose_is_the_last_body_pose_times_the_offset(rpr: RobotModel) -> Non
 def test_wrong_shape_is_rejected(rpr: RobotModel) -> None:
     with pytest.raises(ValueError, match=r"\(\.\.\., 3\)"):
         inverse_dynamics(rpr, np.zeros(2), np.zeros(2), np.zeros(2))
+
+
+# --- collision poses, against Pinocchio ------------------------------------------------------------
+
+
+# Same products of 4x4 transforms in double precision (measured gaps ~1e-16 m); 1e-9 m still catches any
+# wrong frame, since a slip of origin or order moves a primitive by centimetres.
+ATOL = 1e-9
+PIN_SHAPES = {"Box": "box", "Sphere": "sphere", "Cylinder": "capsule"}
+
+
+def _pinocchio(urdf: Path, robot: RobotModel) -> tuple[pin.Model, pin.GeometryModel]:
+    """Pinocchio's model and collision geometry, with the joints we lock (off the chain) locked at 0."""
+    model = pin.buildModelFromUrdf(str(urdf))
+    geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION, package_dirs=[str(EXAMPLE_SHARE)])
+    locked = [j for j in range(1, model.njoints) if model.names[j] not in robot.joint_names]
+    if locked:
+        model, geometry = pin.buildReducedModel(model, geometry, locked, pin.neutral(model))
+    assert tuple(model.names[1:]) == robot.joint_names and model.nq == robot.n_dof  # no continuous joints
+    return model, geometry
+
+
+def _pin_primitives(model: pin.Model, geometry: pin.GeometryModel) -> list[tuple[int, str, str, np.ndarray]]:
+    """(index, link, kind, size) of Pinocchio's primitives in file order, sizes in our convention."""
+    out = []
+    for g, obj in enumerate(geometry.geometryObjects):
+        shape = type(obj.geometry).__name__
+        if shape not in PIN_SHAPES:  # a mesh (BVHModel…), which we skip
+            continue
+        if shape == "Box":
+            size = 2.0 * np.asarray(obj.geometry.halfSide)
+        elif shape == "Sphere":
+            size = np.array([obj.geometry.radius, 0.0, 0.0])
+        else:
+            size = np.array([obj.geometry.radius, 2.0 * obj.geometry.halfLength, 0.0])
+        out.append((g, model.frames[obj.parentFrame].name, PIN_SHAPES[shape], size))
+    return out
+
+
+@pytest.mark.parametrize("urdf", [COLLISION_ARM, UR5, PANDA, PANDA_PRIMITIVES], ids=lambda p: p.stem)
+def test_collision_poses_match_pinocchio(urdf: Path) -> None:
+    robot = load_quietly(urdf)
+    model, geometry = _pinocchio(urdf, robot)
+    primitives = _pin_primitives(model, geometry)
+    ours = robot.collision
+    assert [(link, kind) for _, link, kind, _ in primitives] == list(zip(ours.link, ours.kind, strict=True))
+    # 1e-12 m: both read the same decimal text (hpp-fcl stores half sizes, exact in binary)
+    np.testing.assert_allclose(ours.size, [size for *_, size in primitives], rtol=0, atol=1e-12)
+
+    rng = np.random.default_rng(13)
+    low, high = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    q = rng.uniform(low, high, size=(16, robot.n_dof))
+    q[0] = 0.0  # the configuration at which locked joints are held
+    data, geometry_data = model.createData(), geometry.createData()
+    expected = np.empty((len(q), len(primitives), 4, 4))
+    for s, state in enumerate(q):
+        pin.updateGeometryPlacements(model, data, geometry, geometry_data, state)
+        for k, (g, *_) in enumerate(primitives):
+            expected[s, k] = geometry_data.oMg[g].homogeneous
+    np.testing.assert_allclose(collision_poses(robot, q), expected, rtol=0, atol=ATOL)
+
+
+def test_each_capsule_is_its_cylinder_with_caps() -> None:
+    """The capsule's segment ends are Pinocchio's cylinder end centres, and its radius the cylinder's:
+    so every point of the cylinder lies within the radius of the segment, and no more is added than the caps."""
+    robot = load_quietly(PANDA_PRIMITIVES)
+    model, geometry = _pinocchio(PANDA_PRIMITIVES, robot)
+    q = np.random.default_rng(2).uniform(robot.lower, robot.upper, size=robot.n_dof)
+    data, geometry_data = model.createData(), geometry.createData()
+    pin.updateGeometryPlacements(model, data, geometry, geometry_data, q)
+    cylinders = [
+        (g, obj) for g, obj in enumerate(geometry.geometryObjects) if type(obj.geometry).__name__ == "Cylinder"
+    ]
+    poses = collision_poses(robot, q)
+    capsules = [k for k, kind in enumerate(robot.collision.kind) if kind == "capsule"]
+    assert len(capsules) == len(cylinders) == 13
+    for k, (g, obj) in zip(capsules, cylinders, strict=True):
+        radius, length = robot.collision.size[k, :2]
+        ours = poses[k] @ np.array([[0, 0, -length / 2, 1], [0, 0, length / 2, 1]]).T
+        half = obj.geometry.halfLength
+        theirs = geometry_data.oMg[g].homogeneous @ np.array([[0, 0, -half, 1], [0, 0, half, 1]]).T
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=ATOL)
+        assert radius == obj.geometry.radius
+
+
+def test_collision_poses_are_batched_with_batch_axes_first() -> None:
+    robot = load_quietly(COLLISION_ARM)
+    q = np.random.default_rng(5).uniform(robot.lower, robot.upper, size=(3, 4, robot.n_dof))
+    poses = collision_poses(robot, q)
+    assert poses.shape == (3, 4, robot.collision.n_primitives, 4, 4)
+    bodies = link_poses(robot, q)
+    for k, b in enumerate(robot.collision.body):
+        carrier = np.broadcast_to(np.eye(4), (3, 4, 4, 4)) if b == 0 else bodies[..., b - 1, :, :]
+        # the same product, one primitive at a time: equal but for the summation order of a 4x4 product
+        np.testing.assert_allclose(poses[..., k, :, :], carrier @ robot.collision.pose[k], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(collision_poses(robot, q[1, 2]), poses[1, 2], rtol=0, atol=1e-15)
