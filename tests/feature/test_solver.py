@@ -1,11 +1,10 @@
-"""The solver's steps against independent versions: binding limits, the dense re-check, J from the torques,
-and the process-level allocator setting, which only entry points that own their process make."""
+"""Whole solves against independent versions: J from the torques, `verify_solution` on a changed robot and a wrong
+value, and the process-level allocator setting, which only entry points that own their process make. The solver's
+steps without a solve (binding limits, the dense re-check): tests/unit/plan/."""
 
 from __future__ import annotations
 
 import dataclasses
-import platform
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +18,6 @@ from trajplan.cli.app import app
 from trajplan.io.hdf5 import write_solution
 from trajplan.io.result import read_solution
 from trajplan.io.toml_task import load_task, parse_task, with_overrides
-from trajplan.method.admissible import LimitUsage
-from trajplan.method.chromosome import chromosome_layout, decode
-from trajplan.method.genetic import Fitness, rank_order
 from trajplan.plan import evaluate, solve
 from trajplan.plan.verify import verify_solution
 from trajplan.problem.bind import build_problem
@@ -40,11 +36,6 @@ def _tiny(path: Path, **overrides: int):
 
 
 # ------------------------------------------------------------------------------------------------ the allocator
-
-
-def test_allocator_is_set_exactly_on_glibc() -> None:
-    on_glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
-    assert solve.reuse_freed_memory() is on_glibc
 
 
 def test_the_library_leaves_the_allocator_alone(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -66,72 +57,6 @@ def test_entry_points_that_own_their_process_set_it(monkeypatch: pytest.MonkeyPa
     (job,) = plan_jobs(tmp_path, tmp_path / "batch", plots=False)
     assert run_job(job).status == "ok"  # a batch worker: in a real batch, its own process
     assert calls == ["cli", "worker"]
-
-
-# --------------------------------------------------------------------------------------------- binding limits
-
-
-def _usage(**given: list[float]) -> LimitUsage:
-    kinds = ("position", "velocity", "acceleration", "jerk", "effort")
-    return LimitUsage(**{k: np.asarray(given.get(k, [0.0, 0.0])) for k in kinds})
-
-
-def test_binding_limit_names_every_limit_met_with_equality() -> None:
-    names = ("shoulder", "elbow")
-    assert evaluate.binding_limit(_usage(velocity=[0.3, 0.99]), names) == "none"
-    assert evaluate.binding_limit(_usage(effort=[0.2, 1.0]), names) == "effort of joint 'elbow'"
-    tolerance = evaluate.BINDING_TOLERANCE
-    usage = _usage(velocity=[1.0 - tolerance, 1.0 - 2 * tolerance], jerk=[0.5, 1.0 + 1e-12], effort=[1.0, 0.0])
-    # In the order of LIMIT_KINDS, then joints; within the tolerance of 1 counts, twice the tolerance does not.
-    assert evaluate.binding_limit(usage, names) == (
-        "velocity of joint 'shoulder', jerk of joint 'elbow', effort of joint 'shoulder'"
-    )
-
-
-# ---------------------------------------------------------------------------------------------- dense re-check
-
-
-def _population(problem, n_pop: int, seed: int):
-    opt = problem.task.optimizer
-    layout = chromosome_layout(
-        problem.start, problem.goal, problem.limits.lower, problem.limits.upper, opt.path_knots, opt.motion_knots
-    )
-    rng = np.random.default_rng(seed)
-    genes = rng.uniform(layout.gene_lower, layout.gene_upper, size=(n_pop, layout.gene_lower.size))
-    return layout, genes
-
-
-def test_dense_recheck_keeps_the_best_on_the_dense_grid_among_the_best_feasible() -> None:
-    task, robot = _tiny(TASK)
-    problem = build_problem(task, robot)
-    layout, genes = _population(problem, 160, seed=31)
-    coarse = evaluate.evaluate_profiles(problem, *decode(layout, genes), task.optimizer.samples)
-    fitness = Fitness(value=coarse.value, violation=coarse.admissible.violation)
-    chosen = solve.dense_recheck(problem, layout, genes, fitness)
-    # Loop version: each of the RECHECK_CANDIDATES best feasible individuals alone on the dense grid.
-    n_dense = evaluate.DENSE_FACTOR * (task.optimizer.samples - 1) + 1
-    order = [p for p in rank_order(fitness) if fitness.violation[p] == 0][: solve.RECHECK_CANDIDATES]
-    dense_J = []
-    for p in order:
-        one = evaluate.evaluate_profiles(problem, *decode(layout, genes[p : p + 1]), n_dense)
-        dense_J.append(one.value[0] if one.admissible.violation[0] == 0 else np.inf)
-    expected = order[int(np.argmin(dense_J))]
-    np.testing.assert_array_equal(chosen, genes[expected : expected + 1])
-    # Both filters were exercised: infeasible individuals skipped, and the cut at RECHECK_CANDIDATES.
-    assert np.count_nonzero(fitness.violation > 0) > 0 and len(order) == solve.RECHECK_CANDIDATES
-
-
-def test_dense_recheck_refuses_profiles_that_break_a_limit_between_samples() -> None:
-    task, robot = _tiny(TASK)
-    problem = build_problem(task, robot)
-    layout, genes = _population(problem, 8, seed=5)
-    # Position limits that every random path crosses: no candidate is feasible on the dense grid, whatever the
-    # fitness it was given (here: all "feasible").
-    tight = dataclasses.replace(
-        problem, limits=dataclasses.replace(problem.limits, lower=np.array([-0.01, -0.7]), upper=np.array([0.44, 0.7]))
-    )
-    claimed = Fitness(value=np.arange(8.0), violation=np.zeros(8))
-    assert solve.dense_recheck(tight, layout, genes, claimed) is None
 
 
 # --------------------------------------------------------------------------------------------- J, independently

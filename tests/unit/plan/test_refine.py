@@ -1,4 +1,5 @@
-"""The local refinement (README §Refinement): its derivatives against independent ones, its closed-form optima."""
+"""The local refinement (README §Refinement): its derivatives against independent ones, its closed-form optima,
+its seeds. In whole solves: tests/feature/test_refinement.py."""
 
 from __future__ import annotations
 
@@ -9,11 +10,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from trajplan.io.toml_task import load_task, with_overrides
-from trajplan.method.profile import SplineProfile, fit_spline, xi_grid
+from trajplan.io.toml_task import load_task
+from trajplan.method.profile import fit_spline, xi_grid
 from trajplan.plan.refine import refine_profile, spline_seeds, stage_grid, stage_model, torque_jacobians
-from trajplan.plan.solve import solve_problem
-from trajplan.plan.verify import verify_solution
 from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
 
@@ -117,29 +116,6 @@ def test_seeds_are_distinct_basins() -> None:
     assert all(C.shape == (9, 1) and xi.shape == (0,) for C, _, xi in seeds)
 
 
-@pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
-def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_search(
-    tmp_path: Path, limits: str, expected: float
-) -> None:
-    problem = _problem(tmp_path, limits)  # the task's defaults: a small search, then the refinement
-    solution = solve_problem(problem)
-    assert isinstance(solution.profile, SplineProfile)
-    assert expected <= solution.T <= expected * 1.005
-    assert solution.history.search_J >= solution.J  # never worse than the search alone
-    assert verify_solution(solution).ok
-    stages = solution.history.stages
-    assert stages and all(s.status == "converged" for s in stages) and stages[-1].knots <= 33
-
-
-def test_without_refinement_the_search_alone_is_the_result(tmp_path: Path) -> None:
-    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
-    problem = build_problem(with_overrides(problem.task, refine=False, population=20, generations=10), problem.robot)
-    solution = solve_problem(problem)
-    assert not isinstance(solution.profile, SplineProfile) and solution.history.stages == ()
-    assert solution.history.search_J == solution.J
-    assert CLOSED_FORMS[0][1] * 1.005 < solution.T  # the thesis's profile cannot follow a bang-bang motion
-
-
 def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     # Two seeds of one convex-like problem (one joint, an acceleration limit) end the first stage at the same
     # optimum: the finer stage runs once, not once per seed.
@@ -152,19 +128,3 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     )
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
-
-
-def test_a_joint_that_need_not_move_stays_still(tmp_path: Path) -> None:
-    # Minimum time on the planar 3R with kinematic limits only (the efforts are far: folding the arm to lower its
-    # inertia would gain nothing): joint 3 starts and ends at 0, and nothing in J holds it there, since only the
-    # slowest joint sets T. The result moves it less than 1e-3 rad (README §Refinement, ties).
-    robot = ROOT / "robots" / "planar3r.urdf"
-    (tmp_path / "task.toml").write_text(
-        f'name = "t"\nrobot = "{robot.as_posix()}"\ngravity = [0.0, 0.0, 0.0]\n[motion]\nstart = [0.0, -1.0, 0.0]\n'
-        "goal = [2.0, 0.0, 0.0]\n[limits]\nacceleration = 8.0\njerk = [10.0, 15.0, 20.0]\neffort = 1e4\n"
-    )
-    task = load_task(tmp_path / "task.toml")
-    solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
-    q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
-    assert np.max(np.abs(q[:, 2])) <= 1e-3
-    assert verify_solution(solution).ok

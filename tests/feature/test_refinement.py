@@ -1,0 +1,80 @@
+"""The local refinement in whole solves (README §Refinement): a default solve reaches the closed-form minimum time
+and is never worse than the search; without it the search alone is the result; a joint that need not move stays
+still. The refinement's own steps, against Pinocchio and central differences: tests/unit/plan/test_refine.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trajplan.io.toml_task import load_task, with_overrides
+from trajplan.method.profile import SplineProfile
+from trajplan.plan.solve import solve_problem
+from trajplan.plan.verify import verify_solution
+from trajplan.problem.bind import build_problem
+from trajplan.robot.urdf import load_robot
+
+ROOT = Path(__file__).resolve().parents[2]
+ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
+
+
+def _problem(
+    tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT, ends: str = "velocity"
+):
+    (tmp_path / "task.toml").write_text(
+        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\nends = "{ends}"\n'
+        f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
+    )
+    task = load_task(tmp_path / "task.toml")
+    return build_problem(task, load_robot(task.robot_path))
+
+
+# One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is
+# bang-bang, which the spline approaches as its knots double (the issue's bound: 0.5 %; measured 0.20-0.26 % at
+# 17 knots, 0.07-0.15 % at 33).
+CLOSED_FORMS = [
+    ("acceleration = [3.0]\neffort = [1000.0]", 2 * np.sqrt(1.2 / 3.0)),  # T = 2√(Δq/a)
+    ("velocity = [1.0]\nacceleration = [3.0]\neffort = [1000.0]", 1.2 / 1.0 + 1.0 / 3.0),  # trapezoid Δq/v + v/a
+    ("effort = [4.0]", 2 * np.sqrt(1.2 * 0.5 / 4.0)),  # T = 2√(Δq I/τ)
+]
+
+
+@pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
+def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_search(
+    tmp_path: Path, limits: str, expected: float
+) -> None:
+    problem = _problem(tmp_path, limits)  # the task's defaults: a small search, then the refinement
+    solution = solve_problem(problem)
+    assert isinstance(solution.profile, SplineProfile)
+    assert expected <= solution.T <= expected * 1.005
+    assert solution.history.search_J >= solution.J  # never worse than the search alone
+    assert verify_solution(solution).ok
+    stages = solution.history.stages
+    assert stages and all(s.status == "converged" for s in stages) and stages[-1].knots <= 33
+
+
+def test_without_refinement_the_search_alone_is_the_result(tmp_path: Path) -> None:
+    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
+    problem = build_problem(with_overrides(problem.task, refine=False, population=20, generations=10), problem.robot)
+    solution = solve_problem(problem)
+    assert not isinstance(solution.profile, SplineProfile) and solution.history.stages == ()
+    assert solution.history.search_J == solution.J
+    assert CLOSED_FORMS[0][1] * 1.005 < solution.T  # the thesis's profile cannot follow a bang-bang motion
+
+
+def test_a_joint_that_need_not_move_stays_still(tmp_path: Path) -> None:
+    # Minimum time on the planar 3R with kinematic limits only (the efforts are far: folding the arm to lower its
+    # inertia would gain nothing): joint 3 starts and ends at 0, and nothing in J holds it there, since only the
+    # slowest joint sets T. The result moves it less than 1e-3 rad (README §Refinement, ties).
+    robot = ROOT / "robots" / "planar3r.urdf"
+    (tmp_path / "task.toml").write_text(
+        f'name = "t"\nrobot = "{robot.as_posix()}"\ngravity = [0.0, 0.0, 0.0]\n[motion]\nstart = [0.0, -1.0, 0.0]\n'
+        "goal = [2.0, 0.0, 0.0]\n[limits]\nacceleration = 8.0\njerk = [10.0, 15.0, 20.0]\neffort = 1e4\n"
+    )
+    task = load_task(tmp_path / "task.toml")
+    solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
+    q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
+    assert np.max(np.abs(q[:, 2])) <= 1e-3
+    assert verify_solution(solution).ok
