@@ -2,7 +2,8 @@
 plane of a planar motion or in 3-D, with the tip's path, and its texts readable.
 
 The planar 3R's poses are checked against its closed-form kinematics (links 0.7, 0.5, 0.5 m along x, axes z:
-robots/planar3r.urdf) as well as against `link_poses`; the PUMA's against `link_poses` and `tip_pose`.
+robots/planar3r.urdf) as well as against `link_poses`; the PUMA's against `link_poses` and `tip_pose`. Both are
+drawn from tiny solves of the thesis tasks (a feature test: the figures of tests/unit/plots/ need no solve).
 """
 
 from __future__ import annotations
