@@ -1,7 +1,7 @@
 """A closed-form two-link planar arm, independent of trajplan's dynamics (Lagrange's equations, written out).
 
 Point links with inertia about their centres of mass, gravity in the arm's plane (q = 0 is horizontal). Shared by
-tests/unit/test_admissible.py and tests/unit/test_criterion.py as their oracle.
+tests/unit/method/test_admissible.py and tests/unit/method/test_criterion.py as their oracle.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- A small arm written for tests/unit/test_collision_geometry.py: every URDF collision primitive (box, sphere,
+<!-- A small arm written for the collision tests of tests/unit/robot/: every URDF collision primitive (box, sphere,
      cylinder), with and without <origin>, on the root, on chain links, on links behind fixed joints and on locked
      fingers; a mesh-only link and a link without <collision>. The mesh is example-robot-data's (a test dependency),
      so that Pinocchio, which loads meshes, can read this file; trajplan never loads it. -->

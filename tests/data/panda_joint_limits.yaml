@@ -1,6 +1,6 @@
 # MoveIt's joint_limits.yaml for the Franka Emika Panda, in the format of panda_moveit_config (moveit_resources),
 # with Franka's published joint limits (Franka Control Interface documentation, "Robot and interface
-# specifications": q̇max, q̈max, q⃛max, τmax). Used by tests/unit/test_limits_file.py.
+# specifications": q̇max, q̈max, q⃛max, τmax). Used by tests/unit/io/test_moveit.py and problem/test_bind.py.
 default_velocity_scaling_factor: 0.1
 default_acceleration_scaling_factor: 0.1
 joint_limits:

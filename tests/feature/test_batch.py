@@ -1,6 +1,6 @@
 """End to end: `trajplan batch`: failures reported, not fatal; identical results on 1 or 2 processes; --resume;
 --runs; the options shared with `solve`; and (slow) the whole thesis batch. Signals, killed processes and
-unwritable output: tests/e2e/test_faults_batch.py."""
+unwritable output: tests/feature/test_faults_batch.py."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ ROBOTS = ROOT / "robots"
 # a deadline the machine must meet (each wait ends as soon as the state is reached).
 GUARD = 300.0
 # A solve in ~50 ms: these tests check the batch's plumbing. Without the local refinement (checked by
-# tests/unit/test_refinement.py), which would make each solve seconds long.
+# tests/unit/plan/test_refine.py), which would make each solve seconds long.
 TINY = "[optimizer]\npopulation = 12\ngenerations = 5\nsamples = 21\nrefine = false\n"
 
 IBM_TASK = f"""
@@ -67,7 +67,7 @@ goal = ["pi", 0.0, 0.0]
 
 BAD_TASK = IBM_TASK.replace("alpha = 0.5", "alpha = 1.5")  # outside [0, 1]
 
-# Gravity alone exceeds joint 2's effort (tests/e2e/test_cli.py). The worker loads puma560.urdf, which warns
+# Gravity alone exceeds joint 2's effort (tests/feature/test_cli.py). The worker loads puma560.urdf, which warns
 # that link 3's inertia is not realisable; the batch reports that warning rather than raising it here.
 INFEASIBLE_TASK = f"""
 robot = "{ROBOTS / "puma560.urdf"}"
@@ -306,7 +306,7 @@ class _LosesFirstAttempts(Executor):
 
 
 def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path) -> None:
-    # The retry logic without processes (tests/e2e/test_faults_batch.py kills a local worker, test_dask.py a Dask one).
+    # The retry logic without processes (test_faults_batch.py kills a local worker, test_dask.py a Dask one).
     folder = _tasks(tmp_path / "tasks", {"a": IBM_TASK, "b": PLANAR_TASK})
     reference = run_batch(plan_jobs(folder, tmp_path / "reference", plots=False), _LosesFirstAttempts(set()))
     assert [r.status for r in reference.results] == ["ok", "ok"] and reference.retried == 0

@@ -47,7 +47,7 @@ population = {population}
 generations = {generations}
 stall_generations = {generations}
 samples = 21
-refine = false  # the plumbing is under test here; the refinement, in tests/unit/test_refinement.py
+refine = false  # the plumbing is under test here; the refinement, in tests/unit/plan/test_refine.py
 seed = {k}
 """
 N_TASKS = 4
@@ -168,7 +168,7 @@ def _freeze_a_busy_worker(client: Client, pids: dict[str, int], process: subproc
 
 
 # Slow (a batch command, a worker killed and restarted: ~10 s): the retry logic itself is checked in the default
-# run, without processes, by tests/e2e/test_batch.py::test_a_job_that_lost_its_worker_is_retried.
+# run, without processes, by tests/feature/test_batch.py::test_a_job_that_lost_its_worker_is_retried.
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::ResourceWarning")  # the killed worker's sockets, closed by the scheduler
 def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None:
