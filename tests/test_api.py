@@ -36,6 +36,7 @@ def test_every_public_name_resolves() -> None:
         _ = trajplan.nope
 
 
+@pytest.mark.slow  # a subprocess that imports and solves (~4 s)
 def test_import_is_light_and_has_no_side_effects() -> None:
     assert not _modules_after("import trajplan") & {*HEAVY, "numpy"}
     # The command line's module, for --help and --version: none of the heavy libraries either.
@@ -77,6 +78,7 @@ def _readme_python_block() -> str:
     return block
 
 
+@pytest.mark.slow  # the README's solve, saved with its plots (~3 s)
 def test_the_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Run where a user of the repository would, but writing into a temporary folder: tasks/ and robots/ linked in.
     for name in ("tasks", "robots"):

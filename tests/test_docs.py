@@ -54,7 +54,16 @@ def test_the_docs_show_commands() -> None:
     assert {"solve", "batch", "export"} <= shown, shown
 
 
-@pytest.mark.parametrize("doc, command", COMMANDS, ids=[c for _, c in COMMANDS])
+def _starts_a_process(command: str) -> bool:
+    """A script's command with options: checked against the script's --help, which runs in a subprocess."""
+    words = shlex.split(command)
+    return words[0] != "trajplan" and any(w.startswith("--") for w in words[2:])
+
+
+@pytest.mark.parametrize(
+    "doc, command",
+    [pytest.param(d, c, id=c, marks=[pytest.mark.slow] if _starts_a_process(c) else []) for d, c in COMMANDS],
+)
 def test_a_documented_command_parses_and_names_files_that_exist(doc: str, command: str) -> None:
     words = shlex.split(command)
     for word in words:

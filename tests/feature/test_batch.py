@@ -1,6 +1,7 @@
 """End to end: `trajplan batch`: failures reported, not fatal; identical results on 1 or 2 processes; --resume;
---runs; the options shared with `solve`; and (slow) the whole thesis batch. Signals, killed processes and
-unwritable output: tests/feature/test_faults_batch.py."""
+--runs; the options shared with `solve`; and the whole thesis batch. Each test that starts worker processes is
+slow; the retry of a job that lost its worker runs in this process. Signals, killed processes and unwritable
+output: tests/feature/test_faults_batch.py."""
 
 from __future__ import annotations
 
@@ -135,6 +136,7 @@ def mixed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, object]
     return folder, output, result
 
 
+@pytest.mark.slow  # the module's batch: 2 worker processes, plots (~4 s)
 def test_failures_are_reported_and_do_not_stop_the_others(mixed: tuple[Path, Path, object]) -> None:
     folder, output, result = mixed
     assert result.exit_code == 1, result.output  # 1: at least one input error (3 only when all failures infeasible)
@@ -161,6 +163,7 @@ def test_failures_are_reported_and_do_not_stop_the_others(mixed: tuple[Path, Pat
         assert (output / key / "q.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow  # the module's batch: 2 worker processes, plots
 def test_summary_row_matches_the_result(mixed: tuple[Path, Path, object]) -> None:
     _, output, _ = mixed
     row = _summary(output)["a-ibm"]
@@ -184,6 +187,7 @@ def test_summary_row_matches_the_result(mixed: tuple[Path, Path, object]) -> Non
     assert float(row["J_ratio"]) == J / 0.366
 
 
+@pytest.mark.slow  # the module's batch, and one more: worker processes
 def test_one_and_two_processes_give_identical_results(mixed: tuple[Path, Path, object], tmp_path: Path) -> None:
     folder, output_2, _ = mixed
     output_1 = tmp_path / "out1"
@@ -193,6 +197,7 @@ def test_one_and_two_processes_give_identical_results(mixed: tuple[Path, Path, o
     assert not list((output_1 / "a-ibm").glob("*.png"))  # --no-plots
 
 
+@pytest.mark.slow  # two batches: worker processes (~1 s)
 def test_resume_solves_only_what_is_missing_or_changed(tmp_path: Path) -> None:
     folder = _tasks(
         tmp_path / "tasks", {"a": IBM_TASK, "b": PLANAR_TASK, "c": IBM_TASK.replace("seed = 11", "seed = 12")}
@@ -219,6 +224,7 @@ def test_resume_solves_only_what_is_missing_or_changed(tmp_path: Path) -> None:
     assert sorted(_summary(output)) == ["a", "b", "c"]
 
 
+@pytest.mark.slow  # a batch: worker processes
 def test_runs_report_best_median_worst(tmp_path: Path) -> None:
     folder = _tasks(tmp_path / "tasks", {"planar": PLANAR_TASK})
     output = tmp_path / "out"
@@ -237,6 +243,7 @@ def test_runs_report_best_median_worst(tmp_path: Path) -> None:
     assert float(row["J_spread_pct"]) == pytest.approx(100 * (values[1] - values[0]) / values[0], rel=1e-12)
 
 
+@pytest.mark.slow  # a batch: worker processes
 def test_options_are_checked_as_on_solve(tmp_path: Path) -> None:
     folder = _tasks(tmp_path / "tasks", {"a": IBM_TASK})
     task = folder / "a.toml"
@@ -260,6 +267,7 @@ def test_options_are_checked_as_on_solve(tmp_path: Path) -> None:
         assert not f["optimizer"].attrs["refine"] and len(f["optimizer/stages/knots"]) == 0
 
 
+@pytest.mark.slow  # a worker process
 def test_interrupt_keeps_finished_results_and_leaves_nothing_half_written(tmp_path: Path) -> None:
     folder = _tasks(tmp_path / "tasks", {f"t{k}": IBM_TASK.replace("seed = 11", f"seed = {k}") for k in range(4)})
     output = tmp_path / "out"

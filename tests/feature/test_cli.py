@@ -49,6 +49,7 @@ def solved(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow  # the module's solve draws its plots (~2 s)
 def test_solve_writes_the_layout(solved: Path) -> None:
     with h5py.File(solved / "trajectory.h5") as f:
         n_t = f["t"].shape[0]
@@ -70,6 +71,7 @@ def test_solve_writes_the_layout(solved: Path) -> None:
         assert f["optimizer"].attrs["seed"] == 7
 
 
+@pytest.mark.slow  # the module's solve draws its plots
 def test_every_limit_holds_on_the_dense_grid(solved: Path) -> None:
     solution = read_solution(solved / "trajectory.h5")
     traj = solution.trajectory
@@ -85,6 +87,7 @@ def test_every_limit_holds_on_the_dense_grid(solved: Path) -> None:
     assert traj.t[-1] == pytest.approx(solution.T, rel=1e-15)
 
 
+@pytest.mark.slow  # the module's solve draws its plots
 def test_verify_passes_on_a_fresh_result(solved: Path) -> None:
     result = runner.invoke(app, ["verify", str(solved / "trajectory.h5")])
     assert result.exit_code == 0, result.output
@@ -108,6 +111,7 @@ def test_verify_passes_on_a_fresh_result(solved: Path) -> None:
     )
 
 
+@pytest.mark.slow  # the module's solve draws its plots
 def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None:
     tampered = tmp_path / "trajectory.h5"
     shutil.copy(solved / "trajectory.h5", tampered)
@@ -124,6 +128,7 @@ def test_verify_fails_on_a_tampered_result(solved: Path, tmp_path: Path) -> None
     assert "ok:" not in result.output
 
 
+@pytest.mark.slow  # the module's solve draws its plots
 def test_plots_exist_and_hold_the_trajectory(solved: Path) -> None:
     for stem in ("q", "qd", "qdd", "qddd", "tau", "usage", "convergence", "summary"):
         assert (solved / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -148,6 +153,7 @@ def test_plots_exist_and_hold_the_trajectory(solved: Path) -> None:
     np.testing.assert_array_equal(best, solution.history.best)
 
 
+@pytest.mark.slow  # the module's solve draws its plots, and this redraws them (~2 s)
 def test_plot_command_redraws(solved: Path, tmp_path: Path) -> None:
     result = runner.invoke(app, ["plot", str(solved / "trajectory.h5"), "--output", str(tmp_path), "--format", "svg"])
     assert result.exit_code == 0, result.output
@@ -187,6 +193,7 @@ def _datasets(path: Path) -> dict[str, np.ndarray]:
         return {name: f[name][()] for name in ("t", "q", "qd", "qdd", "qddd", "tau", "profile/ordinates")}
 
 
+@pytest.mark.slow  # three solves with their plots (~6 s)
 def test_same_seed_same_result_other_seed_other_result(tmp_path: Path) -> None:
     task = _write(tmp_path, SMALL_TASK)
     runs = {}
@@ -201,6 +208,7 @@ def test_same_seed_same_result_other_seed_other_result(tmp_path: Path) -> None:
     assert not np.array_equal(runs["a"]["profile/ordinates"], runs["c"]["profile/ordinates"])
 
 
+@pytest.mark.slow  # two subprocesses, a solve with its plots (~5 s)
 def test_installed_command_and_python_m(tmp_path: Path) -> None:
     task = _write(tmp_path, SMALL_TASK)
     out = tmp_path / "out"

@@ -1,7 +1,8 @@
 """End to end: `trajplan batch --scheduler` on a Dask LocalCluster started here (2 worker processes on 127.0.0.1).
 
 The same tasks solved locally and on the cluster give the same datasets bit for bit; a worker killed mid-task
-costs a retry, not a result (slow); an unreachable scheduler is an error that writes nothing.
+costs a retry, not a result; an unreachable scheduler is an error that writes nothing. All slow: each test starts
+worker processes or the cluster (and the unreachable scheduler takes its 5 s connection timeout).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ N_TASKS = 4
 GUARD = 300.0
 
 runner = CliRunner()
+pytestmark = pytest.mark.slow  # worker processes, a Dask cluster
 
 
 def _tasks(folder: Path, robot: str, population: int = 12, generations: int = 5, n: int = N_TASKS) -> Path:
@@ -169,7 +171,6 @@ def _freeze_a_busy_worker(client: Client, pids: dict[str, int], process: subproc
 
 # Slow (a batch command, a worker killed and restarted: ~10 s): the retry logic itself is checked in the default
 # run, without processes, by tests/feature/test_batch.py::test_a_job_that_lost_its_worker_is_retried.
-@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::ResourceWarning")  # the killed worker's sockets, closed by the scheduler
 def test_killed_worker_is_retried(cluster: LocalCluster, tmp_path: Path) -> None:
     n = 6  # the first busy worker is caught while most of the tasks are still to be solved

@@ -163,6 +163,7 @@ def _named(notice: str) -> set[str]:
 
 
 # ~6 s (a command, its pool, two or three solves); the default run keeps one test of each signal path.
+@pytest.mark.slow  # a command and its workers, a signal (~3 s)
 def test_first_sigint_lets_the_running_solve_finish_and_starts_no_more(tmp_path: Path, command: list[_Command]) -> None:
     n = 6
     folder, output = _tasks(tmp_path / "tasks", n), tmp_path / "out"
@@ -193,11 +194,12 @@ def test_first_sigint_lets_the_running_solve_finish_and_starts_no_more(tmp_path:
     assert f"t{last}" in stdout  # the table of what finished
 
 
+@pytest.mark.slow  # a command and its workers, signals (~3 s; SIGTERM ~10 s)
 @pytest.mark.parametrize(
     ("signals", "code"),
     [
         ((signal.SIGINT, signal.SIGINT), 130),  # ~6 s
-        pytest.param((signal.SIGTERM,), 143, marks=pytest.mark.slow),  # ~10 s (up to 25 s on a busy machine)
+        ((signal.SIGTERM,), 143),  # ~10 s (up to 25 s on a busy machine)
     ],
 )
 def test_second_sigint_or_sigterm_terminates_the_workers(
@@ -264,6 +266,7 @@ def test_a_killed_worker_costs_only_its_job(tmp_path: Path, command: list[_Comma
 
 
 # ~5 s: a command and its pool
+@pytest.mark.slow  # a command and its workers, killed (~2 s)
 def test_workers_exit_when_the_client_is_killed(tmp_path: Path, command: list[_Command]) -> None:
     folder, output = _tasks(tmp_path / "tasks", 6), tmp_path / "out"
     batch = _Command(str(folder), "-o", str(output), "-j", "2", "--no-plots")
@@ -344,6 +347,7 @@ def test_output_turning_read_only_stops_the_batch_with_an_error_line(
     assert sorted(p.name for p in output.iterdir()) == [f"t{k}" for k in range(last)]
 
 
+@pytest.mark.slow  # a batch's worker process
 def test_result_json_carries_the_solver_wall_time(tmp_path: Path) -> None:
     folder = tmp_path / "tasks"
     folder.mkdir()

@@ -217,6 +217,7 @@ def test_max_memory_bounds_solve_and_check(tmp_path: Path) -> None:
         assert "--max-memory" in result.output
 
 
+@pytest.mark.slow  # a solve among 40 boxes under tracemalloc: ~20 s
 def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> None:
     # A planar 2R arm (2 capsules) among 40 boxes (capsule-box: the costliest pair, which the constant is set by):
     # the distances outweigh everything else of the search.

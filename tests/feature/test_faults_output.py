@@ -140,6 +140,7 @@ def test_a_real_full_disk_exits_1_with_the_error_line(task_file: Path, solution:
         assert manifest_problems(disk / "r") == ()
 
 
+@pytest.mark.slow  # a subprocess (~1 s)
 @pytest.mark.skipif(not IS_ROOT, reason="mounting a small tmpfs needs root; the patched test covers the rest")
 def test_hdf5_on_a_full_disk_is_an_error_not_a_crash(solution: Solution, tmp_path: Path) -> None:
     # The HDF5 writer alone into 8 kB. Before it built the file in memory, HDF5's failed metadata flush left
@@ -205,6 +206,7 @@ def test_a_failure_while_staging_removes_the_staging_folder(
     _assert_whole(folder, solution, sorted([*NO_PLOTS, *extra]))
 
 
+@pytest.mark.slow  # a subprocess, killed (~1 s)
 def test_kill_9_during_a_resolve_leaves_the_old_folder_whole(solution: Solution, tmp_path: Path) -> None:
     extra = {f"note{k}.txt": str(k) for k in range(4)}
     folder = write_result(tmp_path / "r", solution, plot_format=None, extra_files=extra)
@@ -375,6 +377,7 @@ def test_concurrent_writers_never_mix(
     assert manifest_problems(folder) == ()
 
 
+@pytest.mark.slow  # subprocesses (~1.5 s)
 def test_concurrent_writer_processes_never_mix(solution: Solution, other: Solution, tmp_path: Path) -> None:
     script = """
 import pickle, sys
@@ -591,6 +594,7 @@ def cell(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, RobotModel]:
     return write_solution(folder / "trajectory.h5", solution), robot
 
 
+@pytest.mark.slow  # the module's solve of a cell with an obstacle: ~5 s, 15 s on a busy machine
 def test_a_result_with_via_points_and_obstacles_lists_them_and_verifies(cell: tuple[Path, RobotModel]) -> None:
     stored, robot = cell
     with h5py.File(stored) as f:
@@ -599,6 +603,7 @@ def test_a_result_with_via_points_and_obstacles_lists_them_and_verifies(cell: tu
     assert verify_result(stored, robot).problems == ()
 
 
+@pytest.mark.slow  # the module's solve of a cell with an obstacle
 @pytest.mark.parametrize("item", CELL_ITEMS)
 def test_every_tampered_via_or_clearance_item_is_named(
     cell: tuple[Path, RobotModel], tmp_path: Path, item: str
@@ -727,6 +732,7 @@ def test_a_profile_of_the_wrong_shape_is_the_error_line(stored: Path, tmp_path: 
     )
 
 
+@pytest.mark.slow  # two sets of figures drawn: ~3.5 s
 def test_plot_into_a_new_folder_or_onto_a_file(stored: Path, tmp_path: Path) -> None:
     result = runner.invoke(app, ["plot", str(stored), "--output", str(tmp_path / "new" / "plots")])
     assert result.exit_code == 0, result.output

@@ -31,6 +31,7 @@ def test_check_reports_it_in_one_line(tmp_path: Path, text: str, place: str, exp
     assert result.stdout == ""
 
 
+@pytest.mark.slow  # a subprocess (~1 s)
 def test_installed_check_prints_one_line_and_no_traceback(tmp_path: Path) -> None:
     path = write_urdf(tmp_path, edited(J2_AXIS, '<axis xyz="0 1"/>\n    <limit lower="-2"'))
     task = tmp_path / "task.toml"

@@ -48,6 +48,7 @@ def test_the_straight_path_crosses_the_sphere(tmp_path: Path) -> None:
     assert scene_distances(problem.robot, problem.scene, q).min() < -0.1  # m: it goes right through
 
 
+@pytest.mark.slow  # two solves, one among obstacles: ~3 s, 11 s on a busy machine
 def test_an_obstacle_on_the_path_is_avoided_with_its_margin_and_costs_time(tmp_path: Path) -> None:
     free = solve(_task(tmp_path, FAST, "free"))
     blocked = solve(_task(tmp_path, SPHERE + FAST, "blocked"))
@@ -63,6 +64,7 @@ def test_an_obstacle_on_the_path_is_avoided_with_its_margin_and_costs_time(tmp_p
     assert verify_solution(blocked).ok
 
 
+@pytest.mark.slow  # a solve saved with its plots (~2.5 s)
 def test_via_points_are_passed_within_their_tolerance_at_the_reported_times(tmp_path: Path) -> None:
     body = (
         """

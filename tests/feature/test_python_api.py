@@ -89,7 +89,11 @@ VIA = {"motion": PLANAR_2R["motion"] | {"via": [{"q": [0.6, 1.2]}, {"q": [1.5, "
 SPHERE = {"obstacle": [{"shape": "sphere", "center": [0.45, 0.55, 0.0], "radius": 0.1}]}
 
 
-@pytest.mark.parametrize("extra", [VIA, SPHERE], ids=["via", "clearance"])
+@pytest.mark.parametrize(
+    "extra",
+    [VIA, pytest.param(SPHERE, marks=pytest.mark.slow)],
+    ids=["via", "clearance"],  # clearance: ~3 s of solve
+)
 def test_read_then_save_round_trips_every_item_via_and_clearance_included(tmp_path: Path, extra: dict) -> None:
     solution = trajplan.solve(PLANAR_2R | extra)
     assert solution.via_xi.size == (2 if extra is VIA else 0) and (solution.clearance is None) == (extra is VIA)

@@ -45,6 +45,7 @@ def test_the_library_leaves_the_allocator_alone(monkeypatch: pytest.MonkeyPatch)
     assert calls == []  # a notebook's or a ROS node's process keeps its own settings
 
 
+@pytest.mark.slow  # a solve with its plots through the command (~2 s)
 def test_entry_points_that_own_their_process_set_it(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     calls = []
     monkeypatch.setattr(solve, "reuse_freed_memory", lambda: calls.append("cli") or True)

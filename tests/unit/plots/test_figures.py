@@ -30,7 +30,14 @@ LONG_NAMES = (  # longer than any panel title or bar slot: they must be wrapped 
 )
 
 
-@pytest.mark.parametrize("names", [PANDA_NAMES, LONG_NAMES, ("j1", "j2")])
+@pytest.mark.parametrize(
+    "names",
+    [  # seven joints: eight figures drawn and measured, ~3 s each; the two-joint set stays in the default suite
+        pytest.param(PANDA_NAMES, marks=pytest.mark.slow),
+        pytest.param(LONG_NAMES, marks=pytest.mark.slow),
+        ("j1", "j2"),
+    ],
+)
 def test_no_two_texts_overlap_and_none_is_cut_off(names: tuple[str, ...]) -> None:
     solution = synthetic_solution(names=names, reference=Reference(source="Bendali 2012, figure 4.17", T=0.85, J=0.7))
     for stem, fig in figures(solution, arm=False).items():  # no robot: the arm view is feature/test_arm_figure.py's
