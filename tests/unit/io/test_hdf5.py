@@ -1,0 +1,69 @@
+"""`Solution` ↔ HDF5 round trip: every field bit for bit, with or without a reference, and missing fields named."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trajplan.errors import InputError
+from trajplan.io.hdf5 import write_solution
+from trajplan.io.result import read_solution
+from trajplan.plan.solution import Solution
+from trajplan.terms import LIMIT_KINDS
+
+
+def _assert_equal(a: object, b: object, name: str) -> None:
+    """Field by field, into nested dataclasses (the profile, the history and its stages), bit for bit."""
+    if dataclasses.is_dataclass(b):
+        assert type(a) is type(b), name
+        for inner in dataclasses.fields(b):
+            _assert_equal(getattr(a, inner.name), getattr(b, inner.name), f"{name}.{inner.name}")
+    elif isinstance(b, tuple) and b and dataclasses.is_dataclass(b[0]):
+        assert len(a) == len(b), name
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_equal(x, y, f"{name}[{k}]")
+    else:
+        np.testing.assert_array_equal(a, b, err_msg=name)  # bit for bit: HDF5 stores float64 as is
+
+
+def _assert_same(read: Solution, written: Solution) -> None:
+    for field in dataclasses.fields(Solution):
+        a, b = getattr(read, field.name), getattr(written, field.name)
+        if field.name == "problem":
+            # bound again on reading, from the stored task document and the robot file: the same problem
+            assert a is not None and a.task.name == b.task.name and a.robot.sha256 == b.robot.sha256
+            _assert_equal(a.limits, b.limits, "problem.limits")
+            _assert_equal(a.start, b.start, "problem.start") or _assert_equal(a.goal, b.goal, "problem.goal")
+        else:
+            _assert_equal(a, b, field.name)
+
+
+def test_hdf5_round_trip_keeps_every_field(solution: Solution, tmp_path: Path) -> None:
+    path = write_solution(tmp_path / "trajectory.h5", solution)
+    read = read_solution(path)
+    _assert_same(read, solution)
+    assert isinstance(read.T, float) and isinstance(read.settings.seed, int) and read.settings.survival == "plus"
+    assert read.reference is not None and read.reference.source == "Bendali 2012, figure 4.6"
+    assert [kind for kind in LIMIT_KINDS if np.any(getattr(read.usage, kind) > 0)]  # usage is data, not zeros
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.h5"]  # no temporary left
+
+
+def test_hdf5_round_trip_without_a_reference(solution: Solution, tmp_path: Path) -> None:
+    plain = dataclasses.replace(solution, reference=None)
+    read = read_solution(write_solution(tmp_path / "t.h5", plain))
+    _assert_same(read, plain)
+
+
+def test_missing_fields_are_named(solution: Solution, tmp_path: Path) -> None:
+    import h5py
+
+    path = write_solution(tmp_path / "t.h5", solution)
+    with h5py.File(path, "r+") as f:
+        del f["solution"].attrs["J"]
+    with pytest.raises(InputError, match=r"t\.h5: /solution/@J: expected the trajplan HDF5 layout"):
+        read_solution(path)
+    with pytest.raises(InputError, match="expected an existing trajectory.h5"):
+        read_solution(tmp_path / "none.h5")
