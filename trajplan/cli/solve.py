@@ -28,6 +28,7 @@ from trajplan.terms import DEFAULT_DPI
 if TYPE_CHECKING:
     from trajplan.plan.solution import Solution
     from trajplan.problem.bind import Problem
+    from trajplan.problem.spec import OptimizerSettings
 
 
 @app.command()
@@ -63,12 +64,10 @@ def solve(
     max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None,
 ) -> None:
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
+    import trajplan
     from trajplan.io.result import check_result_folder, write_result
     from trajplan.io.toml_task import load_task, with_overrides
-    from trajplan.plan.budget import check_memory
     from trajplan.plan.solve import reuse_freed_memory
-    from trajplan.problem.bind import build_problem, ends_notes
-    from trajplan.robot.urdf import load_robot
 
     reuse_freed_memory()  # this process is the command's own
     bound = memory_bound(max_memory)
@@ -89,35 +88,32 @@ def solve(
         task = with_overrides(load_task(task_path), **overrides)
         directory = output if output is not None else task.output.directory
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
-        robot = load_robot(task.robot_path, task.tip_link)
-        problem = build_problem(task, robot)
-        check_memory(
-            task, problem.robot.n_dof, bound, _pairs(problem)
-        )  # before any generation: a task too large wastes no time
+        checked = trajplan.check(task, max_memory=bound)  # before any generation: a task too large wastes no time
+        problem = checked.problem
         if not quiet:
-            for note in ends_notes(problem):
+            for note in checked.notes:
                 typer.echo(f"warning: {note}", err=True)
-        solution = _solve_with_progress(problem, quiet)
+        solution = _solve_with_progress(problem, task.optimizer, quiet)
         folder = write_result(directory, solution, task.output.format, dpi=dpi)  # only now is there something to write
         if not quiet:
             _print_summary(solution, folder)
 
 
-def _solve_with_progress(problem: Problem, quiet: bool) -> Solution:
+def _solve_with_progress(problem: Problem, settings: OptimizerSettings, quiet: bool) -> Solution:
     from rich.progress import Progress, TextColumn
 
     from trajplan.plan.solve import solve_problem
 
     if quiet:
-        return solve_problem(problem)
+        return solve_problem(problem, settings)
     columns = (*progress_columns(), TextColumn("best J {task.fields[best]}"))
     with Progress(*columns, console=terminal(stderr=True), transient=True) as bar:
-        job = bar.add_task(problem.task.name, total=problem.task.optimizer.generations, best="-")
+        job = bar.add_task(problem.task.name, total=settings.generations, best="-")
 
         def advance(generation: int, best: float, mean: float, feasible: float) -> None:
             bar.update(job, completed=generation, best=f"{best:.6g}" if math.isfinite(best) else "-")
 
-        return solve_problem(problem, progress=advance)
+        return solve_problem(problem, settings, progress=advance)
 
 
 def _print_summary(solution: Solution, folder: Path) -> None:
@@ -171,17 +167,15 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_
     """Validate a task and its robot and print them; solve nothing."""
     from rich.table import Table
 
+    import trajplan
     from trajplan.io.toml_task import load_task
-    from trajplan.plan.budget import check_memory, format_size
-    from trajplan.problem.bind import build_problem, ends_notes
-    from trajplan.robot.urdf import load_robot
+    from trajplan.plan.budget import format_size
 
     bound = memory_bound(max_memory)
     with reported():
         task = load_task(task_path)
-        robot = load_robot(task.robot_path, task.tip_link)
-        problem = build_problem(task, robot)
-        memory = check_memory(task, problem.robot.n_dof, bound, _pairs(problem))
+        checked = trajplan.check(task, max_memory=bound)
+        problem, memory = checked.problem, checked.memory
         model, limits = problem.robot, problem.limits
         console = terminal()
         table = Table(title=f"robot {model.name} ({model.path}), root '{model.root_link}', tip '{model.tip_link}'")
@@ -224,7 +218,7 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_
         if model.unset_limits:
             typer.echo(f"placeholder limits read as 'no limit': {', '.join(model.unset_limits)}")
         _print_limit_sources(problem)
-        for note in ends_notes(problem):
+        for note in checked.notes:
             typer.echo(f"warning: {note}", err=True)
         opt = task.optimizer
         typer.echo(
@@ -235,12 +229,6 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
         )
         typer.echo(f"memory: an estimated {format_size(memory.needed)} for the solve")
-
-
-def _pairs(problem: Problem) -> int:
-    """Robot collision primitives × obstacles: the memory the distances take grows with it."""
-    scene = problem.scene
-    return 0 if scene is None else scene.n_pairs
 
 
 def _print_limit_sources(problem: Problem) -> None:

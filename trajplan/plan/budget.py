@@ -18,11 +18,12 @@ from dataclasses import dataclass
 
 from trajplan.errors import TaskError
 from trajplan.plan.evaluate import DENSE_FACTOR
-from trajplan.plan.limits import CLEARANCE_BLOCK
+from trajplan.plan.limits import CLEARANCE, CLEARANCE_BLOCK
 from trajplan.plan.solve import RECHECK_CANDIDATES
 from trajplan.plan.stage import CLEARANCE_REFINE, SAMPLES_PER_PIECE
 from trajplan.problem.bind import Problem, build_problem, ends_notes
 from trajplan.problem.spec import OptimizerSettings, Task
+from trajplan.robot.collision import EXACT_CHUNK
 from trajplan.robot.model import RobotModel
 
 FLOAT_BYTES = 8  # bytes of a float64
@@ -49,6 +50,10 @@ BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
 # re-check compute them by blocks of CLEARANCE_BLOCK pair-samples; the refinement's distance rows, on a grid
 # CLEARANCE_REFINE times denser, at once, with their Jacobian per variable.
 CLEARANCE_PER_PAIR = 330
+# The broad phase (`near_distances`) before them: ~8.7 float64 per pair-sample measured with tracemalloc on the Panda
+# at a table (58 × 12 pairs, 14 individuals × 101 samples), rounded up by a third. Only the near pairs' exact
+# distances cost CLEARANCE_PER_PAIR, by chunks of at most EXACT_CHUNK.
+BROAD_PER_PAIR = 12
 # What the process holds besides the solve's arrays: the interpreter, numpy, scipy, the robot loader (yourdfpy,
 # trimesh), h5py and matplotlib. Measured: the peak resident size of `trajplan solve` of example 1 at its default
 # settings (arrays of ~5 MB) is 200 MB (`/usr/bin/time -v`).
@@ -79,7 +84,9 @@ class MemoryEstimate:
         return self.peak + PROCESS_BASELINE
 
 
-def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -> MemoryEstimate:
+def estimate_memory(
+    settings: OptimizerSettings, n_dof: int, n_pairs: int = 0, n_near_pairs: int | None = None
+) -> MemoryEstimate:
     """Estimate the peak memory of a solve from its sizes alone (no array is made).
 
     Parameters
@@ -90,6 +97,8 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -
         Actuated joints of the robot.
     n_pairs : int
         Robot collision primitives × obstacles (0 without obstacles).
+    n_near_pairs : int, optional
+        The pairs the refinement keeps rows for (those near the margin, `Clearance.stage_pairs`); by default all.
 
     Returns
     -------
@@ -115,7 +124,10 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -
             REFINE_JACOBIAN * n_stage * n_dof * n_var
             + REFINE_PERTURBED * n_stage * n_dof * (1 + 5 * n_dof)
             + REFINE_ROWS * n_knots * n_dof * n_dof * n_var
-            + CLEARANCE_REFINE * n_stage * n_pairs * (CLEARANCE_PER_PAIR + 2 * n_var)
+            + CLEARANCE_REFINE
+            * n_stage
+            * (n_pairs if n_near_pairs is None else n_near_pairs)
+            * (CLEARANCE_PER_PAIR + 2 * n_var)
         )
         # The refined profile's basis on the stage grids and the dense grid, and the one being built.
         bases += 4 * FLOAT_BYTES * (n_stage + n_dense) * n_knots
@@ -124,12 +136,13 @@ def estimate_memory(settings: OptimizerSettings, n_dof: int, n_pairs: int = 0) -
 
 
 def _distances(n_pop: int, n_samples: int, n_pairs: int) -> int:
-    """Bytes of the distances' temporaries of a population, computed by blocks of individuals (at least one)."""
+    """Bytes of the distances' temporaries of a population, computed by blocks of individuals (at least one): the
+    broad phase over every pair of a block, the exact distances of at most EXACT_CHUNK near pairs at once."""
     per_individual = n_samples * n_pairs
     if per_individual == 0:
         return 0
-    block = max(1, CLEARANCE_BLOCK // per_individual) * per_individual
-    return FLOAT_BYTES * CLEARANCE_PER_PAIR * min(n_pop * per_individual, block)
+    block = min(n_pop * per_individual, max(1, CLEARANCE_BLOCK // per_individual) * per_individual)
+    return FLOAT_BYTES * (BROAD_PER_PAIR * block + CLEARANCE_PER_PAIR * min(block, EXACT_CHUNK))
 
 
 def physical_memory() -> int | None:
@@ -172,7 +185,9 @@ def format_size(size: float) -> str:
     return f"{int(size)} B"
 
 
-def check_memory(task: Task, n_dof: int, bound: int | None = None, n_pairs: int = 0) -> MemoryEstimate:
+def check_memory(
+    task: Task, n_dof: int, bound: int | None = None, n_pairs: int = 0, n_near_pairs: int | None = None
+) -> MemoryEstimate:
     """Refuse a task whose estimated peak memory exceeds ``bound``; return the estimate otherwise.
 
     Parameters
@@ -191,7 +206,7 @@ def check_memory(task: Task, n_dof: int, bound: int | None = None, n_pairs: int 
     TaskError
         On field ``optimizer``: the estimate, the bound and the keys that lower it.
     """
-    estimate = estimate_memory(task.optimizer, n_dof, n_pairs)
+    estimate = estimate_memory(task.optimizer, n_dof, n_pairs, n_near_pairs)
     bound = default_memory_bound() if bound is None else bound
     if bound is not None and estimate.needed > bound:
         opt = task.optimizer
@@ -247,5 +262,6 @@ def check_task(task: Task, robot: RobotModel, bound: int | None = None) -> TaskC
     """
     problem = build_problem(task, robot)
     n_pairs = problem.scene.n_pairs if problem.scene is not None else 0
-    memory = check_memory(task, problem.robot.n_dof, bound, n_pairs)
+    n_near = CLEARANCE.likely_pairs(problem) if CLEARANCE.active(problem) else 0
+    memory = check_memory(task, problem.robot.n_dof, bound, n_pairs, n_near)
     return TaskCheck(problem=problem, memory=memory, notes=ends_notes(problem))

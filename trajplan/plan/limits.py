@@ -53,7 +53,9 @@ POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exac
 # for the arc a point travels; the GA's best profiles graze that bound, and would break the margin on the dense grid
 # by the difference (~κ h³).
 SEARCH_PAD = 1e-4
-CLEARANCE_BLOCK = 2**16  # (robot primitive, obstacle) pairs × samples per block of `clearance_deficit` (~170 MB)
+# (robot primitive, obstacle) pairs × samples per block of `clearance_deficit`: its broad phase holds ~12 float64 per
+# pair-sample (~100 MB), and the exact distances of the near pairs go by chunks of EXACT_CHUNK (~170 MB at most).
+CLEARANCE_BLOCK = 2**20
 CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening passes its peaks within 5 cm of it
 # The refinement keeps the distances CLEARANCE_PAD above the margin on its grid (CLEARANCE_REFINE times the torques'):
 # a distance dips by ~d''h²/8 between samples h apart (d'' ≈ 70 m per unit ξ² for the planar arms' tips: 3.5e-5 m
@@ -246,6 +248,19 @@ class Clearance(Limit):
         near = near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach  # (p, o)
         return np.argwhere(near)
 
+    def likely_pairs(self, problem: Problem) -> int:
+        """How many pairs a refinement stage is likely to keep rows for (`stage_pairs`), for the memory estimate
+        made before the solve: those within 3 STAGE_INFLUENCE of the margin along the straight joint path through
+        the via points (the search's first seed), 101 samples a segment."""
+        scene = problem.scene
+        via = np.zeros((0, problem.start.size)) if problem.via is None else problem.via.q
+        passed = np.concatenate([problem.start[None], via, problem.goal[None]])
+        lam = np.linspace(0.0, 1.0, 101)[:, None, None]
+        q = (passed[:-1] + lam * (passed[1:] - passed[:-1])).reshape(-1, problem.start.size)
+        spheres, capsules = scene_primitives(problem.robot, scene, q)
+        reach = scene.margin + CLEARANCE_PAD + 3 * STAGE_INFLUENCE
+        return int(np.count_nonzero(near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach))
+
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""
         return closest_approach(problem.robot, problem.scene, trajectory.q)
@@ -416,8 +431,9 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
     (an arm's tip moves ~0.1 m between two of its 101 samples): without this, its profiles slip through obstacles
     between samples.
 
-    Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples: the distances' temporaries take up
-    to ~320 float64 per pair and sample (a capsule against a box), 2.1 GB at once for the UR5's dense re-check.
+    Computed by blocks of individuals of at most CLEARANCE_BLOCK pair-samples, and only for the pairs whose bounding
+    spheres come near (`near_distances`): the exact distances' temporaries take up to ~320 float64 per pair and sample
+    (a capsule against a box), 2.1 GB at once for the UR5's dense re-check before the broad phase.
     """
     per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * problem.scene.n_pairs))
     blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 DEGENERATE = 1e-24  # m², squared segment length under which a segment is treated as its first end point
 PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are treated as parallel
+EXACT_CHUNK = 2**16  # (sample, primitive, obstacle) triples whose exact distance `near_distances` computes at once
 AXIS_ALIGNED = 1e-12  # relative, |axis × direction| / |direction| under which a zonotope facet vanishes
 
 
@@ -292,7 +293,7 @@ def primitive_bounds(spheres: Spheres, capsules: Capsules) -> tuple[np.ndarray, 
 
 
 def near_distances(
-    spheres: Spheres, capsules: Capsules, obstacles: Obstacles, reach: float | None = None
+    spheres: Spheres, capsules: Capsules, obstacles: Obstacles, reach: float | None = None, chunk: int = EXACT_CHUNK
 ) -> np.ndarray:
     """The signed distance of every robot primitive to every obstacle (..., n_p, n_o), computed exactly only where it
     can be below ``reach`` (m); elsewhere the bounding spheres' distance, a lower bound that is ≥ ``reach``.
@@ -318,17 +319,20 @@ def near_distances(
         return out
     batch, n_s = lower.shape[:-2], spheres.center.shape[-2]
     index = np.nonzero(near.reshape(-1, *lower.shape[-2:]))  # (flat batch, primitive, obstacle)
-    flat, p, o = index
     columns = _obstacle_columns(obstacles)
     values = np.empty(n_near)
-    for kind, (first, count) in columns.items():
-        for robot_kind in ("sphere", "capsule"):
-            pick = (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
-            if not pick.any():
-                continue
-            values[pick] = _pair_distances(
-                spheres, capsules, obstacles, batch, flat[pick], p[pick], o[pick] - first, robot_kind, kind
-            )
+    # By chunks of triples: the exact routines' temporaries take ~330 float64 per triple (a capsule against a box).
+    for start in range(0, n_near, chunk):
+        flat, p, o = (x[start : start + chunk] for x in index)
+        part = values[start : start + chunk]
+        for kind, (first, count) in columns.items():
+            for robot_kind in ("sphere", "capsule"):
+                pick = (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
+                if not pick.any():
+                    continue
+                part[pick] = _pair_distances(
+                    spheres, capsules, obstacles, batch, flat[pick], p[pick], o[pick] - first, robot_kind, kind
+                )
     out.reshape(-1, *lower.shape[-2:])[index] = values
     return out
 

@@ -41,3 +41,5 @@ def test_the_broad_phase_keeps_every_distance_that_matters(seed: int, reach: flo
         assert near.min() == pytest.approx(every.min(), abs=1e-12) or every.min() >= threshold
     if reach is None and every.size:
         assert near.min() == pytest.approx(every.min(), abs=1e-12)  # the closest pair is always exact
+    # by chunks of a few triples: the same values
+    np.testing.assert_array_equal(near_distances(spheres, capsules, obstacles, reach, chunk=7), near)
