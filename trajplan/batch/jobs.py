@@ -21,7 +21,8 @@ from trajplan.batch.summary import RunResult
 from trajplan.errors import InfeasibleTaskError, TrajplanError
 from trajplan.io.result import RESULT_H5, write_result
 from trajplan.io.toml_task import parse_task, with_overrides
-from trajplan.plan.solve import reuse_freed_memory, solve_task
+from trajplan.plan.budget import check_task
+from trajplan.plan.solve import reuse_freed_memory, solve_problem
 from trajplan.problem.spec import Task
 from trajplan.robot.urdf import load_robot
 
@@ -137,13 +138,13 @@ def plan_jobs(
 def run_job(job: Job) -> RunResult:
     """Solve one job and put its result folder in place; return its row. Runs in a worker.
 
-    The folder is staged and swapped into place as a whole (`trajplan.output.write_result`), ``result.json``
+    The folder is staged and swapped into place as a whole (`trajplan.io.result.write_result`), ``result.json``
     last, so an interrupted or killed worker leaves no result folder behind, only a hidden staging folder that
     the next batch removes. ``wall_time`` counts from receiving the job to its solution (robot read, search,
     refinement, dense re-check): ``result.json`` is part of the folder, so the writing itself cannot be in it.
     A folder that cannot be written (read-only, full: `WRITE_ERRNOS`) gives an "error" row with
     ``write_failed``, on which `run_batch` stops starting solves. A worker process belongs to the batch, so it
-    sets the allocator for its solves (`trajplan.solver.reuse_freed_memory`; Dask's workers need it most).
+    sets the allocator for its solves (`trajplan.plan.solve.reuse_freed_memory`; Dask's workers need it most).
     """
     reuse_freed_memory()
     started = time.perf_counter()
@@ -164,7 +165,9 @@ def run_job(job: Job) -> RunResult:
             rename = {str(local): str(task.robot_path)}
             task = dataclasses.replace(task, robot_path=local)
         try:
-            solution = solve_task(task, load_robot(task.robot_path, task.tip_link))
+            # the same checks as `trajplan solve` and `trajplan.solve`, the memory bound included
+            checked = check_task(task, load_robot(task.robot_path, task.tip_link))
+            solution = solve_problem(checked.problem, task.optimizer)
         except InfeasibleTaskError as err:
             status, message = "infeasible", _renamed(str(err), rename)
         except TrajplanError as err:
