@@ -6,12 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from data import task_text
 
 import trajplan
 from trajplan.batch.jobs import plan_jobs, run_job
 from trajplan.plan.budget import default_memory_bound
-
-from data import task_text
 
 # 100,000 individuals × 100,001 samples: an estimate of terabytes, refused on any machine in well under a second
 HUGE = "\n[optimizer]\npopulation = 100000\nsamples = 100001\n"
