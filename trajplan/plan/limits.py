@@ -455,8 +455,10 @@ def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: boo
             ],
             axis=-1,
         )  # (n_pop, n_samples - 1, n_p)
-        # a pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too
-        distance = near_distances(spheres, capsules, scene.obstacles, reach + 0.5 * float(step.max(initial=0.0)))
+        # A pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too: each sample's
+        # reach, per primitive, takes the larger δ of its two intervals.
+        widest = np.maximum(np.pad(step, ((0, 0), (1, 0), (0, 0))), np.pad(step, ((0, 0), (0, 1), (0, 0))))
+        distance = near_distances(spheres, capsules, scene.obstacles, reach + 0.5 * widest[..., None], neighbours=True)
         bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
         low = np.minimum(distance.min(axis=(-3, -2, -1), initial=np.inf), bound.min(axis=(-3, -2, -1), initial=np.inf))
     else:

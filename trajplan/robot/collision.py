@@ -293,15 +293,23 @@ def primitive_bounds(spheres: Spheres, capsules: Capsules) -> tuple[np.ndarray, 
 
 
 def near_distances(
-    spheres: Spheres, capsules: Capsules, obstacles: Obstacles, reach: float | None = None, chunk: int = EXACT_CHUNK
+    spheres: Spheres,
+    capsules: Capsules,
+    obstacles: Obstacles,
+    reach: float | np.ndarray | None = None,
+    chunk: int = EXACT_CHUNK,
+    neighbours: bool = False,
 ) -> np.ndarray:
     """The signed distance of every robot primitive to every obstacle (..., n_p, n_o), computed exactly only where it
     can be below ``reach`` (m); elsewhere the bounding spheres' distance, a lower bound that is ≥ ``reach``.
 
     The broad phase: a primitive and an obstacle whose bounding spheres are farther apart than ``reach`` need no
     exact distance (the search and the re-checks only ask whether the margin is kept, so ``reach`` is the margin
-    and what they keep besides). ``reach`` None: whatever the closest pair is, which is then exact — every pair whose
-    lower bound is at most the least upper bound (the distance of the balls inside the two shapes). Same values as
+    and what they keep besides; an array broadcast against (..., n_p, n_o) gives each its own). ``reach`` None:
+    whatever the closest pair is, which is then exact — every pair whose lower bound is at most the least upper
+    bound (the distance of the balls inside the two shapes). With ``neighbours``, the batch's last axis is a motion's
+    samples in order, and a pair exact at one sample is exact at both its neighbours too: a bound between two samples
+    then has two exact distances, or two lower bounds of at least the reach. Same values as
     `primitive_distances` where exact, for a fraction of the cost and memory when most pairs are far apart.
     """
     p_center, p_outer, p_inner = primitive_bounds(spheres, capsules)
@@ -311,6 +319,10 @@ def near_distances(
     if reach is None:
         reach = float(np.min(gap - p_inner[..., None] - o_inner, initial=np.inf))
     near = lower < reach
+    if neighbours and near.shape[-3] > 1:
+        alone = near.copy()
+        near[..., 1:, :, :] |= alone[..., :-1, :, :]
+        near[..., :-1, :, :] |= alone[..., 1:, :, :]
     n_near = np.count_nonzero(near)
     if n_near == near.size:
         return primitive_distances(spheres, capsules, obstacles).distance

@@ -3,6 +3,7 @@ brute-force computation on one random spline profile of a planar 2R arm among ob
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ from trajplan.plan.limits import (
 )
 from trajplan.plan.solution import Trajectory
 from trajplan.plan.stage import stage_grid, stage_state
-from trajplan.robot.collision import scene_distances
+from trajplan.robot.collision import Boxes, Capsules, Obstacles, Spheres, scene_distances, scene_primitives
 from trajplan.robot.dynamics import inverse_dynamics, torque_terms
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -189,3 +190,42 @@ def test_between_samples_the_clearance_is_the_true_minimum(center: list[float]) 
         assert between.distance >= truth - 1e-6 and between.xi * 1e4 == pytest.approx(3654, abs=1)
     else:
         assert truth > 0.0 and between.distance > 0.0
+
+
+@pytest.mark.parametrize("between", [False, True], ids=["samples", "between"])
+def test_the_search_deficit_with_its_broad_phase_is_the_all_pairs_one(problem, between: bool) -> None:
+    # Random paths of the planar 2R among a sphere and more obstacles: the deficit that the search computes with
+    # its broad phase equals the one computed from every pair's exact distance (`scene_distances`), to rounding.
+    scene = dataclasses.replace(
+        problem.scene,
+        obstacles=Obstacles(
+            spheres=Spheres(np.array([[0.45, 0.55, 0.0], [-0.6, 0.2, 0.0]]), np.array([0.1, 0.05])),
+            boxes=Boxes(np.array([[0.0, -0.7, 0.0]]), np.array([[0.3, 0.05, 0.2]]), np.eye(3)[None]),
+            capsules=Capsules(np.array([[0.8, -0.2, -0.1]]), np.array([[0.8, -0.2, 0.1]]), np.array([0.04])),
+        ),
+        obstacle_names=("s0", "s1", "b0", "c0"),
+    )
+    crowded = dataclasses.replace(problem, scene=scene)
+    rng = np.random.default_rng(7)
+    q = np.linspace(problem.start, problem.goal, 41)[None] + rng.normal(0.0, 0.6, (25, 41, 2))
+    pad = 1e-4
+    got = clearance_deficit(crowded, q, pad, between=between)
+    d = scene_distances(crowded.robot, scene, q)  # (pop, samples, primitives, obstacles): every pair
+    low = d.min(axis=(1, 2, 3))
+    if between:
+        spheres, capsules = scene_primitives(crowded.robot, scene, q)
+        step = np.concatenate(
+            [
+                np.linalg.norm(np.diff(spheres.center, axis=1), axis=-1),
+                np.maximum(
+                    np.linalg.norm(np.diff(capsules.a, axis=1), axis=-1),
+                    np.linalg.norm(np.diff(capsules.b, axis=1), axis=-1),
+                ),
+            ],
+            axis=-1,
+        )
+        bound = 0.5 * (d[:, 1:] + d[:, :-1] - step[..., None])
+        low = np.minimum(low, bound.min(axis=(1, 2, 3)))
+    expected = np.maximum(scene.margin + pad - low, 0.0)
+    assert np.count_nonzero(expected) > 5  # many of the random paths hit something
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
