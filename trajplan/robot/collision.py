@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 DEGENERATE = 1e-24  # m², squared segment length under which a segment is treated as its first end point
 PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are treated as parallel
+BROAD_SLACK = 1e-6  # m: the broad phase's bounds are widened by this, far beyond their rounding (~1e-8 m at 1 m)
 EXACT_CHUNK = 2**16  # (sample, primitive, obstacle) triples whose exact distance `near_distances` computes at once
 AXIS_ALIGNED = 1e-12  # relative, |axis × direction| / |direction| under which a zonotope facet vanishes
 
@@ -314,10 +315,22 @@ def near_distances(
     """
     p_center, p_outer, p_inner = primitive_bounds(spheres, capsules)
     o_center, o_outer, o_inner = obstacle_bounds(obstacles)
-    gap = np.linalg.norm(p_center[..., :, None, :] - o_center, axis=-1)  # (..., n_p, n_o)
-    lower = gap - p_outer[..., None] - o_outer
+    # |p - o|² = |p|² + |o|² - 2 p·o by one matrix product (the broad phase's cost is this, over every pair); its
+    # rounding (~1e-16 of |p|², under BROAD_SLACK) is covered by the slack, so what is left out stays a lower bound.
+    square = np.sum(p_center**2, axis=-1)[..., None] + np.sum(o_center**2, axis=-1) - 2.0 * (p_center @ o_center.T)
+    gap = np.sqrt(np.maximum(square, 0.0))  # (..., n_p, n_o)
+    lower = gap - p_outer[..., None] - o_outer - BROAD_SLACK
+    if obstacles.boxes is not None:  # a flat box (a table) is far from its bounding sphere: its slabs bound better
+        first, count = _obstacle_columns(obstacles)["box"]
+        box = obstacles.boxes
+        axes = np.swapaxes(box.rotation, -1, -2).reshape(-1, 3)  # (n_b * 3, 3): each box's axes in the base frame
+        local = p_center @ axes.T - np.sum(axes * np.repeat(box.center, 3, axis=0), axis=-1)  # (..., n_p, 3 n_b)
+        slab = np.abs(local).reshape(*local.shape[:-1], count, 3) - box.half_size  # beyond each pair of faces
+        lower[..., first : first + count] = np.maximum(
+            lower[..., first : first + count], slab.max(axis=-1) - p_outer[..., None] - BROAD_SLACK
+        )
     if reach is None:
-        reach = float(np.min(gap - p_inner[..., None] - o_inner, initial=np.inf))
+        reach = float(np.min(gap - p_inner[..., None] - o_inner + BROAD_SLACK, initial=np.inf))
     near = lower < reach
     if neighbours and near.shape[-3] > 1:
         alone = near.copy()
