@@ -150,11 +150,11 @@ def check(
         Bad input, or a solve that would exceed ``max_memory`` bytes (default: half the machine's memory).
     """
     from trajplan.plan.budget import check_task
-    from trajplan.robot.urdf import load_robot
+    from trajplan.problem.bind import load_task_robot
 
     task = _task(task, overrides)
     if robot is None:
-        robot = load_robot(task.robot_path, task.tip_link)
+        robot = load_task_robot(task)
     return check_task(task, robot, max_memory)
 
 

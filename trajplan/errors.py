@@ -52,8 +52,8 @@ MAX_SHOWN_CHARS = 80  # characters of a user's value echoed in an error message,
 
 
 @dataclass(frozen=True)
-class _Cut:
-    """A value's representation cut to MAX_SHOWN_CHARS: its repr is the cut text, as ``{got!r}`` prints it."""
+class Verbatim:
+    """A value shown as given text: its repr is the text, as ``{got!r}`` prints it (a cut value, or one with a note)."""
 
     text: str
 
@@ -67,4 +67,4 @@ def shorten(value: object) -> object:
     A rejected million-character expression or a 10^5-element list must not be echoed whole to stderr.
     """
     text = repr(value)
-    return value if len(text) <= MAX_SHOWN_CHARS else _Cut(text[: MAX_SHOWN_CHARS - 1] + "…")
+    return value if len(text) <= MAX_SHOWN_CHARS else Verbatim(text[: MAX_SHOWN_CHARS - 1] + "…")

@@ -171,8 +171,6 @@ def test_no_effort_leaves_the_points_effort_empty(result: Path, tmp_path: Path) 
         (["--rate", "0"], "error: rate: expected a positive finite number (Hz), got 0.0"),
         (["--rate", "nan"], "error: rate: expected a positive finite number (Hz), got nan"),
         (["--dt", "-0.001"], "error: dt: expected a positive finite number (s), got -0.001"),
-        (["--rate", "100", "--dt", "0.01"], "error: rate, dt: expected exactly one of them, got 'both'"),
-        ([], "error: rate, dt: expected exactly one of them, got 'neither'"),
         (["--rate", "1e8"], "error: rate: expected at most "),
     ],
 )
@@ -183,6 +181,15 @@ def test_a_bad_rate_is_one_error_line_and_writes_nothing(result: Path, args: lis
     assert done.exit_code == 1 and done.stdout == ""
     assert done.stderr.startswith(message) and len(done.stderr.splitlines()) == 1, done.stderr
     assert sorted(p.name for p in result.parent.iterdir()) == before  # no file, no temporary
+
+
+@pytest.mark.parametrize("args", [["--rate", "100", "--dt", "0.01"], []], ids=["both", "neither"])
+def test_rate_and_dt_are_a_usage_error_when_not_exactly_one(result: Path, args: list[str]) -> None:
+    # How to sample is the command's usage, as a missing option is: Typer's exit 2, before the file is read.
+    before = sorted(p.name for p in result.parent.iterdir())
+    done = runner.invoke(app, ["export", str(result), "--format", "csv", "-o", str(result.parent / "x.csv"), *args])
+    assert done.exit_code == 2 and "expected exactly one of --rate and --dt" in done.stderr, done.stderr
+    assert sorted(p.name for p in result.parent.iterdir()) == before
 
 
 def test_a_missing_or_foreign_file_is_exit_1(tmp_path: Path) -> None:

@@ -130,7 +130,7 @@ def test_a_moving_link_without_geometry_is_refused_when_there_are_obstacles(tmp_
     urdf.write_text(text[:start] + text[end:])
     path = tmp_path / "bare.toml"
     path.write_text(f'robot = "{urdf}"\n[motion]\nstart = [0, 0]\ngoal = [-1, 0]\n{SPHERE}')
-    with pytest.raises(TaskError, match="link 'l2' has no <collision>"):
+    with pytest.raises(TaskError, match=r"bare\.toml: collision\.link: .*'l2' \(no <collision>\)"):
         build_problem(load_task(path), load_robot(urdf))
     # spheres given in the task stand for it
     path.write_text(path.read_text() + '[[collision.link]]\nname = "l2"\nspheres = [[0.2, 0, 0, 0.05]]\n')

@@ -23,8 +23,8 @@ from trajplan.io.result import RESULT_H5, write_result
 from trajplan.io.toml_task import parse_task, with_overrides
 from trajplan.plan.budget import check_task
 from trajplan.plan.solve import reuse_freed_memory, solve_problem
+from trajplan.problem.bind import load_task_robot
 from trajplan.problem.spec import Task
-from trajplan.robot.urdf import load_robot
 
 _LOGGER = logging.getLogger(__name__)
 
@@ -166,7 +166,7 @@ def run_job(job: Job) -> RunResult:
             task = dataclasses.replace(task, robot_path=local)
         try:
             # the same checks as `trajplan solve` and `trajplan.solve`, the memory bound included
-            checked = check_task(task, load_robot(task.robot_path, task.tip_link))
+            checked = check_task(task, load_task_robot(task))
             solution = solve_problem(checked.problem, task.optimizer)
         except InfeasibleTaskError as err:
             status, message = "infeasible", _renamed(str(err), rename)

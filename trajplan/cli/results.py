@@ -111,6 +111,8 @@ def export(
     if fmt not in EXPORT_FORMATS:
         choices = f"{', '.join(EXPORT_FORMATS[:-1])} or {EXPORT_FORMATS[-1]}"
         raise typer.BadParameter(f"expected {choices}, got {fmt!r}", param_hint="--format")
+    if (rate is None) == (dt is None):  # how to sample is the command's own usage, as a missing argument is
+        raise typer.BadParameter("expected exactly one of --rate and --dt", param_hint="--rate / --dt")
     with reported():
         export_step(rate, dt)  # a bad rate is reported before the file is read
         path = output if output is not None else result.with_suffix(f".{fmt}")

@@ -58,6 +58,9 @@ def solve(
     ] = None,
     refine: Annotated[bool | None, REFINE_OPTION] = None,
     dpi: Annotated[int, DPI_OPTION] = DEFAULT_DPI,
+    plots: Annotated[
+        bool, typer.Option("--plots/--no-plots", help="Draw the figures (--no-plots: trajectory.h5 alone, faster).")
+    ] = True,
     quiet: Annotated[
         bool, typer.Option("--quiet", "-q", help="No progress bar, no summary (default: both shown).")
     ] = False,
@@ -94,7 +97,8 @@ def solve(
             for note in checked.notes:
                 typer.echo(f"warning: {note}", err=True)
         solution = _solve_with_progress(problem, task.optimizer, quiet)
-        folder = write_result(directory, solution, task.output.format, dpi=dpi)  # only now is there something to write
+        # only now is there something to write
+        folder = write_result(directory, solution, task.output.format if plots else None, dpi=dpi)
         if not quiet:
             _print_summary(solution, folder)
 

@@ -25,9 +25,8 @@ from trajplan.method.profile import (
 from trajplan.plan.solution import Solution
 from trajplan.plan.verify import Verification, verify_solution
 from trajplan.plots.figures import figures, save_figure
-from trajplan.problem.bind import Problem, build_problem
+from trajplan.problem.bind import Problem, build_problem, load_task_robot
 from trajplan.robot.model import RobotModel
-from trajplan.robot.urdf import load_robot
 from trajplan.terms import DEFAULT_DPI, VERSION
 
 if TYPE_CHECKING:
@@ -49,7 +48,7 @@ def bind_stored(document: dict | None, text: str, task_path: str, robot: RobotMo
     path = Path(task_path)
     task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)
     if robot is None:
-        robot = load_robot(task.robot_path, task.tip_link)
+        robot = load_task_robot(task)
     return build_problem(task, robot)
 
 

@@ -15,7 +15,7 @@ from typing import Any, cast, get_args
 
 import numpy as np
 
-from trajplan.errors import TaskError, shorten
+from trajplan.errors import TaskError, Verbatim, shorten
 from trajplan.io.expression import EXPRESSION
 from trajplan.io.fields import (
     array_of_tables,
@@ -246,8 +246,10 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
     if robot is None:
         raise TaskError(path, "robot", "the path of the robot's URDF file (required)")
     robot_path = (folder / robot).resolve()
-    if not robot_path.is_file():
-        raise TaskError(path, "robot", "an existing URDF file", shorten(robot))
+    if not robot_path.is_file():  # the path as written and where it led: a relative path resolves against the task
+        raise TaskError(
+            path, "robot", "an existing URDF file", Verbatim(f"{shorten(robot)!r} (resolved to {robot_path})")
+        )
     tip_link = string_field(doc, "tip_link", None, path)
     if tip_link == "":
         raise TaskError(path, "tip_link", "a link name", shorten(tip_link))

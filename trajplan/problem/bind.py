@@ -4,16 +4,18 @@ Past `build_problem`, the data are trusted."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from trajplan.errors import InfeasibleTaskError, TaskError
+from trajplan.errors import InfeasibleTaskError, RobotError, TaskError
 from trajplan.method.admissible import JointLimits
 from trajplan.problem.scene import ViaPoints, bind_scene, check_clearance
 from trajplan.problem.spec import JointValues, LimitOverrides, Task
 from trajplan.robot.collision import Scene
 from trajplan.robot.dynamics import gravity_torques
 from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
+from trajplan.robot.urdf import load_robot
 from trajplan.terms import Ends
 
 STILL = 1e-12  # rad or m: start and goal closer than this on every joint leave nothing to plan
@@ -40,6 +42,24 @@ class Problem:
     scene: Scene | None = None  # the robot's primitives and the obstacles; None: no obstacle
     # (link, what stands for it) for every link of the URDF when there are obstacles: `trajplan check` lists them
     link_geometry: tuple[tuple[str, str], ...] = ()
+
+
+def load_task_robot(task: Task) -> RobotModel:
+    """Read the task's robot with the task's tip link (`load_robot`); a tip link the URDF lacks is the task's error.
+
+    Raises
+    ------
+    TaskError
+        ``tip_link`` names no link of the URDF: the field is the task's, so the message names the task file.
+    RobotError
+        The URDF itself is wrong.
+    """
+    try:
+        return load_robot(task.robot_path, task.tip_link)
+    except RobotError as err:
+        if err.field != "tip_link":
+            raise
+        raise TaskError(task.path, "tip_link", f"{err.expected} in {task.robot_path.name}", err.got) from err
 
 
 def build_problem(task: Task, robot: RobotModel) -> Problem:
@@ -110,11 +130,11 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
     if task.payload is not None:
         model = attach_payload(model, task.payload.mass, task.payload.com, task.payload.inertia)
     gravity = np.asarray(task.gravity, float)
-    check_rest_torques(model, start, goal, limits.effort, gravity, task.ends)
+    check_rest_torques(model, start, goal, limits.effort, gravity, task.ends, task.path)
     via = _via_points(task, names, limits)
     scene, link_geometry = bind_scene(task, model)
     if scene is not None:
-        check_clearance(model, scene, start, goal, via)
+        check_clearance(model, scene, start, goal, via, task.path)
     return Problem(
         task=task,
         robot=model,
@@ -161,7 +181,13 @@ def _via_points(task: Task, names: tuple[str, ...], limits: JointLimits) -> ViaP
 
 
 def check_rest_torques(
-    model: RobotModel, start: np.ndarray, goal: np.ndarray, effort: np.ndarray, gravity: np.ndarray, ends: Ends
+    model: RobotModel,
+    start: np.ndarray,
+    goal: np.ndarray,
+    effort: np.ndarray,
+    gravity: np.ndarray,
+    ends: Ends,
+    source: Path | str = "task",
 ) -> None:
     """Refuse a task whose ends cannot be held or left within the effort limits, before any search (README §3).
 
@@ -173,7 +199,7 @@ def check_rest_torques(
     Raises
     ------
     InfeasibleTaskError
-        Naming the joint, the end, the torque needed and the limit.
+        Naming the task file (``source``), the joint, the end, the torque needed and the limit.
     """
     G = gravity_torques(model, np.stack([start, goal]), gravity=gravity)
     moving = np.abs(goal - start) > STILL
@@ -186,7 +212,8 @@ def check_rest_torques(
             i = int(over[0])
             what = "gravity torque" if held[i] > effort[i] else "gravity torque with Coulomb friction"
             raise InfeasibleTaskError(
-                f"{what} of joint '{model.joint_names[i]}' exceeds its effort limit at the {end} configuration "
+                f"{source}: motion.{end}: {what} of joint '{model.joint_names[i]}' exceeds its effort limit at the "
+                f"{end} configuration "
                 f"({need[i]:.4g} > {effort[i]:.4g} N·m): no motion can start or end there"
             )
 

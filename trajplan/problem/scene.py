@@ -4,6 +4,7 @@ spheres), and the clearance checks at the ends and via points."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -91,7 +92,7 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
         return None, ()
     sphere_body, sphere_center, sphere_radius, sphere_link = [], [], [], []
     capsule_body, capsule_a, capsule_b, capsule_radius, capsule_link = [], [], [], [], []
-    described = []
+    described, missing = [], []
     for n, link in enumerate(geometry.link_names):
         body = int(geometry.link_bodies[n])
         if body == 0:  # the base does not move: no motion changes its distances (a table it stands on is no collision)
@@ -133,13 +134,17 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
         elif link in geometry.frame_links:
             described.append((link, "none (a frame: no collision, visual or mass)"))
         else:
-            what = "only meshes" if link in geometry.mesh_links else "no <collision>"
-            raise TaskError(
-                task.path,
-                "collision.link",
-                f"geometry for every moving link when there are obstacles: link '{link}' has {what} "
-                f'(give it [[collision.link]] name = "{link}", spheres = [[x, y, z, r], ...] in its frame)',
-            )
+            missing.append(link)
+    if missing:  # every such link at once: a vendor URDF has several, and one error per run would be a chore
+        listed = ", ".join(
+            f"'{link}' ({'only meshes' if link in geometry.mesh_links else 'no <collision>'})" for link in missing
+        )
+        raise TaskError(
+            task.path,
+            "collision.link",
+            f"geometry for every moving link when there are obstacles: {len(missing)} link(s) lack it: {listed} "
+            f'(give each [[collision.link]] name = "{missing[0]}", spheres = [[x, y, z, r], ...] in its frame)',
+        )
     obstacles, names = obstacle_set(task.obstacles)
 
     def frozen(values: list, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
@@ -165,7 +170,12 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
 
 
 def check_clearance(
-    model: RobotModel, scene: Scene, start: np.ndarray, goal: np.ndarray, via: ViaPoints | None
+    model: RobotModel,
+    scene: Scene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    via: ViaPoints | None,
+    source: Path | str = "task",
 ) -> None:
     """Refuse a task whose start, goal or exact via point comes closer to an obstacle than the margin (README §3).
 
@@ -174,7 +184,8 @@ def check_clearance(
     Raises
     ------
     InfeasibleTaskError
-        Naming the configuration (``motion.start``, ``motion.goal``, ``motion.via[k]``), the link and the obstacle.
+        Naming the task file (``source``), the configuration (``motion.start``, ``motion.goal``, ``motion.via[k]``),
+        the link and the obstacle.
     """
     fixed = [("motion.start", start), ("motion.goal", goal)]
     if via is not None:
@@ -184,6 +195,6 @@ def check_clearance(
         if closest.distance < scene.margin:
             inside = "inside" if closest.distance < 0 else "within the margin of"
             raise InfeasibleTaskError(
-                f"{field}: link '{closest.link}' is {inside} {closest.obstacle} "
+                f"{source}: {field}: link '{closest.link}' is {inside} {closest.obstacle} "
                 f"(signed distance {closest.distance:.4g} m, margin {scene.margin:.4g} m): no motion can pass there"
             )

@@ -136,7 +136,7 @@ def test_an_unknown_link_in_collision_link_is_refused(tmp_path: Path) -> None:
 
 
 def test_a_mesh_only_link_is_refused_when_there_are_obstacles(tmp_path: Path) -> None:
-    with pytest.raises(TaskError, match="link 'l3' has only meshes"):
+    with pytest.raises(TaskError, match=r"task\.toml: collision\.link: .*1 link\(s\) lack it: 'l3' \(only meshes\)"):
         _problem(tmp_path, OBSTACLES)
     assert _problem(tmp_path, L3_SPHERES).scene is None  # without obstacles nothing is checked
 
@@ -147,5 +147,8 @@ def test_a_goal_inside_an_obstacle_is_infeasible_naming_link_and_obstacle(tmp_pa
     spheres, _ = scene_primitives(problem.robot, problem.scene, problem.goal)
     centre = ", ".join(f"{x:.6f}" for x in spheres.center[-1])
     body = f'[[obstacle]]\nshape = "sphere"\ncenter = [{centre}]\nradius = 0.01\n' + L3_SPHERES
-    with pytest.raises(InfeasibleTaskError, match=r"motion\.goal: link '\w+' is inside obstacle\[0\] \(sphere\)"):
+    # the message names the task file first, as every refusal does
+    with pytest.raises(
+        InfeasibleTaskError, match=r"\.toml: motion\.goal: link '\w+' is inside obstacle\[0\] \(sphere\)"  # noqa: E501
+    ):
         _problem(tmp_path, body)
