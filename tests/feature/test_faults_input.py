@@ -19,7 +19,7 @@ from trajplan.cli.app import app
 from trajplan.errors import MAX_SHOWN_CHARS, TaskError
 from trajplan.io.expression import MAX_EXPRESSION_CHARS
 from trajplan.io.toml_task import MAX_GENERATIONS, MAX_KNOTS, MAX_POPULATION, MAX_SAMPLES, load_task, with_overrides
-from trajplan.plan.budget import check_memory, estimate_memory
+from trajplan.plan.budget import check_memory, check_task, estimate_memory
 from trajplan.plan.solve import solve_problem
 from trajplan.problem.bind import Problem, build_problem
 from trajplan.robot.urdf import load_robot
@@ -232,8 +232,8 @@ def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> 
         "[optimizer]\npopulation = 60\ngenerations = 2\nsamples = 101\nrefine = false\n"
     )
     task = load_task(path)
-    problem = build_problem(task, load_robot(urdf))
-    estimate = check_memory(task, problem.robot.n_dof, bound=2**62, n_pairs=problem.scene.n_pairs)
+    checked = check_task(task, load_robot(urdf), bound=2**62)  # the estimate every solve makes, near pairs counted
+    problem, estimate = checked.problem, checked.memory
     assert estimate.peak > 2 * estimate_memory(task.optimizer, problem.robot.n_dof).peak  # the pairs dominate
     peak = _traced_peak(problem)
     assert 0.5 * peak <= estimate.peak <= 2.0 * peak, (estimate.peak, peak)

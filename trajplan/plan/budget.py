@@ -98,7 +98,8 @@ def estimate_memory(
     n_pairs : int
         Robot collision primitives × obstacles (0 without obstacles).
     n_near_pairs : int, optional
-        The pairs the refinement keeps rows for (those near the margin, `Clearance.stage_pairs`); by default all.
+        The pairs expected near the margin (`Clearance.likely_pairs`): the search's exact distances and the rows a
+        refinement stage keeps (`Clearance.stage_pairs`) are for them alone; by default every pair.
 
     Returns
     -------
@@ -110,9 +111,10 @@ def estimate_memory(
     # Besides the grid, the limits are checked where λ crosses a path knot and on both sides of every knot (jerk).
     extra = 3 * settings.path_knots + 2 * settings.motion_knots
     per_sample = FLOAT_BYTES * (SEARCH_PER_JOINT * n_dof + SEARCH_PER_SAMPLE)
-    generation = n_pop * (n_xi + extra) * per_sample + _distances(n_pop, n_xi + extra, n_pairs)
+    near = 1.0 if n_near_pairs is None or n_pairs == 0 else n_near_pairs / n_pairs
+    generation = n_pop * (n_xi + extra) * per_sample + _distances(n_pop, n_xi + extra, n_pairs, near)
     n_recheck = min(RECHECK_CANDIDATES, n_pop)
-    recheck = n_recheck * (n_dense + extra) * per_sample + _distances(n_recheck, n_dense + extra, n_pairs)
+    recheck = n_recheck * (n_dense + extra) * per_sample + _distances(n_recheck, n_dense + extra, n_pairs, near)
     bases = 4 * FLOAT_BYTES * (n_xi + n_dense) * settings.motion_knots
     refinement = 0
     if settings.refine:
@@ -135,14 +137,15 @@ def estimate_memory(
     return MemoryEstimate(generation=generation, recheck=recheck, refinement=refinement, bases=bases)
 
 
-def _distances(n_pop: int, n_samples: int, n_pairs: int) -> int:
+def _distances(n_pop: int, n_samples: int, n_pairs: int, near: float = 1.0) -> int:
     """Bytes of the distances' temporaries of a population, computed by blocks of individuals (at least one): the
-    broad phase over every pair of a block, the exact distances of at most EXACT_CHUNK near pairs at once."""
+    broad phase over every pair of a block, the exact distances of at most EXACT_CHUNK near pairs at once (``near``:
+    the share of the pairs expected near, 1 for the worst case)."""
     per_individual = n_samples * n_pairs
     if per_individual == 0:
         return 0
     block = min(n_pop * per_individual, max(1, CLEARANCE_BLOCK // per_individual) * per_individual)
-    return FLOAT_BYTES * (BROAD_PER_PAIR * block + CLEARANCE_PER_PAIR * min(block, EXACT_CHUNK))
+    return FLOAT_BYTES * int(BROAD_PER_PAIR * block + CLEARANCE_PER_PAIR * min(near * block, EXACT_CHUNK))
 
 
 def physical_memory() -> int | None:

@@ -337,7 +337,7 @@ def near_distances(
         near[..., 1:, :, :] |= alone[..., :-1, :, :]
         near[..., :-1, :, :] |= alone[..., 1:, :, :]
     n_near = np.count_nonzero(near)
-    if n_near == near.size:
+    if n_near == near.size and near.size <= chunk:  # small and all near: all pairs at once (above it, by chunks)
         return primitive_distances(spheres, capsules, obstacles).distance
     out = np.array(lower)
     if n_near == 0:
