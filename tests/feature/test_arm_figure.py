@@ -446,7 +446,7 @@ def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solut
         np.testing.assert_allclose(np.column_stack(_line(fig, f"via-pose-{k}").get_data()), _planar3r_points(at[k]),
                                    rtol=0, atol=1e-12)  # fmt: skip
         (label,) = [text for text in fig.axes[0].texts if text.get_gid() == f"via-label-{k}"]
-        assert label.get_text() == f"via {k + 1} (t = {times[k]:.3g} s)"
+        assert label.get_text() == f"via[{k}] (t = {times[k]:.3g} s)"
     # the robot's bodies at the start: link 1's capsule is the stadium of radius 0.04 about its segment
     start = _patch(fig, "body-0-1")  # the sphere is shape 0, the capsules follow
     link1 = _planar3r_points(q[0])[1:3]
@@ -486,4 +486,4 @@ def test_the_3d_view_marks_via_points_and_wires_the_bodies(puma: Solution) -> No
     gids = {c.get_gid() for c in ax.collections}
     assert {"obstacle-0", "body-0-0", "body-0-1", "body-1-0", "body-1-1"} <= gids
     (label,) = [text for text in ax.texts if text.get_gid() == "via-label-0"]
-    assert label.get_text().strip() == f"via 1 (t = {0.5 * puma.T:.3g} s)"
+    assert label.get_text().strip() == f"via[0] (t = {0.5 * puma.T:.3g} s)"

@@ -444,7 +444,7 @@ def via_layer(points: np.ndarray, times: np.ndarray, poses: np.ndarray | None = 
                 markeredgewidth=0.6, gid="via-points", zorder=6)  # fmt: skip
         middle = np.array([np.mean(ax.get_xlim()), np.mean(ax.get_ylim())])
         for k, (where, t) in enumerate(zip(shown, times)):
-            text = f"via {k + 1} (t = {t:.3g} s)"
+            text = f"via[{k}] (t = {t:.3g} s)"  # numbered as the task file and the terminal number them
             if view.planar:  # towards the panel's middle, so that the label stays inside it
                 right, up = where[0] <= middle[0], where[1] <= middle[1]
                 ax.annotate(text, tuple(where), xytext=(6 if right else -6, 4 if up else -4),
