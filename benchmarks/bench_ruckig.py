@@ -1,7 +1,7 @@
 """trajplan against Ruckig on kinematic-only rest-to-rest motions of the UR5 and the Panda: T / T_Ruckig.
 
-Run: ``python benchmarks/bench_ruckig.py [--tasks N] [--seed S] [--knots K]`` (needs the test extra: ruckig and
-example-robot-data).
+Run: ``python benchmarks/bench_ruckig.py [--tasks N] [--seed S] [--knots K] [--robots panda,ur5]`` (needs the test
+extra: ruckig and example-robot-data).
 
 With α = 1 (minimum time), ``ends = "acceleration"`` (q̇ = q̈ = 0 at both ends, as Ruckig's target state) and only
 velocity, acceleration and jerk limits binding, Ruckig's synchronised time-optimal trajectory is the true minimum T
@@ -74,7 +74,7 @@ def task_text(urdf: Path, start: np.ndarray, goal: np.ndarray, v: list, a: list,
     )
 
 
-def main(n_tasks: int, seed: int, knots: int) -> None:
+def main(n_tasks: int, seed: int, knots: int, robots: list[str]) -> None:
     reuse_freed_memory()  # as `trajplan solve` does: this process is the benchmark's own
     rng = np.random.default_rng(seed)
     header = ("robot", "task", "T_Ruckig [s]", "T [s]", "T/T_Ruckig", "binding", "solve [s]")
@@ -85,7 +85,10 @@ def main(n_tasks: int, seed: int, knots: int) -> None:
             robot = load_robot(urdf)
             low, high = robot.lower, robot.upper
             for k in range(n_tasks):
+                # drawn whether or not the robot is run, so that a task is the same one in every selection
                 start, goal = (low + (high - low) * rng.uniform(0.1, 0.9, robot.n_dof) for _ in range(2))
+                if name not in robots:
+                    continue
                 path = Path(folder) / f"{name}-{k}.toml"
                 path.write_text(task_text(urdf, start, goal, v, a, j, knots))
                 task = load_task(path)
@@ -110,5 +113,6 @@ if __name__ == "__main__":
     parser.add_argument("--tasks", type=int, default=5, help="random tasks per robot (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the start and goal draws (default 0)")
     parser.add_argument("--knots", type=int, default=17, help="optimizer.refine_knots (default 17, the task default)")
+    parser.add_argument("--robots", default="panda,ur5", help="comma-separated robots to run (default panda,ur5)")
     args = parser.parse_args()
-    main(args.tasks, args.seed, args.knots)
+    main(args.tasks, args.seed, args.knots, args.robots.split(","))
