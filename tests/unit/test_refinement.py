@@ -83,7 +83,7 @@ def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: floa
     ).T
     # Central differences of smooth functions: truncation ~step² and rounding ~1e-16/step ≈ 1e-10, relative.
     np.testing.assert_allclose(at.gradient, fd_value, rtol=1e-7, atol=1e-8)
-    np.testing.assert_allclose(at.inequality_jacobian, fd_rows, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(at.inequality_jacobian.toarray(), fd_rows, rtol=1e-6, atol=1e-6)
 
 
 # One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is

@@ -22,10 +22,39 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import minimize
 
 Status = Literal["converged", "iteration limit", "stalled", "infeasible"]
 RUNAWAY = 0.05  # a round whose left-out rows are broken by more than this is restarted from its start
+
+
+class StackedRows:
+    """A Jacobian (m, n) kept as the row blocks that make it up, in order: arrays or sparse matrices, each as wide as
+    the variables it depends on (the first ones; the rest of its columns are zero).
+
+    Stacking them into one matrix at every evaluation costs more than SLSQP's iteration at 65 knots (every block is
+    copied, and the narrow ones widened), and SLSQP needs only the rows that screening passes: those are picked from
+    their blocks (`dense_rows`).
+    """
+
+    def __init__(self, blocks: list, width: int) -> None:
+        self.blocks = blocks
+        self.starts = np.cumsum([0] + [b.shape[0] for b in blocks])
+        self.shape = (int(self.starts[-1]), width)
+
+    def rows(self, selected: np.ndarray) -> np.ndarray:
+        """The selected rows (sorted indices) as an array, shape (selected.size, n)."""
+        out = np.zeros((selected.size, self.shape[1]))
+        cuts = np.searchsorted(selected, self.starts)
+        for block, start, first, last in zip(self.blocks, self.starts, cuts[:-1], cuts[1:]):
+            if last > first:
+                picked = block[selected[first:last] - start]
+                out[first:last, : block.shape[1]] = picked.toarray() if sp.issparse(picked) else picked
+        return out
+
+    def toarray(self) -> np.ndarray:
+        return self.rows(np.arange(self.shape[0]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,7 +64,8 @@ class ModelValues:
     value: float
     gradient: np.ndarray  # (n,)
     inequality: np.ndarray  # (m,): feasible where ≥ 0
-    inequality_jacobian: np.ndarray  # (m, n)
+    # (m, n): an array, a sparse matrix or `StackedRows` (only the rows that screening passes are made an array)
+    inequality_jacobian: np.ndarray | sp.spmatrix | sp.sparray | StackedRows
     equality: np.ndarray  # (p,): feasible where = 0
     equality_jacobian: np.ndarray  # (p, n)
     # (m,) int: rows of one group are consecutive samples of one constraint function (e.g. the torque of one
@@ -128,7 +158,7 @@ def minimize_constrained(
             {
                 "type": "ineq",
                 "fun": lambda z, s=selected: values(z).inequality[s],
-                "jac": lambda z, s=selected: values(z).inequality_jacobian[s],
+                "jac": lambda z, s=selected: dense_rows(values(z).inequality_jacobian, s),
             }
         ]
         if values(x).equality.size:
@@ -167,6 +197,13 @@ def minimize_constrained(
         x = best[0]
     v = values(x)
     return LocalResult(x, v.value, constraint_violation(v), iterations, evaluations[0], rounds, status, message)
+
+
+def dense_rows(jacobian: np.ndarray | sp.spmatrix | sp.sparray | StackedRows, rows: np.ndarray) -> np.ndarray:
+    """The given rows (sorted indices) of a Jacobian, as an array."""
+    if isinstance(jacobian, StackedRows):
+        return jacobian.rows(rows)
+    return jacobian[rows].toarray() if sp.issparse(jacobian) else jacobian[rows]
 
 
 TIGHT = 0.01  # rows this close to their bound are always kept

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
+import scipy.sparse as sp
 
 from trajplan.method.admissible import (
     AdmissibleSet,
@@ -31,7 +32,7 @@ from trajplan.method.admissible import (
     torque_band,
 )
 from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
-from trajplan.plan.stage import StageState
+from trajplan.plan.stage import JointJacobian, StageState
 from trajplan.robot.collision import (
     ClosestApproach,
     closest_approach,
@@ -59,10 +60,11 @@ CLEARANCE_SCALE = 0.25  # m: a distance row is (d - margin)/scale, so screening 
 CLEARANCE_PAD = 1e-4  # m
 VIA_GAP = 1e-3  # ξ: the least gap between two via points' times, and between a via point and either end
 
-# A family's rows in a stage: ``(g, dg/dx, block)``: rows (m,) feasible where ≥ 0, their Jacobian (m, n_var), and
+# A family's rows in a stage: ``(g, dg/dx, block)``: rows (m,) feasible where ≥ 0, their Jacobian (m, n_var): an
+# array, or compressed sparse rows for the kinematic families (a row there touches one joint's ordinates and T), and
 # the length of the row blocks that sample one function in order (a limit of one joint along the grid, its knots or
 # its pieces), which the optimiser's screening reads.
-Rows = tuple[np.ndarray, np.ndarray, int]
+Rows = tuple[np.ndarray, np.ndarray | sp.csr_matrix, int]
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,11 +125,11 @@ class RateLimit(JointLimit):
         breakpoint (Q'' is linear on a piece); |q⃛| ≤ j on every piece (Q''' is constant): all exact."""
         limit = self.bound(state.problem)
         if self.derivative == 1:
-            X, dX = state.extremes(1, limit)
+            X, dX = state.extreme_rows(1, limit)
         else:
             K = state.grid.knot_acceleration if self.derivative == 2 else state.grid.jerk
-            X, dX = state.linear(K, self.derivative, limit)
-        return _both_sides(X, dX, np.isfinite(limit))
+            X, dX = state.linear_rows(K, self.derivative, limit)
+        return _both_sides_sparse(X, dX, np.isfinite(limit))
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
         series = (trajectory.qd, trajectory.qdd, trajectory.qddd)[self.derivative - 1]
@@ -148,15 +150,15 @@ class PositionLimit(JointLimit):
         """At every knot and at every extremum of Q inside a piece, over the joint's range: exact."""
         limits = state.problem.limits
         span = np.where(np.isfinite(limits.upper - limits.lower), limits.upper - limits.lower, 1.0)
-        q, dq = state.extremes(0, span)
-        at_end = ~np.any(dq[..., :-1], axis=-1)  # the ends' rows (zeroed): data, not constraints
+        q, dq = state.extreme_rows(0, span)
+        at_end = ~np.any(dq.ordinates, axis=-1)  # the ends' rows (zeroed): data, not constraints
         rows, jacobians = [], []
         for side, bound in ((1.0, limits.lower), (-1.0, limits.upper)):
             finite = np.isfinite(bound)
             inside = side * (q[:, finite] - bound[finite] / span[finite]) - POSITION_MARGIN
             rows.append(np.where(at_end[:, finite], 1.0, inside).T.ravel())  # (joint, sample) order
-            jacobians.append(side * np.moveaxis(dq[:, finite], 0, 1).reshape(-1, dq.shape[-1]))
-        return np.concatenate(rows), np.concatenate(jacobians), q.shape[0]
+            jacobians.append(side * dq.rows(finite))
+        return np.concatenate(rows), sp.vstack(jacobians, format="csr"), q.shape[0]
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
         return position_usage(trajectory.q, problem.limits.lower, problem.limits.upper)
@@ -292,6 +294,13 @@ def _both_sides(X: np.ndarray, dX: np.ndarray, joints: np.ndarray) -> Rows:
     """Rows 1 - X ≥ 0 and 1 + X ≥ 0 (that is |X| ≤ 1) of the selected joints, joint by joint along the samples."""
     X, dX = X[:, joints].T, np.moveaxis(dX[:, joints], 0, 1).reshape(-1, dX.shape[-1])  # (joint, sample) order
     return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), np.concatenate([-dX, dX]), X.shape[1]
+
+
+def _both_sides_sparse(X: np.ndarray, dX: JointJacobian, joints: np.ndarray) -> Rows:
+    """`_both_sides` of a quantity whose rows touch one joint each: the same rows, their Jacobian sparse."""
+    one_side = dX.rows(joints)
+    X = X[:, joints].T
+    return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), sp.vstack([-one_side, one_side], "csr"), X.shape[1]
 
 
 def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:

@@ -36,7 +36,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trajplan.method.local import LocalResult, Model, ModelValues, constraint_violation, minimize_constrained
+from trajplan.method.local import (
+    LocalResult,
+    Model,
+    ModelValues,
+    StackedRows,
+    constraint_violation,
+    minimize_constrained,
+)
 from trajplan.method.profile import (
     family_basis,
     fit_spline,
@@ -132,15 +139,16 @@ def stage_model(
         J, gradient = stage_criterion(state)
         # every limit's refinement face (`trajplan.plan.limits`); the via points' carry their equalities too
         rows = [limit.rows(state) for limit in LIMITS if not limit.spans_via_times]
-        rows = [(g, np.pad(dg, ((0, 0), (0, n_via))), block) for g, dg, block in rows]
         via, (equality, equality_jacobian) = VIA.rows_and_equalities(state)
         rows.append(via)
+        # the families' blocks as they are: the via points' ξ, the last columns, are the via rows' alone
+        jacobian = StackedRows([dg for _, dg, _ in rows], x.size)
         return ModelValues(
             groups=_group_ids([(g.size, block) for g, _, block in rows]),
             value=J / scale,
             gradient=np.pad(gradient, (0, n_via)) / scale,
             inequality=np.concatenate([g for g, _, _ in rows]),
-            inequality_jacobian=np.concatenate([dg for _, dg, _ in rows]),
+            inequality_jacobian=jacobian,
             equality=equality.ravel(),
             equality_jacobian=equality_jacobian.reshape(-1, x.size),
         )

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from trajplan.method.profile import (
     quadrature_weights,
@@ -113,6 +114,37 @@ def torque_jacobians(
 
 
 @dataclass(frozen=True, eq=False)
+class JointJacobian:
+    """dX/dx of a quantity X (m, n_dof) whose row (s, i) depends on joint i's interior ordinates and T alone.
+
+    The kinematic limits' rows are such: stored whole (m × n_var), their Jacobian is n_dof - 1 zeros for every
+    non-zero, and building, negating and stacking those zeros was most of a 65-knot stage's time (README
+    §Refinement). Kept as its non-zeros and expanded to rows in compressed sparse form.
+    """
+
+    ordinates: np.ndarray  # (m, n_dof, n_knots - 2): ∂X_si/∂C_ki over the interior knots k
+    duration: np.ndarray  # (m, n_dof): ∂X_si/∂T
+
+    def rows(self, joints: np.ndarray) -> sp.csr_matrix:
+        """The Jacobian of the selected joints' rows of X in (joint, sample) order, shape (n_selected m, n_var)."""
+        m, n_dof, n_interior = self.ordinates.shape
+        selected = np.flatnonzero(joints)
+        shape = (selected.size, m, n_interior)
+        data = np.concatenate(
+            [self.ordinates[:, selected].transpose(1, 0, 2), self.duration[:, selected].T[..., None]], axis=-1
+        )
+        columns = np.concatenate(
+            [
+                np.broadcast_to(np.arange(n_interior) * n_dof + selected[:, None, None], shape),
+                np.full((*shape[:2], 1), n_interior * n_dof),  # T, after the ordinates (knot by knot)
+            ],
+            axis=-1,
+        )
+        starts = np.arange(0, data.size + 1, n_interior + 1)
+        return sp.csr_matrix((data.ravel(), columns.ravel(), starts), shape=(selected.size * m, n_interior * n_dof + 1))
+
+
+@dataclass(frozen=True, eq=False)
 class StageState:
     """One point x = (interior ordinates, T, via ξ) of a stage's NLP: the profile, its torques and derivatives.
 
@@ -140,14 +172,15 @@ class StageState:
         dC = np.einsum("sk,ij->sikj", K[:, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
         return X, np.concatenate([dC, (-power * u * X)[..., None]], axis=-1)
 
-    def extremes(self, derivative: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return Q⁽ᵈ⁾ u^d / scale at every interior knot and stationary point inside a piece, and its derivative.
+    def linear_rows(self, K: np.ndarray, power: int, scale: np.ndarray) -> tuple[np.ndarray, JointJacobian]:
+        """`linear`'s X with its derivative as a `JointJacobian` (the same numbers, without the zeros)."""
+        u = 1.0 / self.T
+        factor = u**power / scale
+        X = (K @ self.C) * factor
+        return X, JointJacobian(K[:, None, 1:-1] * factor[None, :, None], -power * u * X)
 
-        For d = 0 (position) and d = 1 (Q', a quadratic per piece) these are all the candidates for the spline's
-        extremes, so bounds on them hold on the whole of [0, 1]. A stationary point moves with x, but Q⁽ᵈ⁾ is
-        stationary there: its derivative is the basis at that point (the envelope theorem). Rows run along ξ,
-        joint by joint: shape (m, n_dof).
-        """
+    def _extreme_basis(self, derivative: int) -> np.ndarray:
+        """The basis K (m, n_dof, n_knots) of Q⁽ᵈ⁾ at `extremes`' candidates: X_mi = K_mi · C_i u^d / scale."""
         n_knots, n_dof = self.C.shape
         family = rest_spline(n_knots, self.grid.ends)
         coefficients = family.coefficients  # (4, g, k)
@@ -175,12 +208,31 @@ class StageState:
         K = np.einsum("fgk,fgri->grik", coefficients, powers)
         xi = family.breaks[:-1, None, None] + s
         K[(xi <= END_ZONE) | (xi >= 1.0 - END_ZONE)] = 0.0
-        K = K.reshape(-1, n_dof, n_knots)
+        return K.reshape(-1, n_dof, n_knots)
+
+    def extremes(self, derivative: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return Q⁽ᵈ⁾ u^d / scale at every interior knot and stationary point inside a piece, and its derivative.
+
+        For d = 0 (position) and d = 1 (Q', a quadratic per piece) these are all the candidates for the spline's
+        extremes, so bounds on them hold on the whole of [0, 1]. A stationary point moves with x, but Q⁽ᵈ⁾ is
+        stationary there: its derivative is the basis at that point (the envelope theorem). Rows run along ξ,
+        joint by joint: shape (m, n_dof).
+        """
+        K = self._extreme_basis(derivative)
+        n_dof = self.C.shape[1]
         u = 1.0 / self.T
         factor = u**derivative / scale
         X = np.einsum("mik,ki->mi", K, self.C) * factor
         dC = np.einsum("mik,ij->mikj", K[:, :, 1:-1], np.eye(n_dof) * factor[:, None]).reshape(K.shape[0], n_dof, -1)
         return X, np.concatenate([dC, (-derivative * u * X)[..., None]], axis=-1)
+
+    def extreme_rows(self, derivative: int, scale: np.ndarray) -> tuple[np.ndarray, JointJacobian]:
+        """`extremes`' X with its derivative as a `JointJacobian` (the same numbers, without the zeros)."""
+        K = self._extreme_basis(derivative)
+        u = 1.0 / self.T
+        factor = u**derivative / scale
+        X = np.einsum("mik,ki->mi", K, self.C) * factor
+        return X, JointJacobian(K[:, :, 1:-1] * factor[None, :, None], -derivative * u * X)
 
 
 def stage_state(

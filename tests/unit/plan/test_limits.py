@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 import trajplan
 from trajplan.method.profile import SplineProfile, sample_profile, spline_profile_derivatives, spline_range, xi_grid
@@ -93,6 +94,8 @@ def test_a_rate_limits_least_duration_is_where_its_use_reaches_one(problem, prof
     assert limit.usage(problem, _trajectory(problem, profile, 0.99 * T)).max() > 1.0
     state = stage_state(problem, stage_grid(N_KNOTS, 201, profile.ends), profile.ordinates, T)
     g, dg, block = limit.rows(state)
+    assert sp.issparse(dg)  # a row touches one joint's ordinates and T: kept sparse
+    dg = dg.toarray()
     assert g.min() == pytest.approx(0.0, abs=1e-3) and g.min() > -1e-3 and dg.shape == (g.size, 7 * 2 + 1)
     # ... and the rows' Jacobian is their derivative (central differences in the ordinates and T)
     x = np.concatenate([profile.ordinates[1:-1].ravel(), [T]])
