@@ -33,9 +33,9 @@ class StackedRows:
     """A Jacobian (m, n) kept as the row blocks that make it up, in order: arrays or sparse matrices, each as wide as
     the variables it depends on (the first ones; the rest of its columns are zero).
 
-    Stacking them into one matrix at every evaluation costs more than SLSQP's iteration at 65 knots (every block is
-    copied, and the narrow ones widened), and SLSQP needs only the rows that screening passes: those are picked from
-    their blocks (`dense_rows`).
+    Stacking them into one matrix at every evaluation cost about as much as an SLSQP iteration at 65 knots on the
+    Panda (~15 ms: every block copied, the narrow ones widened), and SLSQP needs only the rows that screening passes:
+    those are picked from their blocks (`dense_rows`).
     """
 
     def __init__(self, blocks: list, width: int) -> None:

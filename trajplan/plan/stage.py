@@ -118,8 +118,8 @@ class JointJacobian:
     """dX/dx of a quantity X (m, n_dof) whose row (s, i) depends on joint i's interior ordinates and T alone.
 
     The kinematic limits' rows are such: stored whole (m × n_var), their Jacobian is n_dof - 1 zeros for every
-    non-zero, and building, negating and stacking those zeros was most of a 65-knot stage's time (README
-    §Refinement). Kept as its non-zeros and expanded to rows in compressed sparse form.
+    non-zero, and building, negating and stacking those zeros took half of an evaluation at 65 knots on the Panda
+    (with `StackedRows`: 57 → 25 ms). Kept as its non-zeros and expanded to rows in compressed sparse form.
     """
 
     ordinates: np.ndarray  # (m, n_dof, n_knots - 2): ∂X_si/∂C_ki over the interior knots k
