@@ -182,11 +182,6 @@ def optimise_stage(
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
     restored = nearest_feasible(model, x0, lower, upper, max_iterations) if problem.scene is not None or n_via else x0
-    # From a feasible point, no bounds on the ordinates: the position rows hold every knot (and every extremum
-    # between) within the limits already, and SLSQP's bounds cost as much as they add (bench_ruckig Panda, 65 knots:
-    # the same optimum, to 1e-11 of J, in 25 iterations and 84 evaluations instead of 34 and 145, 3x faster). The
-    # restoration keeps them: far outside the rows' linearisation, they are what holds its steps.
-    lower[:n_ordinates], upper[:n_ordinates] = -np.inf, np.inf
     if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
         values = model(x0)
         result = LocalResult(
