@@ -23,3 +23,43 @@ def task_text(name: str) -> str:
         return f'robot = "{(DATA / match.group(1)).resolve()}"'
 
     return re.sub(r'^robot = "([^"]+)"', absolute, text, count=1, flags=re.MULTILINE)
+
+
+def panda_task(tmp_path: Path, body: str, name: str = "task.toml") -> Path:
+    """A task for example-robot-data's Panda (a test dependency) from one start to one goal, with ``body`` after
+    its [motion] table, written into ``tmp_path``."""
+    from importlib.metadata import distribution
+
+    robots = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    panda = robots / "panda_description" / "urdf" / "panda.urdf"
+    start, goal = "[0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5]", "[1.0, 0.3, 0.4, -1.2, 0.5, 2.2, -0.5]"
+    path = tmp_path / name
+    path.write_text(f'name = "t"\nrobot = "{panda.as_posix()}"\n[motion]\nstart = {start}\ngoal = {goal}\n{body}')
+    return path
+
+
+def bound_problem(path: Path):  # -> trajplan.problem.bind.Problem
+    """The task file at ``path`` read and bound to its robot, as a solve binds it."""
+    from trajplan.io.toml_task import load_task
+    from trajplan.problem.bind import build_problem
+    from trajplan.robot.urdf import load_robot
+
+    task = load_task(path)
+    return build_problem(task, load_robot(task.robot_path, task.tip_link))
+
+
+def one_joint_problem(
+    tmp_path: Path,
+    limits: str,
+    alpha: float = 1.0,
+    beta: float = 1.0,
+    robot: Path | None = None,
+    ends: str = "velocity",
+):  # -> trajplan.problem.bind.Problem
+    """A rest-to-rest task of one joint (``one_joint.urdf``: τ = 0.5 q̈, no gravity), 0 → 1.2 rad, bound."""
+    robot = DATA / "one_joint.urdf" if robot is None else robot
+    (tmp_path / "task.toml").write_text(
+        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\nends = "{ends}"\n'
+        f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
+    )
+    return bound_problem(tmp_path / "task.toml")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from data import one_joint_problem
 
 from trajplan.io.toml_task import load_task, with_overrides
 from trajplan.method.profile import SplineProfile
@@ -17,18 +18,6 @@ from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
-ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
-
-
-def _problem(
-    tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT, ends: str = "velocity"
-):
-    (tmp_path / "task.toml").write_text(
-        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\nends = "{ends}"\n'
-        f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
-    )
-    task = load_task(tmp_path / "task.toml")
-    return build_problem(task, load_robot(task.robot_path))
 
 
 # One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is
@@ -45,7 +34,7 @@ CLOSED_FORMS = [
 def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_search(
     tmp_path: Path, limits: str, expected: float
 ) -> None:
-    problem = _problem(tmp_path, limits)  # the task's defaults: a small search, then the refinement
+    problem = one_joint_problem(tmp_path, limits)  # the task's defaults: a small search, then the refinement
     solution = solve_problem(problem)
     assert isinstance(solution.profile, SplineProfile)
     assert expected <= solution.T <= expected * 1.005
@@ -56,7 +45,7 @@ def test_a_default_solve_reaches_the_closed_form_and_is_never_worse_than_the_sea
 
 
 def test_without_refinement_the_search_alone_is_the_result(tmp_path: Path) -> None:
-    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
+    problem = one_joint_problem(tmp_path, CLOSED_FORMS[0][0])
     problem = build_problem(with_overrides(problem.task, refine=False, population=20, generations=10), problem.robot)
     solution = solve_problem(problem)
     assert not isinstance(solution.profile, SplineProfile) and solution.history.stages == ()

@@ -3,22 +3,15 @@ file named with its field. How its limits combine with the URDF's and the task's
 
 from __future__ import annotations
 
-from importlib.metadata import distribution
 from pathlib import Path
 
 import numpy as np
 import pytest
-from data import DATA
+from data import DATA, bound_problem, panda_task
 
 from trajplan.errors import TaskError
 from trajplan.io.toml_task import load_task
-from trajplan.problem.bind import build_problem
-from trajplan.robot.urdf import load_robot
 
-PANDA = Path(str(distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")))
-PANDA = PANDA / "panda_description" / "urdf" / "panda.urdf"
-START = "[0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5]"
-GOAL = "[1.0, 0.3, 0.4, -1.2, 0.5, 2.2, -0.5]"
 # Franka's published limits, as tests/data/panda_joint_limits.yaml gives them
 VELOCITY = [2.175] * 4 + [2.61] * 3
 ACCELERATION = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
@@ -26,23 +19,12 @@ JERK = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]
 EFFORT = [87.0] * 4 + [12.0] * 3
 
 
-def _task(tmp_path: Path, body: str, name: str = "task.toml") -> Path:
-    path = tmp_path / name
-    path.write_text(f'name = "t"\nrobot = "{PANDA.as_posix()}"\n[motion]\nstart = {START}\ngoal = {GOAL}\n{body}')
-    return path
-
-
-def _problem(path: Path):
-    task = load_task(path)
-    return build_problem(task, load_robot(task.robot_path, task.tip_link))
-
-
 def test_a_moveit_limits_file_gives_the_same_limits_as_typing_them(tmp_path: Path) -> None:
-    path = _task(tmp_path, "", "file.toml")
+    path = panda_task(tmp_path, "", "file.toml")
     path.write_text(f'limits_file = "{(DATA / "panda_joint_limits.yaml").as_posix()}"\n' + path.read_text())
-    from_file = _problem(path)
-    typed = _problem(
-        _task(
+    from_file = bound_problem(path)
+    typed = bound_problem(
+        panda_task(
             tmp_path,
             f"[limits]\nvelocity = {VELOCITY}\nacceleration = {ACCELERATION}\njerk = {JERK}\neffort = {EFFORT}\n",
         )
@@ -76,7 +58,7 @@ def test_a_moveit_limits_file_gives_the_same_limits_as_typing_them(tmp_path: Pat
 )
 def test_a_bad_limits_file_names_the_file_and_the_field(tmp_path: Path, yaml_text: str, field: str) -> None:
     (tmp_path / "limits.yaml").write_text(yaml_text)
-    path = _task(tmp_path, "")
+    path = panda_task(tmp_path, "")
     path.write_text('limits_file = "limits.yaml"\n' + path.read_text())
     with pytest.raises(TaskError) as caught:
         load_task(path)
@@ -84,7 +66,7 @@ def test_a_bad_limits_file_names_the_file_and_the_field(tmp_path: Path, yaml_tex
 
 
 def test_a_missing_limits_file_is_the_tasks_error(tmp_path: Path) -> None:
-    path = _task(tmp_path, "")
+    path = panda_task(tmp_path, "")
     path.write_text('limits_file = "nowhere.yaml"\n' + path.read_text())
     with pytest.raises(TaskError, match=r"task\.toml: limits_file: expected an existing MoveIt joint_limits\.yaml"):
         load_task(path)

@@ -9,16 +9,14 @@ from types import SimpleNamespace
 import numpy as np
 import pinocchio as pin
 import pytest
+from data import one_joint_problem
 
-from trajplan.io.toml_task import load_task
 from trajplan.method.profile import fit_spline, xi_grid
 from trajplan.plan.refine import refine_profile, spline_seeds, stage_model
 from trajplan.plan.stage import stage_grid, torque_jacobians
-from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[3]
-ONE_JOINT = ROOT / "tests" / "data" / "one_joint.urdf"  # τ = 0.5 q̈, no gravity torque
 
 NO_VIA = np.zeros(0)  # seeds of a task without via points pass none
 
@@ -50,17 +48,6 @@ def test_torque_jacobians_match_pinocchio_rnea_derivatives() -> None:
         np.testing.assert_allclose(du[s], dv @ Q1[s] + 2 * u * da @ Q2[s], rtol=0, atol=1e-10)
 
 
-def _problem(
-    tmp_path: Path, limits: str, alpha: float = 1.0, beta: float = 1.0, robot: Path = ONE_JOINT, ends: str = "velocity"
-):
-    (tmp_path / "task.toml").write_text(
-        f'name = "t"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = [0.0]\ngoal = [1.2]\nends = "{ends}"\n'
-        f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
-    )
-    task = load_task(tmp_path / "task.toml")
-    return build_problem(task, load_robot(task.robot_path))
-
-
 def _smooth_seed(problem, n_knots: int = 9) -> np.ndarray:
     xi = xi_grid(65)
     q = problem.start + (problem.goal - problem.start) * (3 * xi**2 - 2 * xi**3)[:, None]
@@ -69,7 +56,9 @@ def _smooth_seed(problem, n_knots: int = 9) -> np.ndarray:
 
 @pytest.mark.parametrize("alpha, beta", [(1.0, 1.0), (0.4, 1.0), (0.3, 0.5)])
 def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: float, beta: float) -> None:
-    problem = _problem(tmp_path, "velocity = [2.0]\nacceleration = [5.0]\njerk = [40.0]\neffort = [3.0]", alpha, beta)
+    problem = one_joint_problem(
+        tmp_path, "velocity = [2.0]\nacceleration = [5.0]\njerk = [40.0]\neffort = [3.0]", alpha, beta
+    )
     seed = _smooth_seed(problem)
     seed[1:-1] += np.random.default_rng(3).normal(0.0, 0.05, (7, 1))
     model = stage_model(problem, stage_grid(9, 41, ends="velocity"), seed[0], seed[-1], 1.0)
@@ -97,7 +86,7 @@ CLOSED_FORMS = [
 
 @pytest.mark.parametrize("limits, expected", CLOSED_FORMS)
 def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits: str, expected: float) -> None:
-    problem = _problem(tmp_path, limits)
+    problem = one_joint_problem(tmp_path, limits)
     result = refine_profile(
         problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41
     )
@@ -120,7 +109,7 @@ def test_seeds_are_distinct_basins() -> None:
 def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     # Two seeds of one convex-like problem (one joint, an acceleration limit) end the first stage at the same
     # optimum: the finer stage runs once, not once per seed.
-    problem = _problem(tmp_path, CLOSED_FORMS[0][0])
+    problem = one_joint_problem(tmp_path, CLOSED_FORMS[0][0])
     smooth = _smooth_seed(problem)
     bent = smooth.copy()
     bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]

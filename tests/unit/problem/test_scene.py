@@ -149,6 +149,7 @@ def test_a_goal_inside_an_obstacle_is_infeasible_naming_link_and_obstacle(tmp_pa
     body = f'[[obstacle]]\nshape = "sphere"\ncenter = [{centre}]\nradius = 0.01\n' + L3_SPHERES
     # the message names the task file first, as every refusal does
     with pytest.raises(
-        InfeasibleTaskError, match=r"\.toml: motion\.goal: link '\w+' is inside obstacle\[0\] \(sphere\)"  # noqa: E501
+        InfeasibleTaskError,
+        match=r"\.toml: motion\.goal: link '\w+' is inside obstacle\[0\] \(sphere\)",  # noqa: E501
     ):
         _problem(tmp_path, body)
