@@ -22,6 +22,7 @@ from trajplan.plan.solve import solve_task
 from trajplan.robot.urdf import load_robot
 
 SERIES = ("q", "qd", "qdd", "qddd", "tau")
+ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 
@@ -223,3 +224,18 @@ def test_an_export_into_a_result_folder_keeps_it_verifiable(tmp_path: Path, resu
     assert "trajectory.csv" in json.dumps(manifest)
     verified = runner.invoke(app, ["verify", str(folder / "trajectory.h5")])
     assert verified.exit_code == 0, verified.output
+
+
+def test_a_changed_robot_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
+    # The result's robot file edited after the solve (a link's mass, say): its efforts would be another robot's.
+    urdf = tmp_path / "ibm7535.urdf"
+    urdf.write_text((ROOT / "robots" / "ibm7535.urdf").read_text())
+    task = tmp_path / "t.toml"
+    task.write_text(task_text("ibm-small.toml").replace(str((ROOT / "robots" / "ibm7535.urdf").resolve()), str(urdf)))
+    folder = tmp_path / "r"
+    assert runner.invoke(app, ["solve", str(task), "-o", str(folder), "--no-plots", "-q"]).exit_code == 0
+    urdf.write_text(urdf.read_text().replace("<robot ", "<!-- edited -->\n<robot ", 1))
+    before = sorted(p.name for p in folder.iterdir())
+    done = runner.invoke(app, ["export", str(folder / "trajectory.h5"), "--format", "csv", "--rate", "100"])
+    assert done.exit_code == 1 and done.stderr.startswith(f"error: {urdf}: file: expected the robot file the result")
+    assert sorted(p.name for p in folder.iterdir()) == before

@@ -277,11 +277,17 @@ def export_trajectory(
     ------
     ExportError
         An unknown format, or a bad rate or step (`export_times`).
-    TaskError, RobotError
-        A solution read from a file whose task or robot no longer reads (`Solution.sample` rebuilds the robot).
+    InputError
+        The robot the solution is bound to is not the file it was solved with (its SHA-256 differs): the efforts
+        would be another robot's, so nothing is exported (`trajplan verify` says the same).
     """
     if format not in EXPORT_FORMATS:
         raise ExportError("format", "csv, json or npz", format)
+    robot = solution.problem.robot
+    if solution.robot_sha256 and robot.sha256 and robot.sha256 != solution.robot_sha256:
+        raise InputError(
+            robot.path, "file", "the robot file the result was solved with (its SHA-256 differs: it changed since)"
+        )
     t = export_times(solution.T, rate, dt)
     run = solution.sample(t)
     if format == "csv":
