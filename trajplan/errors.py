@@ -68,3 +68,10 @@ def shorten(value: object) -> object:
     """
     text = repr(value)
     return value if len(text) <= MAX_SHOWN_CHARS else Verbatim(text[: MAX_SHOWN_CHARS - 1] + "…")
+
+
+def escaped(text: object) -> str:
+    """``text`` fit to echo on a terminal: control characters (an escape sequence in a joint name) as ``\\x1b``,
+    and cut to MAX_SHOWN_CHARS."""
+    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return shown if len(shown) <= MAX_SHOWN_CHARS else shown[: MAX_SHOWN_CHARS - 1] + "…"

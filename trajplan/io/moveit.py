@@ -3,20 +3,13 @@
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from trajplan.errors import TaskError, shorten
+from trajplan.errors import TaskError, escaped, shorten
 from trajplan.io.fields import boolean_field, number_field, string_field
 from trajplan.problem.spec import JointValues, LimitOverrides, LimitsFile
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - exercised only on Python 3.10
-    pass
-
 
 # MoveIt's joint_limits.yaml (moveit_core's joint_limits_interface, as its setup assistant writes it): the keys of a
 # joint's entry that trajplan reads, and those it knows and leaves (MoveIt's own planning-time settings).
@@ -47,6 +40,16 @@ _MOVEIT_TOP = ("joint_limits", "default_velocity_scaling_factor", "default_accel
 
 
 LIMITS_FILE_MAX_BYTES = 1_000_000  # bytes: a joint_limits.yaml is a few kB; refuse anything that is not one
+# What a joint_limits.yaml never needs, refused before anything is built from it: aliases beyond a few (a 725-byte
+# "billion laughs" file expands to gigabytes), tags (they name constructors), nesting deeper than MAX_DEPTH, and
+# integers longer than MAX_DIGITS (int() of a 5,000-digit string is slow and the value no physical limit).
+MAX_ALIASES = 8
+MAX_DEPTH = 32
+MAX_DIGITS = 30
+# The physical range of a limit (rad/s, rad/s², rad/s³, N·m, or per m): below MIN_LIMIT a limit is a typo (a velocity
+# of 1e-300 rad/s solves to a 10^299 s motion), above MAX_LIMIT it is no limit at all but not written as such.
+MIN_LIMIT = 1e-6
+MAX_LIMIT = 1e9
 
 
 def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> LimitsFile | None:
@@ -62,11 +65,15 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
     import yaml  # deferred: only tasks with a limits file pay for PyYAML's import
 
     try:
-        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+        text = file.read_text(encoding="utf-8")
+        _check_events(yaml.parse(text), file)
+        data = yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)
     except (yaml.YAMLError, UnicodeDecodeError) as err:
         place = getattr(err, "problem_mark", None)
         where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
         raise TaskError(file, where, "valid YAML", str(err).splitlines()[0][:80]) from err
+    except RecursionError as err:
+        raise TaskError(file, "file", f"YAML nested at most {MAX_DEPTH} deep") from err
     if not isinstance(data, dict) or not isinstance(data.get("joint_limits"), dict):
         raise TaskError(file, "joint_limits", "a mapping from joint names to their limits (MoveIt's format)")
     unknown = sorted(set(data) - set(_MOVEIT_TOP))
@@ -74,7 +81,7 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
         raise TaskError(file, unknown[0], f"only MoveIt's top-level keys ({', '.join(_MOVEIT_TOP)})")
     tables: dict[str, dict[str, float]] = {key: {} for key in (*_MOVEIT_LIMITS, "lower", "upper")}
     for joint, entry in data["joint_limits"].items():
-        where = f"joint_limits.{str(joint)[:80]}"
+        where = f"joint_limits.{escaped(joint)}"
         if not isinstance(entry, dict):
             raise TaskError(file, where, "a mapping of MoveIt limit keys", shorten(entry))
         known = (*(k for pair in _MOVEIT_LIMITS.values() for k in pair), *_MOVEIT_POSITION, *_MOVEIT_LEFT)
@@ -86,7 +93,7 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
                 if key not in entry:
                     raise TaskError(file, f"{where}.{key}", f"a value, since {flag} is true")
                 tables[kind][str(joint)] = number_field(
-                    entry[key], f"{where}.{key}", file, lambda v: 0 < v < math.inf, "a positive finite number"
+                    entry[key], f"{where}.{key}", file, _physical, f"a number from {MIN_LIMIT:g} to {MAX_LIMIT:g}"
                 )
         if (
             boolean_field(entry, "has_deceleration_limits", f"{where}.has_deceleration_limits", file)
@@ -95,7 +102,11 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
             # trajplan's acceleration limit is symmetric: a stricter deceleration limit bounds both.
             deceleration = abs(
                 number_field(
-                    entry["max_deceleration"], f"{where}.max_deceleration", file, lambda v: v != 0, "a non-zero number"
+                    entry["max_deceleration"],
+                    f"{where}.max_deceleration",
+                    file,
+                    lambda v: _physical(abs(v)),
+                    f"a number whose size is from {MIN_LIMIT:g} to {MAX_LIMIT:g} (MoveIt writes it negative)",
                 )
             )
             tables["acceleration"][str(joint)] = min(tables["acceleration"].get(str(joint), math.inf), deceleration)
@@ -103,10 +114,73 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
             for bound, key in (("lower", "min_position"), ("upper", "max_position")):
                 if key not in entry:
                     raise TaskError(file, f"{where}.{key}", "a value, since has_position_limits is true")
-                tables[bound][str(joint)] = number_field(entry[key], f"{where}.{key}", file)
+                tables[bound][str(joint)] = number_field(
+                    entry[key], f"{where}.{key}", file, math.isfinite, "a finite number (rad or m)"
+                )
     overrides = {
         kind: JointValues(field=f"limits_file ({file.name})", names=tuple(table), values=tuple(table.values()))
         for kind, table in tables.items()
         if table
     }
     return LimitsFile(path=file, limits=LimitOverrides(**overrides))
+
+
+def _physical(value: float) -> bool:
+    return MIN_LIMIT <= value <= MAX_LIMIT
+
+
+def _check_events(events: Iterator[Any], file: Path) -> None:
+    """Refuse, from the parser's events and before any object is built, what a joint_limits.yaml never needs."""
+    import yaml
+
+    aliases = depth = 0
+    for event in events:
+        place = getattr(event, "start_mark", None)
+        where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
+        if isinstance(event, yaml.AliasEvent):
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                raise TaskError(file, where, f"at most {MAX_ALIASES} aliases (*name)", "more")
+        elif isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise TaskError(file, where, f"YAML nested at most {MAX_DEPTH} deep")
+            if event.tag is not None and not event.implicit:
+                raise TaskError(file, where, "no YAML tags (!name)", escaped(event.tag))
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+        elif isinstance(event, yaml.ScalarEvent):
+            if event.tag is not None and not any(event.implicit):
+                raise TaskError(file, where, "no YAML tags (!name)", escaped(event.tag))
+            digits = sum(c.isdigit() for c in event.value)
+            if digits > MAX_DIGITS and event.style is None:
+                raise TaskError(file, where, f"numbers of at most {MAX_DIGITS} digits", f"{digits} digits")
+
+
+def _unique_mapping(loader: Any, node: Any, deep: bool = False) -> dict:
+    """SafeLoader's mappings, refusing a key written twice in one mapping (YAML would keep the last value silently);
+    a key merged in by ``<<`` and written again overrides it, as YAML defines."""
+    seen = set()
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":  # "<<: *anchor": merged keys may be overridden, by design
+            continue
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            from yaml.constructor import ConstructorError
+
+            raise ConstructorError(None, None, f"duplicate key {escaped(key)!s}", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping_base(node, deep=deep)
+
+
+def _loader() -> type:
+    import yaml
+
+    class UniqueKeyLoader(yaml.SafeLoader):
+        def construct_mapping_base(self, node: Any, deep: bool = False) -> dict:
+            return yaml.SafeLoader.construct_mapping(self, node, deep=deep)
+
+        def construct_mapping(self, node: Any, deep: bool = False) -> dict:
+            return _unique_mapping(self, node, deep)
+
+    return UniqueKeyLoader

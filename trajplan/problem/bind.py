@@ -3,12 +3,13 @@ Past `build_problem`, the data are trusted."""
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from trajplan.errors import InfeasibleTaskError, RobotError, TaskError
+from trajplan.errors import InfeasibleTaskError, RobotError, TaskError, escaped
 from trajplan.method.admissible import JointLimits
 from trajplan.problem.scene import ViaPoints, bind_scene, check_clearance
 from trajplan.problem.spec import JointValues, LimitOverrides, Task
@@ -240,6 +241,16 @@ def _resolve_limits(task: Task, robot: RobotModel) -> tuple[JointLimits, dict[st
     ignored: set[str] = set()
     if task.limits_file is not None:
         file_limits, ignored = _chain_only(task.limits_file.limits, names)
+        unknown = sorted(ignored - set(robot.urdf_joints)) if robot.urdf_joints else []
+        if unknown:  # off the chain is fine (fingers, another arm); no joint of the URDF at all is a misspelling
+            close = difflib.get_close_matches(unknown[0], robot.urdf_joints, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise TaskError(
+                task.limits_file.path,
+                f"joint_limits.{escaped(unknown[0])}",
+                f"a joint of {robot.path.name}{hint}; {len(unknown)} name(s) match none: "
+                + ", ".join(escaped(n) for n in unknown[:5]),
+            )
         layers.append((file_limits, task.limits_file.path.name))
     layers.append((task.limits, "task"))
     for overrides, source in layers:

@@ -186,6 +186,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         massless_links=massless,
         unset_limits=unset,
         collision=collision_geometry(links, owner, pose),
+        urdf_joints=tuple(joints),
         sha256=sha256,
     )
 
