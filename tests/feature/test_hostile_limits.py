@@ -11,7 +11,6 @@ from data import DATA, panda_task
 import trajplan
 
 
-
 def _with_limits(tmp_path: Path, yaml_text: str) -> Path:
     (tmp_path / "limits.yaml").write_text(yaml_text)
     path = panda_task(tmp_path, "")
