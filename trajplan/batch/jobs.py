@@ -45,7 +45,8 @@ class Job:
     run: int  # 0 … runs−1
     seed: int
     output_dir: str  # the result folder of this run
-    fingerprint: str  # what the result was computed from (task text, seed, robot file): ``--resume`` compares it
+    # what the result was computed from (task text, seed, robot and limits files): ``--resume`` compares it
+    fingerprint: str
     task: Task | None = None  # parsed by the client, seed applied; None when the task file is bad
     error: str = ""  # why the task file could not be parsed
     robot_text: str | None = None  # the URDF's text, when shipped to workers that do not share the robot's path
@@ -106,6 +107,13 @@ def plan_jobs(
             error = f"{path}: robot: expected a readable URDF file, got {err}"
         base = seed if seed is not None else (task.optimizer.seed if task is not None else 0)
         robot_sha = hashlib.sha256(robot_bytes).hexdigest()
+        # the limits file is an input too: a result solved with other limits is no result of this task
+        limits_sha = ""
+        if task is not None and task.limits_file is not None:
+            try:
+                limits_sha = hashlib.sha256(task.limits_file.path.read_bytes()).hexdigest()
+            except OSError as err:  # read a moment ago by the task's parser: gone or unreadable since
+                task, error = None, f"{task.limits_file.path}: file: expected a readable limits file, got {err}"
         for k in range(runs):
             folder = output / key if runs == 1 else output / key / f"run-{k:03d}"
             run_seed = base + k
@@ -116,7 +124,7 @@ def plan_jobs(
                 except TrajplanError as err:  # e.g. a seed out of range
                     run_task, run_error = None, str(err)
             settings = "".join(f"\0{k}={v!r}" for k, v in sorted(overrides.items()))
-            made_from = f"{text}\0seed={run_seed}\0robot={robot_sha}\0plots={plots:d}{settings}"
+            made_from = f"{text}\0seed={run_seed}\0robot={robot_sha}\0limits={limits_sha}\0plots={plots:d}{settings}"
             fingerprint = hashlib.sha256(made_from.encode()).hexdigest()
             jobs.append(
                 Job(
