@@ -258,6 +258,7 @@ def export_solution(
     rate: float | None = None,
     dt: float | None = None,
     effort: bool = True,
+    align: bool = False,
 ) -> Path:
     """Write ``solution`` resampled at a rate as CSV, ROS 2 JointTrajectory JSON or npz: ``trajplan export``.
 
@@ -274,6 +275,8 @@ def export_solution(
         (`trajplan.io.export.export_times`); every sample is exact (`Solution.sample`).
     effort : bool
         JSON only: fill each point's ``effort`` with the torques (False leaves it empty).
+    align : bool
+        Stretch T to a whole number of periods first (torques re-checked), so every interval is one period.
 
     Returns
     -------
@@ -292,6 +295,6 @@ def export_solution(
 
     path = Path(path)
     check_export_path(path)
-    done = export_trajectory(solution, format, rate, dt, effort=effort)
+    done = export_trajectory(solution, format, rate, dt, effort=effort, align=align)
     add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
     return path

@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_typestore
 from typer.testing import CliRunner
 
 from trajplan.cli.app import app
-from trajplan.io.export import csv_header, export_times
+from trajplan.io.export import aligned, csv_header, export_times
 from trajplan.io.hdf5 import write_solution
 from trajplan.io.result import read_solution
 from trajplan.io.toml_task import parse_task, with_overrides
@@ -239,3 +239,25 @@ def test_a_changed_robot_is_refused_and_nothing_is_written(tmp_path: Path) -> No
     done = runner.invoke(app, ["export", str(folder / "trajectory.h5"), "--format", "csv", "--rate", "100"])
     assert done.exit_code == 1 and done.stderr.startswith(f"error: {urdf}: file: expected the robot file the result")
     assert sorted(p.name for p in folder.iterdir()) == before
+
+
+def test_align_stretches_t_to_whole_periods_within_every_limit(result: Path, tmp_path: Path) -> None:
+    rate = 7.0  # Hz: T (~0.5 s) is no whole number of its periods
+    plain, stretched = tmp_path / "plain.csv", tmp_path / "aligned.csv"
+    assert (
+        runner.invoke(app, ["export", str(result), "--format", "csv", "--rate", "7", "-o", str(plain)]).exit_code == 0
+    )
+    done = runner.invoke(
+        app, ["export", str(result), "--format", "csv", "--rate", "7", "--align", "-o", str(stretched)]
+    )
+    assert done.exit_code == 0, done.output
+    t_plain = np.loadtxt(plain, delimiter=",", skiprows=1)[:, 0]
+    t = np.loadtxt(stretched, delimiter=",", skiprows=1)[:, 0]
+    assert np.diff(t_plain)[-1] < 1 / rate - 1e-6  # without it, a short last interval
+    np.testing.assert_allclose(np.diff(t), 1 / rate, rtol=0, atol=1e-12)  # with it, every interval one period
+    assert t_plain[-1] < t[-1] < t_plain[-1] + 1 / rate
+    solution = read_solution(result)
+    slower = aligned(solution, rate=rate)
+    run = slower.sample(np.linspace(0.0, slower.T, 2001))
+    for series, kind in (("qd", "velocity"), ("qdd", "acceleration"), ("qddd", "jerk"), ("tau", "effort")):
+        assert np.all(np.abs(getattr(run, series)).max(axis=0) <= getattr(solution.limits, kind) * (1 + 1e-9)), kind

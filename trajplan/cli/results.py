@@ -103,6 +103,12 @@ def export(
     effort: Annotated[
         bool, typer.Option("--effort/--no-effort", help="json: fill each point's effort with the torques.")
     ] = True,
+    align: Annotated[
+        bool,
+        typer.Option(
+            "--align", help="Stretch T to a whole number of periods (torques re-checked): every interval one period."
+        ),
+    ] = False,
 ) -> None:
     """Resample a result at a controller's rate from its profile; write CSV, ROS 2 JointTrajectory JSON or npz."""
     from trajplan.io.export import check_export_path, export_step, export_trajectory
@@ -119,7 +125,7 @@ def export(
         check_export_path(path)
         from trajplan.io.result import add_files, read_solution
 
-        done = export_trajectory(read_solution(result), fmt, rate, dt, effort=effort)
+        done = export_trajectory(read_solution(result), fmt, rate, dt, effort=effort, align=align)
         add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
         t = done.trajectory.t
         typer.echo(

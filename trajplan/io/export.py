@@ -19,7 +19,7 @@ import io
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from numbers import Real
 from pathlib import Path
 from typing import Any
@@ -253,6 +253,37 @@ def to_npz(run: Trajectory, joint_names: Sequence[str], joint_units: Sequence[st
     return buffer.getvalue()
 
 
+def aligned(solution: Solution, rate: float | None = None, dt: float | None = None) -> Solution:
+    """``solution`` run slower, in the least whole number of periods (1/rate or dt) not below its T (README, export).
+
+    q(t) = Q(t/T') with T' ≥ T: every velocity, acceleration and jerk is scaled down by (T/T')^d, so the kinematic
+    limits still hold; the torques are recomputed, since a slower motion can need more where its inertial torque
+    had cancelled gravity's.
+
+    Raises
+    ------
+    ExportError
+        A torque of the slower motion above its limit (the alignment is then impossible without a new solve).
+    """
+    step = export_step(rate, dt)
+    periods = math.ceil(solution.T / step - 1e-9)  # a T already a whole number of periods stays as it is
+    T = periods / float(rate) if rate is not None else periods * step
+    if T <= solution.T:
+        return solution
+    slower = replace(solution, T=T)
+    run = slower.sample(np.linspace(0.0, T, solution.trajectory.t.size))
+    use = np.max(np.abs(run.tau), axis=0) / solution.limits.effort
+    if np.any(use > 1.0 + 1e-9):
+        i = int(np.argmax(use))
+        raise ExportError(
+            "align",
+            f"a slower motion within the effort limits (T = {T:.9g} s needs {use[i]:.4g} of joint "
+            f"'{solution.joint_names[i]}''s limit)",
+            "over",
+        )
+    return slower
+
+
 def export_trajectory(
     solution: Solution,
     format: ExportFormat,  # noqa: A002 (the command line's name)
@@ -260,6 +291,7 @@ def export_trajectory(
     dt: float | None = None,
     *,
     effort: bool = True,
+    align: bool = False,
 ) -> Export:
     """Sample ``solution`` at `export_times` (exactly, by `Solution.sample`) and encode it as ``format``.
 
@@ -272,6 +304,8 @@ def export_trajectory(
         Exactly one: Hz or s (`export_times`).
     effort : bool
         JSON only: fill each point's ``effort`` (see `to_joint_trajectory`).
+    align : bool
+        Stretch T to a whole number of periods first (`aligned`), so that every interval is one period.
 
     Raises
     ------
@@ -283,6 +317,8 @@ def export_trajectory(
     """
     if format not in EXPORT_FORMATS:
         raise ExportError("format", "csv, json or npz", format)
+    if align:
+        solution = aligned(solution, rate, dt)
     robot = solution.problem.robot
     if solution.robot_sha256 and robot.sha256 and robot.sha256 != solution.robot_sha256:
         raise InputError(
