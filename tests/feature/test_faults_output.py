@@ -509,7 +509,7 @@ ITEMS = sorted(
             "/@task_path",
             "/@task_toml",
         ),
-        *("/@trajplan_version", "/@units"),
+        *("/@trajplan_version", "/@units", "/files/robot"),
         *(f"/limits/{name}" for name in ("acceleration", "effort", "jerk", "lower", "upper", "velocity")),
         *(
             f"/optimizer/@{name}"
@@ -799,15 +799,37 @@ def test_a_result_verifies_from_any_working_directory(
     assert result.exit_code == 0, result.output
 
 
-def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, stored: Path) -> None:
-    path = tmp_path / "trajectory.h5"
-    path.write_bytes(stored.read_bytes())
-    with h5py.File(path, "r+") as f:  # the robot's URDF has gone: the task names a file that is not there
+def _robot_gone(path: Path) -> None:
+    """The robot's URDF has gone: the stored task names a file that is not there."""
+    with h5py.File(path, "r+") as f:
         text = f.attrs["task_toml"]
         text = text.decode() if isinstance(text, bytes) else str(text)
         f.attrs["task_toml"] = text.replace('robot = "', 'robot = "/nowhere/', 1)
         document = json.loads(f.attrs["task_document"])
         f.attrs["task_document"] = json.dumps(document | {"robot": "/nowhere/robot.urdf"})
+
+
+def test_a_result_travels_without_its_robot_file(tmp_path: Path, stored: Path) -> None:
+    # The URDF's bytes are in the result (/files/robot): verify, plot (the arm view too) and export need no file.
+    path = tmp_path / "trajectory.h5"
+    path.write_bytes(stored.read_bytes())
+    _robot_gone(path)
+    check = verify_result(path)
+    integrity = [p for p in check.problems if p.startswith("/@task_")]  # the two items this test edited
+    assert set(check.problems) == set(integrity) and len(integrity) == 2, check.problems
+    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
+    assert result.exit_code == 0 and "warning" not in result.output, result.output
+    assert _listing(tmp_path / "plots") == PLOTS
+    done = runner.invoke(app, ["export", str(path), "--format", "csv", "--rate", "100", "-o", str(tmp_path / "t.csv")])
+    assert done.exit_code == 0, done.output
+
+
+def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, stored: Path) -> None:
+    path = tmp_path / "trajectory.h5"
+    path.write_bytes(stored.read_bytes())
+    _robot_gone(path)
+    with h5py.File(path, "r+") as f:  # a result of trajplan 0.2, which stored no files
+        del f["files"]
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
     assert result.exit_code == 0, result.output
     assert "warning: no arm view:" in result.output and "robot" in result.output

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     pass
 
 # (stored task document or None, its TOML text, its path) -> the problem it binds to
-Bind = Callable[[dict | None, str, str], Problem]
+Bind = Callable[[dict | None, str, str, dict[str, bytes]], Problem]
 
 
 _TIME_SERIES = ("q", "qd", "qdd", "qddd", "tau")
@@ -186,6 +186,13 @@ def _write(f: h5py.File, s: Solution) -> None:
     f.attrs["robot_path"] = s.robot_path
     f.attrs["robot_sha256"] = s.robot_sha256
     f.attrs["trajplan_version"] = VERSION
+    # The files the task was solved from, as read (a few kB each): the result travels without them (README, Output).
+    stored = f.create_group("files")
+    if s.problem is not None and s.problem.robot.urdf_bytes:
+        stored.create_dataset("robot", data=np.frombuffer(s.problem.robot.urdf_bytes, dtype=np.uint8))
+    limits_file = s.problem.task.limits_file if s.problem is not None else None
+    if limits_file is not None and limits_file.data:
+        stored.create_dataset("limits", data=np.frombuffer(limits_file.data, dtype=np.uint8))
     profile = f.create_group("profile")
     if isinstance(s.profile, SplineProfile):
         profile.attrs["kind"] = "spline"
@@ -255,7 +262,7 @@ def _write(f: h5py.File, s: Solution) -> None:
 def read_stored(path: Path, bind: Bind) -> Solution:
     """Read a ``trajectory.h5`` written by :func:`write_solution`; ``bind`` turns its stored task into the problem.
 
-    ``bind(document, text, task_path)`` gets the stored task document (None in files older than 0.3), its TOML
+    ``bind(document, text, task_path, files)`` gets the stored task document (None in files older than 0.3), its TOML
     text and path; `trajplan.io.result.read_solution` binds them to the robot once.
 
     Raises
@@ -369,12 +376,13 @@ def _read(f: h5py.File, bind: Bind) -> Solution:
             J=float(stored["J"]) if "J" in stored else None,
         )
     text, task_path = _text(attr(f, "task_toml")), _text(attr(f, "task_path"))
+    files = {name: bytes(f["files"][name][()].tobytes()) for name in f["files"]} if "files" in f else {}
     try:
         document = json.loads(_text(f.attrs["task_document"])) if "task_document" in f.attrs else None
     except json.JSONDecodeError as err:
         raise KeyError("/@task_document") from err
     return Solution(
-        problem=bind(document, text, task_path),
+        problem=bind(document, text, task_path, files),
         task_name=_text(attr(f, "task_name")),
         task_text=text,
         task_path=task_path,

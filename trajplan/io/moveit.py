@@ -65,22 +65,23 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
     import yaml  # deferred: only tasks with a limits file pay for PyYAML's import
 
     try:
-        text = file.read_text(encoding="utf-8")
+        data = file.read_bytes()
+        text = data.decode("utf-8")
         _check_events(yaml.parse(text), file)
-        data = yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)
+        limits = yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)
     except (yaml.YAMLError, UnicodeDecodeError) as err:
         place = getattr(err, "problem_mark", None)
         where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
         raise TaskError(file, where, "valid YAML", str(err).splitlines()[0][:80]) from err
     except RecursionError as err:
         raise TaskError(file, "file", f"YAML nested at most {MAX_DEPTH} deep") from err
-    if not isinstance(data, dict) or not isinstance(data.get("joint_limits"), dict):
+    if not isinstance(limits, dict) or not isinstance(limits.get("joint_limits"), dict):
         raise TaskError(file, "joint_limits", "a mapping from joint names to their limits (MoveIt's format)")
-    unknown = sorted(set(data) - set(_MOVEIT_TOP))
+    unknown = sorted(set(limits) - set(_MOVEIT_TOP))
     if unknown:
         raise TaskError(file, unknown[0], f"only MoveIt's top-level keys ({', '.join(_MOVEIT_TOP)})")
     tables: dict[str, dict[str, float]] = {key: {} for key in (*_MOVEIT_LIMITS, "lower", "upper")}
-    for joint, entry in data["joint_limits"].items():
+    for joint, entry in limits["joint_limits"].items():
         where = f"joint_limits.{escaped(joint)}"
         if not isinstance(entry, dict):
             raise TaskError(file, where, "a mapping of MoveIt limit keys", shorten(entry))
@@ -122,7 +123,7 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
         for kind, table in tables.items()
         if table
     }
-    return LimitsFile(path=file, limits=LimitOverrides(**overrides))
+    return LimitsFile(path=file, limits=LimitOverrides(**overrides), data=data)
 
 
 def _physical(value: float) -> bool:

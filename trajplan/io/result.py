@@ -33,22 +33,40 @@ if TYPE_CHECKING:
     from trajplan.terms import PlotFormat
 
 
-def bind_stored(document: dict | None, text: str, task_path: str, robot: RobotModel | None = None) -> Problem:
+def bind_stored(
+    document: dict | None,
+    text: str,
+    task_path: str,
+    files: Mapping[str, bytes] | None = None,
+    robot: RobotModel | None = None,
+) -> Problem:
     """Bind a stored task to its robot again, as the solve did: the task document the result stores (the task as
     solved), or for files older than 0.3 its TOML text.
 
     ``robot`` is the model read from the URDF (`trajplan.robot.urdf.load_robot` with the task's tip link); by
-    default it is loaded from the path the task names.
+    default it is loaded from the path the task names, where that file still is (`verify` then compares its SHA-256
+    with the solve's), else from the bytes the result stores (``files``: "robot", "limits"), so that a result travels
+    without the files it was solved from.
 
     Raises
     ------
     TaskError, RobotError
-        The stored task or the robot file no longer reads (e.g. the URDF was moved).
+        The stored task or its robot cannot be read (a result without stored files whose URDF was moved).
     """
     path = Path(task_path)
-    task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)
-    if robot is None:
-        robot = load_task_robot(task)
+    files = dict(files or {})
+    with tempfile.TemporaryDirectory(prefix="trajplan-result-") as scratch:
+        if document is not None:
+            document = dict(document)
+            for key, stored in (("robot", "robot"), ("limits_file", "limits")):
+                original = document.get(key)
+                if original is not None and stored in files and not Path(original).is_file():
+                    copy = Path(scratch) / Path(original).name  # the same name: messages and `check` read it
+                    copy.write_bytes(files[stored])
+                    document[key] = str(copy)
+        task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)
+        if robot is None:
+            robot = load_task_robot(task)
     return build_problem(task, robot)
 
 
@@ -66,8 +84,10 @@ def read_solution(path: Path | str, robot: RobotModel | None = None, *, bind: bo
         The stored task or its robot cannot be read any more.
     """
     if not bind:
-        return read_stored(Path(path), lambda document, text, task_path: None)
-    return read_stored(Path(path), lambda document, text, task_path: bind_stored(document, text, task_path, robot))
+        return read_stored(Path(path), lambda document, text, task_path, files: None)
+    return read_stored(
+        Path(path), lambda document, text, task_path, files: bind_stored(document, text, task_path, files, robot)
+    )
 
 
 def _check_shapes(path: Path, solution: Solution) -> None:

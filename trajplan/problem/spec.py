@@ -205,6 +205,7 @@ class LimitsFile:
 
     path: Path  # absolute
     limits: LimitOverrides  # every entry a table by joint name (None where no joint has that limit)
+    data: bytes = b""  # the file's bytes as read: a result stores them, so that it travels without the file
 
 
 @dataclass(frozen=True, eq=False)

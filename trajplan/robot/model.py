@@ -103,6 +103,7 @@ class RobotModel:
     unset_limits: tuple[str, ...]  # placeholder or absent limits, e.g. "joint 'j1' <limit velocity=\"0\">"
     collision: CollisionGeometry  # the <collision> primitives, in body frames
     urdf_joints: tuple[str, ...] = ()  # every <joint> of the URDF, the chain's and the others (fingers, fixed ones)
+    urdf_bytes: bytes = dataclasses.field(default=b"", repr=False)  # the URDF as read: a result stores it
     sha256: str = ""  # of the URDF's bytes as read: a result names the exact robot file it was computed with
 
     def __post_init__(self) -> None:

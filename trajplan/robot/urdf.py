@@ -121,7 +121,7 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         them, and so do published parameter tables).
     """
     path = Path(urdf_path)
-    urdf, raw_links, raw_joints, sha256 = _read(path)
+    urdf, raw_links, raw_joints, data = _read(path)
     joints = {joint.name: joint for joint in urdf.robot.joints}
     links = {link.name: link for link in urdf.robot.links}
     _check_inertials(path, raw_links)
@@ -187,11 +187,12 @@ def load_robot(urdf_path: Path | str, tip_link: str | None = None) -> RobotModel
         unset_limits=unset,
         collision=collision_geometry(links, owner, pose),
         urdf_joints=tuple(joints),
-        sha256=sha256,
+        urdf_bytes=data,
+        sha256=hashlib.sha256(data).hexdigest(),
     )
 
 
-def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, etree._Element], str]:
+def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, etree._Element], bytes]:
     """Read a bounded file, parse it strictly (no recovery), check what yourdfpy would misread, then let it read
     and validate the same bytes; return it, the raw <link>s and the raw <joint>s by name.
     """
@@ -239,7 +240,7 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, et
     if not urdf.validate():
         messages = "; ".join(error.msg for error in urdf.errors)
         raise RobotError(path, _invalid_place(urdf), "a valid URDF", messages)
-    return urdf, raw_links, {element.get("name"): element for element in raw_joints}, hashlib.sha256(data).hexdigest()
+    return urdf, raw_links, {element.get("name"): element for element in raw_joints}, data
 
 
 def _shown(text: str) -> str:
