@@ -834,3 +834,19 @@ def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, s
     assert result.exit_code == 0, result.output
     assert "warning: no arm view:" in result.output and "robot" in result.output
     assert _listing(tmp_path / "plots") == [p for p in PLOTS if p != "arm.png"]
+
+
+def test_robot_checks_a_result_against_another_copy(tmp_path: Path, stored: Path) -> None:
+    # --robot binds the result to the copy named: the same bytes verify; an edited copy is named, and export refuses
+    path = tmp_path / "trajectory.h5"
+    path.write_bytes(stored.read_bytes())
+    with h5py.File(path) as f:
+        urdf = bytes(f["files"]["robot"][()].tobytes())
+    same, edited = tmp_path / "same.urdf", tmp_path / "edited.urdf"
+    same.write_bytes(urdf)
+    edited.write_bytes(urdf.replace(b"<robot ", b"<!-- edited -->\n<robot ", 1))
+    assert runner.invoke(app, ["verify", str(path), "--robot", str(same)]).exit_code == 0
+    done = runner.invoke(app, ["verify", str(path), "--robot", str(edited)])
+    assert done.exit_code == 1 and f"the robot file {edited} changed since the solve" in done.output, done.output
+    done = runner.invoke(app, ["export", str(path), "--format", "csv", "--rate", "50", "--robot", str(edited)])
+    assert done.exit_code == 1 and f"error: {edited}: file: expected the robot file the result" in done.output

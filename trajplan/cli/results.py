@@ -14,6 +14,14 @@ if TYPE_CHECKING:
     pass
 
 
+_ROBOT_OPTION = typer.Option(
+    "--robot",
+    help="Another copy of the robot's URDF to bind the result to (default: the file the solve used, else the copy "
+    "the result stores); its SHA-256 is compared with the solve's.",
+    show_default=False,
+)
+
+
 @app.command()
 def plot(
     result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
@@ -22,6 +30,7 @@ def plot(
     ] = None,
     fmt: Annotated[str, typer.Option("--format", help=f"Format of the plots: {FORMAT_HELP}.")] = "png",
     dpi: Annotated[int, DPI_OPTION] = DEFAULT_DPI,
+    robot: Annotated[Path | None, _ROBOT_OPTION] = None,
 ) -> None:
     """Redraw the plots of a result."""
     from trajplan.terms import PLOT_FORMATS
@@ -34,7 +43,7 @@ def plot(
 
     with reported():
         try:
-            solution = read_solution(result)
+            solution = read_solution(result, robot_file=robot)
         except (TaskError, RobotError) as err:  # its robot has gone: the series need none, only the arm view does
             typer.echo(f"warning: no arm view: {err}", err=True)
             solution = read_solution(result, bind=False)
@@ -47,6 +56,7 @@ def plot(
 @app.command()
 def verify(
     result: Annotated[Path, typer.Argument(help="A trajectory.h5 written by `trajplan solve`.", show_default=False)],
+    robot: Annotated[Path | None, _ROBOT_OPTION] = None,
 ) -> None:
     """Rebuild a result from its profile and task, check every limit, and every stored item and file."""
     from rich.table import Table
@@ -57,8 +67,8 @@ def verify(
 
     reuse_freed_memory()  # this process is the command's own
     with reported():
-        joint_names = read_solution(result).joint_names
-        check = verify_result(result)
+        joint_names = read_solution(result, robot_file=robot).joint_names
+        check = verify_result(result, robot_file=robot)
         table = Table(title=f"verify {result}")
         table.add_column("limit")
         for name in joint_names:
@@ -109,6 +119,7 @@ def export(
             "--align", help="Stretch T to a whole number of periods (torques re-checked): every interval one period."
         ),
     ] = False,
+    robot: Annotated[Path | None, _ROBOT_OPTION] = None,
 ) -> None:
     """Resample a result at a controller's rate from its profile; write CSV, ROS 2 JointTrajectory JSON or npz."""
     from trajplan.io.export import check_export_path, export_step, export_trajectory
@@ -125,7 +136,7 @@ def export(
         check_export_path(path)
         from trajplan.io.result import add_files, read_solution
 
-        done = export_trajectory(read_solution(result), fmt, rate, dt, effort=effort, align=align)
+        done = export_trajectory(read_solution(result, robot_file=robot), fmt, rate, dt, effort=effort, align=align)
         add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
         t = done.trajectory.t
         typer.echo(

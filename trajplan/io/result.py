@@ -39,6 +39,7 @@ def bind_stored(
     task_path: str,
     files: Mapping[str, bytes] | None = None,
     robot: RobotModel | None = None,
+    robot_file: Path | str | None = None,
 ) -> Problem:
     """Bind a stored task to its robot again, as the solve did: the task document the result stores (the task as
     solved), or for files older than 0.3 its TOML text.
@@ -46,7 +47,8 @@ def bind_stored(
     ``robot`` is the model read from the URDF (`trajplan.robot.urdf.load_robot` with the task's tip link); by
     default it is loaded from the path the task names, where that file still is (`verify` then compares its SHA-256
     with the solve's), else from the bytes the result stores (``files``: "robot", "limits"), so that a result travels
-    without the files it was solved from.
+    without the files it was solved from. ``robot_file``: another copy of the URDF to bind to instead (its SHA-256 is
+    then compared with the solve's by `verify` and `export`).
 
     Raises
     ------
@@ -58,6 +60,8 @@ def bind_stored(
     with tempfile.TemporaryDirectory(prefix="trajplan-result-") as scratch:
         if document is not None:
             document = dict(document)
+            if robot_file is not None:
+                document["robot"] = str(Path(robot_file).resolve())
             for key, stored in (("robot", "robot"), ("limits_file", "limits")):
                 original = document.get(key)
                 if original is not None and stored in files and not Path(original).is_file():
@@ -65,16 +69,21 @@ def bind_stored(
                     copy.write_bytes(files[stored])
                     document[key] = str(copy)
         task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)
+        if robot_file is not None and document is None:
+            task = dataclasses.replace(task, robot_path=Path(robot_file).resolve())
         if robot is None:
             robot = load_task_robot(task)
     return build_problem(task, robot)
 
 
-def read_solution(path: Path | str, robot: RobotModel | None = None, *, bind: bool = True) -> Solution:
+def read_solution(
+    path: Path | str, robot: RobotModel | None = None, *, bind: bool = True, robot_file: Path | str | None = None
+) -> Solution:
     """Read a ``trajectory.h5`` and bind its task to the robot once (``robot``: by default the URDF it names).
 
-    ``bind=False`` leaves ``problem`` None: what `trajplan plot` falls back to when the robot has gone (every figure
-    but the arm view needs the stored series alone).
+    ``robot_file``: another copy of the robot's URDF to bind to (`bind_stored`). ``bind=False`` leaves ``problem``
+    None: what `trajplan plot` falls back to when the robot has gone (every figure but the arm view needs the stored
+    series alone).
 
     Raises
     ------
@@ -86,7 +95,8 @@ def read_solution(path: Path | str, robot: RobotModel | None = None, *, bind: bo
     if not bind:
         return read_stored(Path(path), lambda document, text, task_path, files: None)
     return read_stored(
-        Path(path), lambda document, text, task_path, files: bind_stored(document, text, task_path, files, robot)
+        Path(path),
+        lambda document, text, task_path, files: bind_stored(document, text, task_path, files, robot, robot_file),
     )
 
 
@@ -111,7 +121,7 @@ def _check_shapes(path: Path, solution: Solution) -> None:
         raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
 
 
-def verify_result(path: Path, robot: RobotModel | None = None) -> Verification:
+def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path | str | None = None) -> Verification:
     """Check a ``trajectory.h5`` completely: `verify_solution`, every other item's SHA-256, and the folder's manifest.
 
     Returns
@@ -129,7 +139,7 @@ def verify_result(path: Path, robot: RobotModel | None = None) -> Verification:
         The stored task or its robot cannot be read any more.
     """
     path = Path(path)
-    solution = read_solution(path, robot)
+    solution = read_solution(path, robot, robot_file=robot_file)
     _check_shapes(path, solution)
     check = verify_solution(solution)
     manifest = manifest_problems(path.parent)
