@@ -39,6 +39,7 @@ from trajplan.plan.solution import Solution
 from trajplan.robot.model import RobotModel
 from trajplan.robot.urdf import load_robot
 
+ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
 # A solve of well under a second: these tests check the writer, not the optimizer.
@@ -809,14 +810,18 @@ def _robot_gone(path: Path) -> None:
         f.attrs["task_document"] = json.dumps(document | {"robot": "/nowhere/robot.urdf"})
 
 
-def test_a_result_travels_without_its_robot_file(tmp_path: Path, stored: Path) -> None:
-    # The URDF's bytes are in the result (/files/robot): verify, plot (the arm view too) and export need no file.
-    path = tmp_path / "trajectory.h5"
-    path.write_bytes(stored.read_bytes())
-    _robot_gone(path)
-    check = verify_result(path)
-    integrity = [p for p in check.problems if p.startswith("/@task_")]  # the two items this test edited
-    assert set(check.problems) == set(integrity) and len(integrity) == 2, check.problems
+def test_a_result_travels_without_its_robot_file(tmp_path: Path) -> None:
+    # Solved with a copy of the URDF that is then deleted: the result stores its bytes (/files/robot), and verify,
+    # plot (the arm view too) and export need no file.
+    urdf = tmp_path / "ibm7535.urdf"
+    urdf.write_text((ROOT / "robots" / "ibm7535.urdf").read_text())
+    task = tmp_path / "t.toml"
+    task.write_text(task_text("ibm-small.toml").replace(str((ROOT / "robots" / "ibm7535.urdf").resolve()), str(urdf)))
+    folder = tmp_path / "r"
+    assert runner.invoke(app, ["solve", str(task), "-o", str(folder), "--no-plots", "-q"]).exit_code == 0
+    urdf.unlink()
+    path = folder / "trajectory.h5"
+    assert runner.invoke(app, ["verify", str(path)]).exit_code == 0
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
     assert result.exit_code == 0 and "warning" not in result.output, result.output
     assert _listing(tmp_path / "plots") == PLOTS
@@ -830,7 +835,9 @@ def test_plot_without_the_robot_draws_every_figure_but_the_arm(tmp_path: Path, s
     _robot_gone(path)
     with h5py.File(path, "r+") as f:  # a result of trajplan 0.2, which stored no files
         del f["files"]
-    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots")])
+    # the edits above are tampering by the file's own digests: --no-check, which says so
+    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "plots"), "--no-check"])
+    assert "not checked (--no-check)" in result.output
     assert result.exit_code == 0, result.output
     assert "warning: no arm view:" in result.output and "robot" in result.output
     assert _listing(tmp_path / "plots") == [p for p in PLOTS if p != "arm.png"]
@@ -850,3 +857,28 @@ def test_robot_checks_a_result_against_another_copy(tmp_path: Path, stored: Path
     assert done.exit_code == 1 and f"the robot file {edited} changed since the solve" in done.output, done.output
     done = runner.invoke(app, ["export", str(path), "--format", "csv", "--rate", "50", "--robot", str(edited)])
     assert done.exit_code == 1 and f"error: {edited}: file: expected the robot file the result" in done.output
+
+
+def test_export_and_plot_never_rebless_or_overwrite_a_result(tmp_path: Path, stored: Path) -> None:
+    folder = tmp_path / "r"
+    folder.mkdir()
+    (folder / "trajectory.h5").write_bytes(stored.read_bytes())
+    write_result(folder, read_solution(folder / "trajectory.h5"), None)  # a whole result folder, with its manifest
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    h5 = str(folder / "trajectory.h5")
+    # the result's own files are the solve's
+    done = runner.invoke(app, ["export", h5, "--format", "csv", "--rate", "50", "-o", h5])
+    assert done.exit_code == 1 and "one of the result's own files" in done.output, done.output
+    # a planted file: the folder no longer matches its manifest, and one export must not make it match
+    (folder / "evil.sh").write_text("echo hi\n")
+    for command in (["export", h5, "--format", "csv", "--rate", "50"], ["plot", h5]):
+        done = runner.invoke(app, command)
+        assert done.exit_code == 1 and "matches its manifest" in done.output and "evil.sh" in done.output, done.output
+    (folder / "evil.sh").unlink()
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    # a tampered stored item: export names it and writes nothing
+    with h5py.File(folder / "trajectory.h5", "r+") as f:
+        f["profile"]["ordinates"][1, 0] += 0.05
+    done = runner.invoke(app, ["export", h5, "--format", "csv", "--rate", "50"])
+    assert done.exit_code == 1 and "/profile/ordinates" in done.output and "untampered" in done.output, done.output
+    assert not (folder / "trajectory.csv").exists()

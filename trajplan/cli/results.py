@@ -14,6 +14,10 @@ if TYPE_CHECKING:
     pass
 
 
+_NO_CHECK_OPTION = typer.Option(
+    "--no-check",
+    help="Skip the check of the result's stored digests (for forensics on a damaged file; says so in its output).",
+)
 _ROBOT_OPTION = typer.Option(
     "--robot",
     help="Another copy of the robot's URDF to bind the result to (default: the file the solve used, else the copy "
@@ -31,6 +35,7 @@ def plot(
     fmt: Annotated[str, typer.Option("--format", help=f"Format of the plots: {FORMAT_HELP}.")] = "png",
     dpi: Annotated[int, DPI_OPTION] = DEFAULT_DPI,
     robot: Annotated[Path | None, _ROBOT_OPTION] = None,
+    no_check: Annotated[bool, _NO_CHECK_OPTION] = False,
 ) -> None:
     """Redraw the plots of a result."""
     from trajplan.terms import PLOT_FORMATS
@@ -47,6 +52,7 @@ def plot(
         except (TaskError, RobotError) as err:  # its robot has gone: the series need none, only the arm view does
             typer.echo(f"warning: no arm view: {err}", err=True)
             solution = read_solution(result, bind=False)
+        _checked(result, no_check)  # after reading: a file that is no result is named as such first
         # Into the result's own folder, the folder is re-staged whole with a new manifest (`write_plots`).
         directory = output if output is not None else result.parent
         for path in write_plots(directory, solution, fmt, dpi):
@@ -120,6 +126,7 @@ def export(
         ),
     ] = False,
     robot: Annotated[Path | None, _ROBOT_OPTION] = None,
+    no_check: Annotated[bool, _NO_CHECK_OPTION] = False,
 ) -> None:
     """Resample a result at a controller's rate from its profile; write CSV, ROS 2 JointTrajectory JSON or npz."""
     from trajplan.io.export import check_export_path, export_step, export_trajectory
@@ -136,10 +143,22 @@ def export(
         check_export_path(path)
         from trajplan.io.result import add_files, read_solution
 
-        done = export_trajectory(read_solution(result, robot_file=robot), fmt, rate, dt, effort=effort, align=align)
+        solution = read_solution(result, robot_file=robot)
+        _checked(result, no_check)  # after reading: a file that is no result is named as such first
+        done = export_trajectory(solution, fmt, rate, dt, effort=effort, align=align)
         add_files(path.parent, {path.name: done.content})  # a result folder keeps its manifest whole
         t = done.trajectory.t
         typer.echo(
             f"wrote {len(t)} points, t = 0 to {t[-1]:.6g} s every {done.step:.6g} s ({1 / done.step:.6g} Hz; "
             f"last interval {t[-1] - t[-2]:.6g} s), to {path}"
         )
+
+
+def _checked(result: Path, no_check: bool) -> None:
+    """The result's stored digests checked before it is used (`check_integrity`), unless ``--no-check``."""
+    from trajplan.io.result import check_integrity
+
+    if no_check:
+        typer.echo(f"warning: {result}: not checked (--no-check): what follows may come from a tampered file", err=True)
+        return
+    check_integrity(result)

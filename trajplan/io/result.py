@@ -276,13 +276,24 @@ def add_files(
     Raises
     ------
     OutputError
-        A file cannot be written (no permission, a full or read-only disk), or the result folder holds a link or a
-        folder.
+        A file cannot be written (no permission, a full or read-only disk), the result folder holds a link or a
+        folder or does not match its manifest, or a name is one of the result's own files (``trajectory.h5``,
+        ``manifest.json``).
     """
     directory = Path(directory)
+    own = sorted({RESULT_H5, MANIFEST} & set(files))
+    if own:  # the result's own files are the solve's: nothing else writes them
+        raise OutputError(directory / own[0], "a new file beside the result", "one of the result's own files")
     with reported_as_output_error(directory, expected):
         directory.mkdir(parents=True, exist_ok=True)
         if (directory / MANIFEST).is_file() and (directory / RESULT_H5).is_file():
+            # Re-staging writes a new manifest over what is there: only a folder that matches its manifest may be
+            # re-blessed, or a replaced plot or a planted file would pass `verify` after one export.
+            mismatch = manifest_problems(directory) or ()
+            if mismatch:
+                raise OutputError(
+                    directory, "a result folder that matches its manifest (`trajplan verify`)", mismatch[0]
+                )
             kept = {}
             for child in sorted(directory.iterdir()):
                 if child.name in files or child.name == MANIFEST:
@@ -328,3 +339,19 @@ def manifest_problems(folder: Path) -> tuple[str, ...] | None:
         if child.name not in expected and child.name != MANIFEST:
             problems.append(f"{child.name}: in the result folder but not in {MANIFEST}")
     return tuple(problems)
+
+
+def check_integrity(path: Path | str) -> None:
+    """Refuse a ``trajectory.h5`` whose stored items differ from their recorded SHA-256 (`integrity_problems`), before
+    `export` or `plot` uses it: what `trajplan verify` checks without recomputing the trajectory.
+
+    Raises
+    ------
+    InputError
+        Naming the first item that differs (``trajplan verify`` lists them all).
+    """
+    path = Path(path)
+    problems = integrity_problems(path)
+    if problems:
+        item = problems[0].split(":", 1)[0]
+        raise InputError(path, item, "an untampered result (`trajplan verify` names every difference)", problems[0])
