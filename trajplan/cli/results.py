@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 _NO_CHECK_OPTION = typer.Option(
     "--no-check",
-    help="Skip the check of the result's stored digests (for forensics on a damaged file; says so in its output).",
+    help="Skip the check of the result's stored digests, for forensics on a damaged file (default: checked).",
 )
 _ROBOT_OPTION = typer.Option(
     "--robot",
