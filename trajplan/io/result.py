@@ -175,7 +175,13 @@ def check_result_folder(folder: Path) -> None:
             )
         if folder.exists() and not folder.is_dir():
             raise OutputError(folder, "a folder for the result", "a file")
-        if folder.is_dir() and any(folder.iterdir()) and not (folder / RESULT_H5).is_file():
+        # One listing decides: another writer may swap the folder between two looks at it (seen under load, when its
+        # old content was renamed aside between a listing and a look for trajectory.h5).
+        try:
+            entries = set(os.listdir(folder)) if folder.is_dir() else set()
+        except FileNotFoundError:  # swapped away this instant: as absent
+            entries = set()
+        if entries and RESULT_H5 not in entries:
             raise OutputError(
                 folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
             )
