@@ -63,3 +63,15 @@ def one_joint_problem(
         f"[limits]\n{limits}\n[objective]\nalpha = {alpha}\nbeta = {beta}\n"
     )
     return bound_problem(tmp_path / "task.toml")
+
+
+def with_own_robot(tmp_path: Path, name: str = "ibm-small.toml") -> tuple[Path, Path]:
+    """The task ``tests/data/<name>`` written into ``tmp_path`` with its own copy of its URDF there, for tests that
+    change or remove the robot file after a solve; returns (task file, URDF copy)."""
+    text = task_text(name)
+    original = Path(re.search(r'^robot = "([^"]+)"', text, re.MULTILINE).group(1))
+    urdf = tmp_path / original.name
+    urdf.write_bytes(original.read_bytes())
+    task = tmp_path / "t.toml"
+    task.write_text(text.replace(str(original), str(urdf), 1))
+    return task, urdf

@@ -9,7 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from data import task_text
+from data import task_text, with_own_robot
 from rosbags.typesys import Stores, get_typestore
 from typer.testing import CliRunner
 
@@ -22,7 +22,6 @@ from trajplan.plan.solve import solve_task
 from trajplan.robot.urdf import load_robot
 
 SERIES = ("q", "qd", "qdd", "qddd", "tau")
-ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 
@@ -228,10 +227,7 @@ def test_an_export_into_a_result_folder_keeps_it_verifiable(tmp_path: Path, resu
 
 def test_a_changed_robot_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
     # The result's robot file edited after the solve (a link's mass, say): its efforts would be another robot's.
-    urdf = tmp_path / "ibm7535.urdf"
-    urdf.write_text((ROOT / "robots" / "ibm7535.urdf").read_text())
-    task = tmp_path / "t.toml"
-    task.write_text(task_text("ibm-small.toml").replace(str((ROOT / "robots" / "ibm7535.urdf").resolve()), str(urdf)))
+    task, urdf = with_own_robot(tmp_path)
     folder = tmp_path / "r"
     assert runner.invoke(app, ["solve", str(task), "-o", str(folder), "--no-plots", "-q"]).exit_code == 0
     urdf.write_text(urdf.read_text().replace("<robot ", "<!-- edited -->\n<robot ", 1))

@@ -24,7 +24,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from data import task_text
+from data import task_text, with_own_robot
 from typer.testing import CliRunner
 
 from trajplan.cli.app import app
@@ -39,7 +39,6 @@ from trajplan.plan.solution import Solution
 from trajplan.robot.model import RobotModel
 from trajplan.robot.urdf import load_robot
 
-ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
 # A solve of well under a second: these tests check the writer, not the optimizer.
@@ -813,10 +812,7 @@ def _robot_gone(path: Path) -> None:
 def test_a_result_travels_without_its_robot_file(tmp_path: Path) -> None:
     # Solved with a copy of the URDF that is then deleted: the result stores its bytes (/files/robot), and verify,
     # plot (the arm view too) and export need no file.
-    urdf = tmp_path / "ibm7535.urdf"
-    urdf.write_text((ROOT / "robots" / "ibm7535.urdf").read_text())
-    task = tmp_path / "t.toml"
-    task.write_text(task_text("ibm-small.toml").replace(str((ROOT / "robots" / "ibm7535.urdf").resolve()), str(urdf)))
+    task, urdf = with_own_robot(tmp_path)
     folder = tmp_path / "r"
     assert runner.invoke(app, ["solve", str(task), "-o", str(folder), "--no-plots", "-q"]).exit_code == 0
     urdf.unlink()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -174,6 +175,7 @@ def _unique_mapping(loader: Any, node: Any, deep: bool = False) -> dict:
     return loader.construct_mapping_base(node, deep=deep)
 
 
+@functools.cache  # one class for every file read: PyYAML's loaders are classes
 def _loader() -> type:
     import yaml
 

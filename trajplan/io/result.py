@@ -3,6 +3,7 @@ robot again; `verify_result`."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import io
@@ -57,7 +58,7 @@ def bind_stored(
     """
     path = Path(task_path)
     files = dict(files or {})
-    with tempfile.TemporaryDirectory(prefix="trajplan-result-") as scratch:
+    with contextlib.ExitStack() as stack:  # a scratch folder only for the stored files that stand in for gone ones
         if document is not None:
             document = dict(document)
             if robot_file is not None:
@@ -65,7 +66,8 @@ def bind_stored(
             for key, stored in (("robot", "robot"), ("limits_file", "limits")):
                 original = document.get(key)
                 if original is not None and stored in files and not Path(original).is_file():
-                    copy = Path(scratch) / Path(original).name  # the same name: messages and `check` read it
+                    scratch = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="trajplan-result-")))
+                    copy = scratch / Path(original).name  # the same name: messages and `check` read it
                     copy.write_bytes(files[stored])
                     document[key] = str(copy)
         task = parse_task(text, path) if document is None else parse_document(document, text, path, path.parent)

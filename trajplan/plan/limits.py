@@ -279,23 +279,16 @@ class Clearance(Limit):
         intervals that come close are refined: a few dozen more profile samples in all.
         """
         margin = problem.scene.margin - VERIFY_TOLERANCE
-        lo, hi = np.asarray(xi[:-1], float), np.asarray(xi[1:], float)
-        # The broad phase's reach: a pair farther apart than the margin plus the widest interval's δ at both ends of
-        # an interval clears it there, and halving only narrows δ.
-        q = sample_profile(profile, np.asarray(xi, float)).value
+        xi = np.asarray(xi, float)
+        lo, hi = xi[:-1], xi[1:]
+        # Every sample posed once; its distances need the broad phase's reach first: a pair farther apart than the
+        # margin plus the widest interval's δ at both ends of an interval clears it there, and halving only narrows δ.
+        q = sample_profile(profile, xi).value
         spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
-        chord = np.concatenate(
-            [
-                np.linalg.norm(np.diff(spheres.center, axis=-3), axis=-1),
-                np.linalg.norm(np.diff(np.stack([capsules.a, capsules.b], axis=-2), axis=-4), axis=-1).max(
-                    axis=-1, initial=0.0
-                ),
-            ],
-            axis=-1,
-        )
-        turn = np.abs(np.diff(q, axis=0)).sum(axis=-1)
-        reach = margin + float((chord * (1.0 + turn[:, None])).max(initial=0.0))
-        ends_lo, ends_hi = self._poses(problem, profile, lo, reach), self._poses(problem, profile, hi, reach)
+        poses = (spheres.center, np.stack([capsules.a, capsules.b], axis=-2), q)
+        reach = margin + float(_interval_steps(*(x[:-1] for x in poses), *(x[1:] for x in poses)).max(initial=0.0))
+        ends = (near_distances(spheres, capsules, problem.scene.obstacles, reach), *poses)
+        ends_lo, ends_hi = tuple(x[:-1] for x in ends), tuple(x[1:] for x in ends)
         lowest, at = math.inf, math.nan
         for level in range(BETWEEN_LEVELS + 1):
             bound, step = _interval_bound(ends_lo, ends_hi)
@@ -410,19 +403,27 @@ def _both_sides_sparse(X: np.ndarray, dX: JointJacobian, joints: np.ndarray) -> 
     return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), sp.vstack([-one_side, one_side], "csr"), X.shape[1]
 
 
-def _interval_bound(ends_lo: tuple[np.ndarray, ...], ends_hi: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(d₁ + d₂ − δ)/2 per interval, least over primitives and obstacles, and the largest displacement δ, m.
+def _interval_steps(
+    s_lo: np.ndarray, c_lo: np.ndarray, q_lo: np.ndarray, s_hi: np.ndarray, c_hi: np.ndarray, q_hi: np.ndarray
+) -> np.ndarray:
+    """How far each primitive may move between two poses, per interval (n, n_p), m.
 
-    δ is a primitive's displacement between the two poses (a rigid motion moves the points of a segment by an
-    affine field: its ends move most), widened by the arc's bulge over that chord: a point turned by θ about an
-    axis leaves its chord c by c·θ/4 at most, and the joints turn by Θ = Σ|Δq| at most, so δ(1 + Θ) bounds it.
+    A primitive's displacement between the two poses (a rigid motion moves the points of a segment by an affine
+    field: its ends move most), widened by the arc's bulge over that chord: a point turned by θ about an axis leaves
+    its chord c by c·θ/4 at most, and the joints turn by Θ = Σ|Δq| at most, so δ(1 + Θ) bounds it.
     """
-    (d_lo, s_lo, c_lo, q_lo), (d_hi, s_hi, c_hi, q_hi) = ends_lo, ends_hi
     chord = np.concatenate(
         [np.linalg.norm(s_hi - s_lo, axis=-1), np.linalg.norm(c_hi - c_lo, axis=-1).max(axis=-1, initial=0.0)],
         axis=-1,
-    )  # (n, n_p): a sphere's centre, a capsule's farther-moving end
-    step = chord * (1.0 + np.abs(q_hi - q_lo).sum(axis=-1))[:, None]
+    )  # a sphere's centre, a capsule's farther-moving end
+    return chord * (1.0 + np.abs(q_hi - q_lo).sum(axis=-1))[:, None]
+
+
+def _interval_bound(ends_lo: tuple[np.ndarray, ...], ends_hi: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(d₁ + d₂ − δ)/2 per interval, least over primitives and obstacles, and the largest displacement δ, m
+    (`_interval_steps`)."""
+    (d_lo, *pose_lo), (d_hi, *pose_hi) = ends_lo, ends_hi
+    step = _interval_steps(*pose_lo, *pose_hi)
     bound = 0.5 * (d_lo + d_hi - step[..., None])
     return bound.min(axis=(-2, -1)), step.max(axis=-1, initial=0.0)
 
