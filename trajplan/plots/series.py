@@ -15,7 +15,6 @@ from trajplan.plots.style import (
     LIMIT_MARGIN,
     LIMIT_STYLE,
     LOG_RATIO,
-    PANEL_LEGEND,
     REFERENCE_SPAN,
     REFERENCE_STYLE,
     SERIES_LABELS,
@@ -25,11 +24,13 @@ from trajplan.plots.style import (
     fit_label,
     page_figure,
     panel_width,
+    text_width,
     with_style,
 )
 from trajplan.terms import LIMIT_KINDS, Series
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 
@@ -38,15 +39,23 @@ def _caption(full_names: dict[str, str]) -> str:
     return "" if not full_names else "joints: " + "; ".join(f"{short} = {full}" for short, full in full_names.items())
 
 
-def _joint_titles(solution: Solution, width: float) -> tuple[list[str], dict[str, str]]:
-    """Each joint's panel title fitted to ``width`` pt, and the full names of those abbreviated."""
+def _joint_titles(solution: Solution, width: float, notes: list[str]) -> tuple[list[str], dict[str, str]]:
+    """Each joint's panel title fitted to ``width`` pt beside its note (`_off_scale_notes`), and the full names of
+    those abbreviated."""
     titles, full = [], {}
-    for name in solution.joint_names:
-        title, cut = fit_label(name, width, FONT_SIZE)
+    for name, note in zip(solution.joint_names, notes):
+        room = width - (text_width(note, NOTE_SIZE) + NOTE_GAP if note else 0.0)
+        title, cut = fit_label(name, room, FONT_SIZE)
         titles.append(title)
         if cut:
             full[title] = name
     return titles, full
+
+
+NOTE_SIZE = FONT_SIZE - 1  # pt, of a panel's note on the limits off scale
+
+
+NOTE_GAP = 8.0  # pt between a panel's title (left) and its note (right)
 
 
 def _unit(solution: Solution, series: Series, i: int) -> str:
@@ -86,28 +95,55 @@ def _off_scale_text(off: list[float], unit: str) -> str:
     return f"limit{'s' if len(off) > 1 else ''} {shown} {unit} off scale"
 
 
-def _draw_series(axes: np.ndarray, solution: Solution, series: Series, titles: list[str]) -> None:
-    """Draw ``series`` of every joint on ``axes`` (one per joint), its near limits dashed and the far ones named."""
-    from matplotlib.lines import Line2D
+def _off_scale_notes(solution: Solution, series: Series) -> list[str]:
+    """Each joint's note naming the limits of its ``series`` panel that are off scale (`shown_limits`), or ""."""
+    values = getattr(solution.trajectory, series)
+    notes = []
+    for i in range(len(solution.joint_names)):
+        off = shown_limits(values[:, i], limit_lines(solution, series, i))[1]
+        notes.append(_off_scale_text(off, _unit(solution, series, i)) if off else "")
+    return notes
 
+
+def _draw_series(axes: np.ndarray, solution: Solution, series: Series, titles: list[str], notes: list[str]) -> None:
+    """Draw ``series`` of every joint on ``axes`` (one per joint), its near limits dashed and the far ones named.
+
+    A panel's note on its far limits is a title on its right, above the axes: no box on the curves. Both titles
+    are placed at a fixed height (``y=1``): matplotlib would otherwise measure each axis's tick labels at every
+    draw to lift them clear of an x axis on top, which these panels never have (a fifth of the figures' time).
+    """
     t = solution.trajectory.t
     values = getattr(solution.trajectory, series)
     reference_T = _reference_time(solution)
     for i, ax in enumerate(axes):
         ax.plot(t, values[:, i], color=COLORS["motion"])
         unit = _unit(solution, series, i)
-        drawn, off = shown_limits(values[:, i], limit_lines(solution, series, i))
+        drawn = shown_limits(values[:, i], limit_lines(solution, series, i))[0]
         for bound in drawn:
             ax.axhline(bound, **LIMIT_STYLE)
-        if off:  # the axis stays on the motion: say where the limits are
-            handle = Line2D([], [], **LIMIT_STYLE)  # not on the axes: a legend's sample only
-            ax.legend([handle], [_off_scale_text(off, unit)], handlelength=1.5, **PANEL_LEGEND)
+        if notes[i]:  # the axis stays on the motion: say where the limits are
+            ax.set_title(notes[i], loc="right", y=1.0, fontsize=NOTE_SIZE, color=COLORS["limit"])
         if reference_T is not None:
             ax.axvline(reference_T, **REFERENCE_STYLE)
-        ax.set_title(titles[i])
-        ax.set_ylabel(f"{SERIES_SYMBOLS[series]} [{unit}]")
-        ax.yaxis.set_offset_position("right")  # a "×10⁻⁵" or "+1.57" stays clear of the title on the left
+        ax.set_title(titles[i], y=1.0)
+        ax.set_ylabel(f"{SERIES_SYMBOLS[series]} [{_scaled_unit(ax, unit)}]")
     axes[-1].set_xlim(0.0, max(t[-1], reference_T or 0.0))
+
+
+def _scaled_unit(ax: Axes, unit: str) -> str:
+    """``unit`` with the y axis's power of ten (×10⁻⁵ of a motion of ~10 µm), which then leaves the top of the axes.
+
+    Above the panel the power would sit where the note on the far limits does; in the label it is read with the
+    unit. The power is the one the axis's formatter chooses for its ticks, here as at the draw: the layout is
+    fixed, so the ticks are the same.
+    """
+    formatter = ax.yaxis.get_major_formatter()
+    formatter.set_locs(ax.yaxis.get_majorticklocs())
+    power = formatter.get_offset()  # "1e−7" (the power alone: the style sets no offset); mathtext's tick labels
+    if not power:  # would cost a parse each, so the power is spelt here, once
+        return unit
+    ax.yaxis.get_offset_text().set_visible(False)
+    return rf"$\times10^{{{int(power.replace('−', '-').split('e')[1])}}}$ {unit}"
 
 
 def _reference_time(solution: Solution) -> float | None:
@@ -143,7 +179,8 @@ def figure_series(solution: Solution, series: Series) -> Figure:
     """One panel per joint of q, q̇, q̈, q⃛ or τ against time, with a legend; the near limits dashed."""
     n_dof = len(solution.joint_names)
     width = 7.0
-    titles, full = _joint_titles(solution, 72.0 * panel_width(width, 1))
+    notes = _off_scale_notes(solution, series)
+    titles, full = _joint_titles(solution, 72.0 * panel_width(width, 1), notes)
     fig, axes = page_figure(
         width,
         [PANEL_HEIGHT] * n_dof,
@@ -153,7 +190,7 @@ def figure_series(solution: Solution, series: Series) -> Figure:
         xlabel="time [s]",
         caption=_caption(full),
     )
-    _draw_series(axes[:, 0], solution, series, titles)
+    _draw_series(axes[:, 0], solution, series, titles, notes)
     return fig
 
 
@@ -163,7 +200,11 @@ def figure_summary(solution: Solution) -> Figure:
     n_dof = len(solution.joint_names)
     width = 11.0
     columns: tuple[Series, ...] = ("q", "qd", "tau")
-    titles, full = _joint_titles(solution, 72.0 * panel_width(width, 3))
+    notes = {series: _off_scale_notes(solution, series) for series in columns}
+    titles, full = {}, {}
+    for series in columns:  # a joint's title may be cut shorter in a column where a note takes room beside it
+        titles[series], cut = _joint_titles(solution, 72.0 * panel_width(width, 3), notes[series])
+        full.update(cut)
     fig, axes = page_figure(
         width,
         [PANEL_HEIGHT] * n_dof,
@@ -174,7 +215,7 @@ def figure_summary(solution: Solution) -> Figure:
         caption=_caption(full),
     )
     for column, series in enumerate(columns):
-        _draw_series(axes[:, column], solution, series, titles)
+        _draw_series(axes[:, column], solution, series, titles[series], notes[series])
     return fig
 
 
@@ -268,28 +309,40 @@ def figure_convergence(solution: Solution) -> Figure:
     The J axis is logarithmic when its values span more than LOG_RATIO, linear otherwise; either way the final J
     has a labelled tick.
     """
+    from matplotlib.lines import Line2D
     from matplotlib.ticker import LogLocator, MaxNLocator
 
     history = solution.history
     generation = np.arange(history.best.size)
     title = f"{solution.task_name}: convergence ({history.evaluations} evaluations), final J = {solution.J:.4g}"
-    fig, axes = page_figure(7.0, [2.9, 1.2], 1, title, ([], []), xlabel="generation", panel_titles=False)
+    best_style, mean_style = {"color": COLORS["motion"]}, {"color": COLORS["mean"]}
+    stage_style = {"color": COLORS["stage"], "marker": "o", "markersize": 3}
+    # the legend above the panels, as on every page: inside, it would sit on the curves
+    handles = [Line2D([], [], **best_style), Line2D([], [], **mean_style)]
+    labels = ["best J", "mean J (feasible)"]
+    if history.stages:
+        handles.append(Line2D([], [], **stage_style))
+        labels.append("refinement stages (knots)")
+    ref = solution.reference
+    if ref is not None and ref.J is not None:
+        handles.append(Line2D([], [], **REFERENCE_STYLE))
+        labels.append(f"reference J = {ref.J:.4g} ({ref.source})")
+    fig, axes = page_figure(7.0, [2.9, 1.2], 1, title, (handles, labels), xlabel="generation", panel_titles=False)
     ax_j, ax_f = axes[:, 0]
-    ax_j.plot(generation, history.best, color=COLORS["motion"], label="best J")
-    ax_j.plot(generation, history.mean, color=COLORS["mean"], label="mean J (feasible)")
+    ax_j.plot(generation, history.best, **best_style, label=labels[0])  # the lines keep their legend labels
+    ax_j.plot(generation, history.mean, **mean_style, label=labels[1])
     shown = [history.best, history.mean, [solution.J]]
     if history.stages:  # after the search, one point per refinement stage, labelled with its knots
         step = max(1, generation[-1] // 20)
         x = generation[-1] + step * np.arange(1, len(history.stages) + 1)
         J = [stage.J for stage in history.stages]
-        ax_j.plot(x, J, "o-", color=COLORS["stage"], markersize=3, label="refinement stages (knots)")
+        ax_j.plot(x, J, **stage_style, label=labels[2])
         for x_k, J_k, stage in zip(x, J, history.stages):
             ax_j.annotate(str(stage.knots), (x_k, J_k), textcoords="offset points", xytext=(0, 5), ha="center",
                           fontsize=FONT_SIZE - 2)  # fmt: skip
         shown.append(J)
-    ref = solution.reference
     if ref is not None and ref.J is not None:
-        ax_j.axhline(ref.J, **REFERENCE_STYLE, label=f"reference J = {ref.J:.4g} ({ref.source})")
+        ax_j.axhline(ref.J, **REFERENCE_STYLE, label=labels[-1])
         shown.append([ref.J])
     values = np.concatenate([np.ravel(v) for v in shown])
     values = values[np.isfinite(values)]
@@ -309,7 +362,6 @@ def figure_convergence(solution: Solution) -> Figure:
     ax_j.set_yticks(ticks, labels)
     ax_j.minorticks_off()
     ax_j.set_ylabel("J [s]")
-    ax_j.legend(**PANEL_LEGEND)
     ax_f.plot(generation, history.feasible, color=COLORS["feasible"])
     ax_f.set_ylabel("feasible fraction")
     ax_f.set_ylim(0.0, 1.05)

@@ -48,6 +48,8 @@ STYLE: dict[str, object] = {
     "axes.spines.top": False,
     "axes.spines.right": False,
     "axes.titlelocation": "left",
+    # tick labels carry their whole values: a "+1.571" above a panel would compete with its titles for the room
+    "axes.formatter.useoffset": False,
     "lines.linewidth": 1.4,
     "svg.fonttype": "none",
     "pdf.fonttype": 42,
@@ -67,6 +69,7 @@ COLORS = {
     "tip": "C1",
     "obstacle": "0.6",  # fill; the outline is OBSTACLE_EDGE
     "via": "C2",  # the via points' markers and the poses at them
+    "clearance": "C3",  # the closest approach to the obstacles
 }
 
 
@@ -74,10 +77,6 @@ LIMIT_STYLE = {"color": COLORS["limit"], "linestyle": "--", "linewidth": 1.0}
 
 
 REFERENCE_STYLE = {"color": COLORS["reference"], "linestyle": ":", "linewidth": 1.2}
-
-
-# A legend inside a panel keeps a white ground, so the curves behind it do not run through its text.
-PANEL_LEGEND = {"loc": "best", "frameon": True, "facecolor": "white", "framealpha": 0.85, "edgecolor": "none"}
 
 
 KIND_COLORS = dict(zip(LIMIT_KINDS, ("C0", "C1", "C2", "C4", "C3")))  # the usage figure's bars, one per kind
@@ -114,7 +113,7 @@ def with_style(draw: Callable[_P, _R]) -> Callable[_P, _R]:
     return styled
 
 
-def _text_width(text: str, size: float) -> float:
+def text_width(text: str, size: float) -> float:
     """Width of one line of ``text`` in points at font size ``size`` (pt), without a renderer."""
     from matplotlib.font_manager import FontProperties
     from matplotlib.textpath import text_to_path
@@ -127,7 +126,7 @@ def _truncate(text: str, width: float, size: float) -> str:
     for keep in range(len(text) - 1, 1, -1):
         head = (keep + 1) // 2
         short = text[:head] + _ELLIPSIS + text[len(text) - (keep - head) :]
-        if _text_width(short, size) <= width:
+        if text_width(short, size) <= width:
             return short
     return text[:1] + _ELLIPSIS
 
@@ -144,18 +143,18 @@ def fit_label(text: str, width: float, size: float, max_lines: int = 1) -> tuple
         The label (lines joined by newlines) and whether it was abbreviated (its full text must then be given
         elsewhere: the figures print it in a caption).
     """
-    if _text_width(text, size) <= width:
+    if text_width(text, size) <= width:
         return text, False
     words = re.findall(r"[^_\-./ ]*[_\-./ ]?", text)[:-1] if max_lines > 1 else [text]
     lines: list[str] = []
     for word in words:
-        if lines and _text_width(lines[-1] + word, size) <= width:
+        if lines and text_width(lines[-1] + word, size) <= width:
             lines[-1] += word
         else:
             lines.append(word)
     if len(lines) > max_lines:
         lines = [*lines[: max_lines - 1], "".join(lines[max_lines - 1 :])]
-    fitted = [line if _text_width(line, size) <= width else _truncate(line, width, size) for line in lines]
+    fitted = [line if text_width(line, size) <= width else _truncate(line, width, size) for line in lines]
     return "\n".join(line.strip() for line in fitted), fitted != lines
 
 
@@ -189,7 +188,7 @@ def _legend_columns(labels: list[str], width: float) -> int:
     0.4 of padding on each side; entries fill the columns in order, the first columns taking one more.
     """
     size = FONT_SIZE - 1
-    entries = np.array([_text_width(label, size) + 2.8 * size for label in labels])
+    entries = np.array([text_width(label, size) + 2.8 * size for label in labels])
     for n_columns in range(len(labels), 1, -1):
         columns = np.array_split(entries, n_columns)
         if sum(column.max() for column in columns) + (2.0 * (n_columns - 1) + 0.8) * size <= 72.0 * width:

@@ -10,7 +10,8 @@ import xml.etree.ElementTree as ET
 import matplotlib
 import numpy as np
 import pytest
-from data.plots import PANDA_NAMES, cut_off, overlapping, synthetic_solution, text_boxes
+from data.plots import PANDA_NAMES, agg_renderer, cut_off, overlapping, synthetic_solution, text_boxes
+from matplotlib.text import Text
 from PIL import Image
 
 from trajplan.plots.figures import figures, save_figure
@@ -94,3 +95,35 @@ def test_the_set_has_the_jerk_and_usage_figures() -> None:
         expected = [-solution.limits.jerk[i], solution.limits.jerk[i]] if i % 2 == 0 else []
         assert levels == pytest.approx(expected, rel=0, abs=1e-12)
         assert ax.get_title(loc="left") == PANDA_NAMES[i]
+
+
+def _boxes_over_lines(fig) -> list[str]:  # noqa: ANN001 (a Figure)
+    """The legends and notes of a drawn figure under which a plotted line passes: each box's text and the line's.
+
+    A box is every legend (the figure's and any axes') and every panel title on the right (the notes on limits off
+    scale); the lines are every Line2D of every axes, their vertices in display coordinates with 20 points between
+    neighbours, so a dashed limit across a box counts too.
+    """
+    renderer = agg_renderer(fig)
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None] + list(fig.legends)
+    boxes = [(legend.get_window_extent(renderer), "legend") for legend in legends]
+    notes = [t for ax in fig.axes for t in ax.findobj(Text) if t.get_text() and t.get_text() == ax.get_title("right")]
+    boxes += [(note.get_window_extent(renderer), note.get_text()) for note in notes]
+    hidden = []
+    for ax in fig.axes:
+        for line in ax.lines:
+            xy = line.get_transform().transform(line.get_xydata())
+            xy = xy[np.isfinite(xy).all(axis=1)]  # the search's first best J may be inf: not drawn
+            fine = np.concatenate([np.linspace(a, b, 20, endpoint=False) for a, b in zip(xy[:-1], xy[1:])] + [xy[-1:]])
+            for box, text in boxes:
+                inside = (fine[:, 0] > box.x0) & (fine[:, 0] < box.x1) & (fine[:, 1] > box.y0) & (fine[:, 1] < box.y1)
+                if inside.any():
+                    hidden.append(f"{text!r} over {ax.get_title()!r}")
+    return hidden
+
+
+def test_no_legend_or_note_lies_over_a_curve() -> None:
+    # far position limits (notes on every q and summary panel), a reference (a longer legend), a convergence legend
+    solution = synthetic_solution(names=("j1", "j2"), reference=Reference(source="thesis", T=0.85, J=0.7))
+    for stem, fig in figures(solution, arm=False).items():
+        assert _boxes_over_lines(fig) == [], stem

@@ -7,6 +7,7 @@ tests/feature/test_cli.py.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -56,8 +57,8 @@ def test_far_position_limits_leave_the_axis_on_the_motion() -> None:
         assert low <= q.min() and q.max() <= high  # the motion is inside the axis
         assert high - low < 1.5 * (q.max() - q.min())  # ... and fills it: matplotlib's 5 % margins only
         assert all(abs(abs(line.get_ydata()[0]) - 2 * np.pi) > 1e-9 for line in ax.lines[1:])  # no limit line
-        (note,) = ax.get_legend().get_texts()
-        assert note.get_text() == "limits ±6.28 rad off scale"
+        assert ax.get_legend() is None  # the note is the panel's right title, above the curves
+        assert ax.get_title(loc="right") == "limits ±6.28 rad off scale"
 
 
 def test_near_position_limits_are_drawn_and_inside_the_axis() -> None:
@@ -67,7 +68,7 @@ def test_near_position_limits_are_drawn_and_inside_the_axis() -> None:
     assert levels == [-2.0, 2.0]
     low, high = ax.get_ylim()
     assert low <= -2.0 and high >= 2.0 and high - low < 3.5 * 1.57  # the axis is at most ~3x the motion
-    assert ax.get_legend() is None
+    assert ax.get_legend() is None and ax.get_title(loc="right") == ""
 
 
 @pytest.mark.parametrize(
@@ -142,3 +143,15 @@ def test_criterion_ticks_drop_the_neighbours_of_the_final_value() -> None:
     assert ticks == [0.2, 0.3353, 0.4, 0.5] and labels == ["0.2", "0.3353", "0.4", "0.5"]  # 0.3 is 0.12 away
     ticks, _ = criterion_ticks(np.array([0.1, 0.2, 0.5, 1.0, 2.0]), 0.21, 0.15, 2.5, log=True, clearance=0.06)
     assert ticks == [0.21, 0.5, 1.0, 2.0]  # 0.1 is off the axis; 0.2 is 0.02 decades from 0.21
+
+
+def test_a_tiny_motion_puts_its_power_of_ten_in_the_label_and_leaves_the_top_to_the_note() -> None:
+    base = synthetic_solution(names=("j1", "j2"))
+    solution = replace(base, trajectory=replace(base.trajectory, qd=1e-7 * base.trajectory.qd))  # ~0.1 µrad/s
+    fig = figure_series(solution, "qd")
+    for ax in fig.axes:
+        assert ax.get_title(loc="right").endswith("rad/s off scale")  # the limits are 10⁷ times the motion
+        assert not ax.yaxis.get_offset_text().get_visible()
+        # peaks of ~4e-7 and ~5e-8 rad/s: ×10⁻⁷ and ×10⁻⁸, with the unit
+        assert re.fullmatch(r"\$\\dot\{q\}\$ \[\$\\times10\^\{-[78]\}\$ rad/s\]", ax.get_ylabel()), ax.get_ylabel()
+    assert overlapping(*text_boxes(fig)) == []
