@@ -42,7 +42,7 @@ from trajplan.plots.arm import (
 )
 from trajplan.plots.figures import figures, save_figure
 from trajplan.robot.chain import InertiaWarning
-from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres
+from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres, scene_distances
 from trajplan.robot.dynamics import link_poses, tip_pose
 from trajplan.robot.model import RobotModel
 from trajplan.robot.urdf import load_robot
@@ -430,7 +430,8 @@ def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solut
     extra = ArmLayer(draw=lambda ax, view: None, label="a caller's layer", legend={"color": "k"})
     fig = figure_arm(_stand_in(planar, _planar_scene(obstacles), via_xi), layers=[extra])
     legend = [text.get_text() for text in fig.legends[0].get_texts()]
-    assert legend[-4:] == ["obstacles", "collision bodies at start and goal", "via points", "a caller's layer"]
+    assert legend[-5:-3] == ["obstacles", "collision bodies at start and goal"]
+    assert legend[-3].startswith("closest approach") and legend[-2:] == ["via points", "a caller's layer"]
     np.testing.assert_allclose(_patch(fig, "obstacle-0").radius, 0.2, rtol=1e-15)
     assert _patch(fig, "obstacle-0").get_label() == "obstacle[0]"
     # the via points: the tip at t_k = ξ_k T, from the joint positions interpolated on the stored grid
@@ -455,6 +456,37 @@ def test_a_task_with_obstacles_and_via_points_draws_them_by_itself(planar: Solut
     assert start.get_facecolor()[3] == 0.0  # an outline only
     texts, boxes = text_boxes(fig)
     assert overlapping(texts, boxes) == [] and cut_off(fig, texts, boxes) == []
+
+
+def test_the_closest_approach_is_the_segment_between_the_closest_points(planar: Solution) -> None:
+    obstacles = Obstacles(spheres=Spheres(center=np.array([[0.6, 0.9, 0.0]]), radius=np.array([0.2])))
+    scene = _planar_scene(obstacles)
+    fig = figure_arm(_stand_in(planar, scene, None))
+    # independently: the smallest signed distance over every stored sample, primitive and obstacle
+    distances = scene_distances(planar.problem.robot, scene, planar.trajectory.q)  # (n_t, n_primitives, 1)
+    sample, row, _ = np.unravel_index(int(np.argmin(distances)), distances.shape)
+    closest = float(distances[sample, row, 0])
+    ends = np.column_stack(_line(fig, "clearance").get_data())  # (2, 2): the robot's point, the obstacle's
+    # both ends lie in the motion's plane (z = 0) here, so the drawn length is the distance itself (this sphere is
+    # one the arm passes through: the distance is a penetration depth)
+    assert closest < 0
+    np.testing.assert_allclose(np.linalg.norm(ends[0] - ends[1]), -closest, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ends[1] - [0.6, 0.9]), 0.2, rtol=0, atol=1e-12)  # on the sphere
+    # the robot's end on the surface of the primitive that comes closest, posed at that sample
+    poses = link_poses(planar.problem.robot, planar.trajectory.q[sample])
+    if row == 0:  # the tip sphere: 0.5 m along link 3, radius 0.06
+        gap = np.linalg.norm(ends[0] - (poses[2] @ [0.5, 0.0, 0.0, 1.0])[:2]) - 0.06
+    else:  # a link's capsule along x of its body, radius 0.04
+        a, b = poses[row - 1] @ [0.0, 0.0, 0.0, 1.0], poses[row - 1] @ [LENGTHS[row - 1], 0.0, 0.0, 1.0]
+        s_ = np.clip((ends[0] - a[:2]) @ (b - a)[:2] / ((b - a)[:2] @ (b - a)[:2]), 0.0, 1.0)  # exact, closed form
+        gap = np.linalg.norm(ends[0] - (a[:2] + s_ * (b - a)[:2])) - 0.04
+    np.testing.assert_allclose(gap, 0.0, rtol=0, atol=1e-12)
+    (label,) = [text for text in fig.axes[0].texts if text.get_gid() == "clearance-label"]
+    assert label.get_text() == f"{1e3 * closest:.1f} mm"
+    legend = [text.get_text() for text in fig.legends[0].get_texts()]
+    t = planar.trajectory.t[sample]
+    link = scene.primitive_links[row]
+    assert legend[-1] == f"closest approach, {1e3 * closest:.1f} mm at t = {t:.3g} s: link '{link}' to obstacle[0]"
 
 
 def test_without_a_scene_or_via_times_nothing_more_is_drawn(planar: Solution) -> None:

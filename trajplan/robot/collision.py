@@ -797,3 +797,48 @@ def closest_approach(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestA
     d = near_distances(spheres, capsules, scene.obstacles)  # (n_t, n_p, n_o): exact for the closest pair
     t, p, o = np.unravel_index(int(np.argmin(d)), d.shape)
     return ClosestApproach(float(d[t, p, o]), scene.primitive_links[p], scene.obstacle_names[o], int(t))
+
+
+@dataclass(frozen=True, eq=False)
+class ClosestPoints:
+    """The two surface points where the robot comes closest to an obstacle at one configuration."""
+
+    distance: float  # m, signed, the same as `scene_distances`' smallest entry
+    robot: np.ndarray  # (3,), m, base frame: on the surface of the robot's primitive
+    obstacle: np.ndarray  # (3,), m, base frame: on the obstacle's surface
+    link: str
+    obstacle_name: str  # e.g. "obstacle[0] (box)"
+
+
+def closest_points(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestPoints:
+    """Return the closest pair of points of the robot and the obstacles at joint positions q (n_dof,), rad or m.
+
+    The pair's routines (`primitive_distances`') give the core's distance d to the obstacle, the closest point p of
+    the core (a sphere's centre, a + s (b − a) on a capsule's axis) and the unit vector n along which d grows: the
+    obstacle's point is p − d n and the robot's p − r n, r the primitive's radius: their distance is |d − r|, the
+    signed distance's magnitude (overlapping, the robot's point lies inside the obstacle, a penetration depth apart).
+    """
+    distances = scene_distances(model, scene, q)  # (n_primitives, n_obstacles)
+    row, column = np.unravel_index(int(np.argmin(distances)), distances.shape)
+    spheres, capsules = scene_primitives(model, scene, q)
+    kind, (first, _) = next((kind, span) for kind, span in _obstacle_columns(scene.obstacles).items()
+                            if span[0] <= column < span[0] + span[1])  # fmt: skip
+    k = np.array([column - first])
+    n_s = scene.sphere_body.size
+    if row < n_s:
+        p = spheres.center[row][None]
+        d, n = _sphere_pair(p, scene.obstacles, kind, k)
+        r = float(scene.sphere_radius[row])
+    else:
+        c = row - n_s
+        a, b = capsules.a[c][None], capsules.b[c][None]
+        d, s, n = _capsule_pair(a, b, scene.obstacles, kind, k)
+        p = a + s[..., None] * (b - a)
+        r = float(scene.capsule_radius[c])
+    return ClosestPoints(
+        distance=float(distances[row, column]),
+        robot=(p - r * n)[0],
+        obstacle=(p - d[..., None] * n)[0],
+        link=scene.primitive_links[row],
+        obstacle_name=scene.obstacle_names[column],
+    )
