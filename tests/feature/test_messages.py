@@ -54,3 +54,30 @@ def test_solve_without_plots_writes_the_trajectory_alone(tmp_path: Path) -> None
     assert done.exit_code == 0, done.output
     assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "trajectory.h5"]
     assert trajplan.verify(trajplan.read_result(out / "trajectory.h5")).ok
+
+
+def test_check_says_how_long_the_plots_will_take(tmp_path: Path) -> None:
+    done = runner.invoke(app, ["check", str(_task(tmp_path, ""))])
+    assert done.exit_code == 0, done.output
+    # 2 joints: 20 panels at SECONDS_PER_PANEL each (benchmarks/bench_plots.py)
+    assert "plots: about 1 s of CPU to draw the figures (solve --no-plots skips them)" in done.output
+
+
+def test_a_start_inside_an_obstacle_names_the_task_file(tmp_path: Path) -> None:
+    # a sphere of 2 m about the IBM's base holds its whole start pose (link 2's sphere given in the task)
+    body = (
+        '[[collision.link]]\nname = "link2"\nspheres = [[0.125, 0.0, 0.0, 0.05]]\n'
+        '[[obstacle]]\nshape = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = 2.0\n'
+    )
+    with pytest.raises(trajplan.InfeasibleTaskError, match=r"task\.toml: motion\.start: link '\w+' is inside"):
+        trajplan.check(_task(tmp_path, body))
+
+
+def test_checks_mesh_only_refusal_names_every_such_link(tmp_path: Path) -> None:
+    from data import panda_task
+
+    path = panda_task(tmp_path, '[[obstacle]]\nshape = "sphere"\ncenter = [2.0, 0.0, 0.0]\nradius = 0.1\n')
+    done = runner.invoke(app, ["check", str(path)])
+    assert done.exit_code == 1 and str(path) in done.output
+    for i in range(1, 8):  # the Panda's URDF has meshes only, on every moving link
+        assert f"'panda_link{i}' (only meshes)" in done.output

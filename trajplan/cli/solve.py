@@ -233,6 +233,11 @@ def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_
             + (f"; payload {task.payload.mass} kg" if task.payload is not None else "")
         )
         typer.echo(f"memory: an estimated {format_size(memory.needed)} for the solve")
+        # the figures can cost more than a small solve: say so before the user waits for them
+        from trajplan.plots.figures import plot_seconds
+
+        seconds = plot_seconds(problem.robot.n_dof)
+        typer.echo(f"plots: about {seconds:.0f} s of CPU to draw the figures (solve --no-plots skips them)")
 
 
 def _print_limit_sources(problem: Problem) -> None:

@@ -33,6 +33,20 @@ def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = Tru
     return result
 
 
+# s of CPU per panel of the set, drawn and rendered to PNG at 200 dpi: benchmarks/bench_plots.py measured 4.3 s for
+# the Panda's 60 panels (7 joints) on a 2-core machine; the panels' axes, ticks and texts are most of the time
+SECONDS_PER_PANEL = 0.072
+
+
+def plot_seconds(n_dof: int) -> float:
+    """The estimated time (s) to draw and render the figure set of an ``n_dof``-joint solution (`figures`).
+
+    The set has 8 n_dof + 4 panels: one per joint in each of q, q̇, q̈, q⃛, τ, three per joint in the summary, the
+    usage's, the convergence's two and the arm view.
+    """
+    return SECONDS_PER_PANEL * (8 * n_dof + 4)
+
+
 @with_style
 def save_figure(fig: Figure, target: Path | IO[bytes], fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> None:
     """Render ``fig`` to a file or a binary stream in ``fmt`` (``dpi`` px per inch for PNG; SVG keeps its text as
