@@ -86,3 +86,20 @@ def test_a_documented_command_parses_and_names_files_that_exist(doc: str, comman
             assert done.returncode == 0, done.stderr
             missing = [o for o in options if o not in done.stdout]
             assert not missing, f"{doc}: `{command}`: {words[1]} has no option {missing}"
+
+
+def test_the_robots_page_lists_every_urdf_robots_ships() -> None:
+    listed = set(re.findall(r"`(\w+\.urdf)`", (ROOT / "docs" / "robots.md").read_text(encoding="utf-8")))
+    assert {path.name for path in (ROOT / "robots").glob("*.urdf")} <= listed
+
+
+def test_the_docs_count_the_figures_solve_writes() -> None:
+    from data.plots import synthetic_solution
+
+    from trajplan.plots.figures import figures
+
+    # the synthetic solution has no robot, so no arm view: the set is one more than it draws
+    n_figures = len(figures(synthetic_solution(names=("j1",)))) + 1
+    words = {9: "nine"}
+    assert f"({words[n_figures]} of them" in (ROOT / "docs" / "batches.md").read_text(encoding="utf-8")
+    assert f"the {words[n_figures]} plots" in (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
