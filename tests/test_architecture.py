@@ -21,7 +21,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("method", ["profile", "admissible", "criterion", "chromosome", "genetic", "local"]),
     ("robot", ["model", "chain", "urdf", "dynamics", "collision"]),
     ("problem", ["spec", "scene", "bind"]),
-    ("plan", ["solution", "stage", "limits", "evaluate", "refine", "solve", "budget", "verify"]),
+    ("plan", ["solution", "stage", "limits", "evaluate", "route", "refine", "solve", "budget", "verify"]),
     ("plots", ["style", "series", "arm", "figures"]),
     ("io", ["expression", "fields", "moveit", "toml_task", "atomic", "hdf5", "result", "export"]),
     ("batch", ["summary", "jobs", "workers", "schedule"]),

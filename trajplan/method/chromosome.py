@@ -206,10 +206,32 @@ def seed_individuals(layout: ChromosomeLayout) -> np.ndarray:
         Two rows, or one when both seeds are the same (at most one motion gene).
     """
     # through the via points: linear on each segment between the fixed knots
-    anchors = np.concatenate([[0], layout.fixed_knots, [layout.path_knots - 1]])
     passed = np.concatenate([layout.start[None], layout.fixed_ordinates.reshape(-1, layout.n_dof), layout.goal[None]])
-    knots = np.arange(layout.path_knots)
-    path = np.stack([np.interp(knots, anchors, passed[:, i]) for i in range(layout.n_dof)], axis=-1)
+    return path_individuals(layout, tuple(passed[k : k + 2] for k in range(len(passed) - 1)))
+
+
+def path_individuals(layout: ChromosomeLayout, segments: tuple[np.ndarray, ...]) -> np.ndarray:
+    """The chromosomes whose paths follow given polylines, with the two seed motions of `seed_individuals`.
+
+    ``segments``: one polyline (n_waypoints, n_dof) per stretch between the start, the via points and the goal, from
+    its first end to its last. The interior knots of each stretch are placed on its polyline at equal arc lengths
+    (a path from a motion planner, e.g. `trajplan.plan.route`, becomes a profile the search can evaluate).
+
+    Returns
+    -------
+    array, shape (n_seeds, n_genes)
+        Two rows, or one when both are the same (at most one motion gene).
+    """
+    anchors = np.concatenate([[0], layout.fixed_knots, [layout.path_knots - 1]])
+    path = np.empty((layout.path_knots, layout.n_dof))
+    for k, polyline in enumerate(segments):
+        first, last = anchors[k], anchors[k + 1]
+        length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(polyline, axis=0), axis=-1))])
+        share = length / length[-1] if length[-1] > 0 else np.linspace(0.0, 1.0, len(polyline))
+        # in knot units, so that a straight stretch gives its knots by the very arithmetic of a linear interpolation
+        where = first + (last - first) * share
+        knots = np.arange(first, last + 1)
+        path[first : last + 1] = np.stack([np.interp(knots, where, polyline[:, i]) for i in range(layout.n_dof)], -1)
     xi = np.linspace(0.0, 1.0, layout.motion_knots)
     motions = np.stack([3.0 * xi**2 - 2.0 * xi**3, xi])
     genes = np.clip(

@@ -267,6 +267,13 @@ class Clearance(Limit):
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""
         return closest_approach(problem.robot, problem.scene, trajectory.q)
 
+    def holds_between(self, problem: Problem, profile: Profile, xi: np.ndarray) -> bool:
+        """Whether every body keeps the margin from every obstacle at every instant of the profile, not only at the
+        samples ξ (`between`): what `verify` checks, so that a result that passes is collision-free throughout."""
+        if not self.active(problem):
+            return True
+        return self.between(problem, profile, xi).distance >= problem.scene.margin - VERIFY_TOLERANCE
+
     def between(self, problem: Problem, profile: Profile, xi: np.ndarray) -> Between:
         """Verification face between samples: the least distance any body can come to any obstacle anywhere on the
         profile, not only at the samples ξ (README §Via points and obstacles).

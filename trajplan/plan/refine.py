@@ -66,6 +66,7 @@ CARRY = 0.05  # first-stage optima within this of the best (relative J) also go 
 TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
+PAIR_ROUNDS = 3  # a stage is run again at most this many times less one, with the clearance pairs it came near
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,30 +174,46 @@ def optimise_stage(
     via_xi = np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float)
     n_via, n_ordinates = via_xi.size, (n_knots - 2) * n_dof
     grid = stage_grid(n_knots, min_samples, problem.ends)
-    if CLEARANCE.active(problem):
-        grid = dataclasses.replace(grid, pairs=CLEARANCE.stage_pairs(problem, grid, ordinates))
     start, goal = ordinates[0], ordinates[-1]
     limits = problem.limits
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T], via_xi])
-    # J relative to its start value: SLSQP's ftol is then relative.
-    scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
-    model = stage_model(problem, grid, start, goal, scale, n_via)
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
-    restored = nearest_feasible(model, x0, lower, upper, max_iterations) if problem.scene is not None or n_via else x0
-    if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
-        values = model(x0)
-        result = LocalResult(
-            x0, values.value, constraint_violation(values), 0, 1, 0, "infeasible", "no feasible point found"
-        )
-    else:
-        result = minimize_constrained(
-            model, restored, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
-        )
+    pairs = CLEARANCE.stage_pairs(problem, grid, ordinates) if CLEARANCE.active(problem) else None
+    for _ in range(PAIR_ROUNDS):
+        grid = dataclasses.replace(grid, pairs=pairs)
+        # J relative to its start value: SLSQP's ftol is then relative.
+        scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
+        model = stage_model(problem, grid, start, goal, scale, n_via)
+        result = _stage_optimum(model, x0, lower, upper, max_iterations, problem.scene is not None or n_via > 0)
+        if pairs is None:
+            break
+        # A pair left out because it was far at the start may have come near on the way (a seed that goes round
+        # an obstacle, and an optimum that cuts through it): then again from the seed, with that pair in.
+        reached = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
+        more = np.unique(np.concatenate([pairs, CLEARANCE.stage_pairs(problem, grid, reached)]), axis=0)
+        if len(more) == len(pairs):
+            break
+        pairs = more
     C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
     via_xi = result.x[n_ordinates + 1 :]
     C = meet_via_points(problem, C, via_xi, problem.ends)
     return C, float(result.x[n_ordinates]), float(result.value * scale), result, grid.xi.size, via_xi
+
+
+def _stage_optimum(
+    model: Model, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iterations: int, restore: bool
+) -> LocalResult:
+    """SLSQP on J from x0, or from the feasible point nearest to it where x0 breaks a constraint (``restore``)."""
+    restored = nearest_feasible(model, x0, lower, upper, max_iterations) if restore else x0
+    if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
+        values = model(x0)
+        return LocalResult(
+            x0, values.value, constraint_violation(values), 0, 1, 0, "infeasible", "no feasible point found"
+        )
+    return minimize_constrained(
+        model, restored, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
+    )
 
 
 def nearest_feasible(
@@ -260,7 +277,9 @@ def refine_profile(
         stages.append(
             RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
-        return None if result.status == "infeasible" else (C, T_opt, J, via_xi)
+        if result.status == "infeasible":
+            return None
+        return C, T_opt, J, via_xi
 
     first = sorted((r for r in (run(*seed) for seed in seeds) if r is not None), key=lambda r: r[2])
     if not first:
@@ -268,7 +287,13 @@ def refine_profile(
     # A basin's ranking can change with the knots (example 4: the straight line's is 1 % worse at 9 knots and 4 %
     # better at 17), so every distinct first-stage optimum within CARRY of the best goes on to the finer stages.
     carried = [r for r in first if r[2] <= (1 + CARRY) * first[0][2]]
-    carried = [r for k, r in enumerate(carried) if all(np.max(np.abs(r[0] - q[0])) > DISTINCT for q in carried[:k])]
+    # One of each basin: optima whose profiles differ by less than DISTINCT, or whose J ties (α = 1: the same T, set
+    # by a limit of one joint that the others' paths do not change; on the Panda in a box five seeds met one T).
+    carried = [
+        r
+        for k, r in enumerate(carried)
+        if all(np.max(np.abs(r[0] - q[0])) > DISTINCT and r[2] > (1 + TIE) * q[2] for q in carried[:k])
+    ]
     finals = []
     for C, T, J, via_xi in carried:
         while 2 * C.shape[0] - 1 <= max_knots:

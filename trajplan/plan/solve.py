@@ -17,7 +17,13 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from trajplan.errors import InfeasibleTaskError
-from trajplan.method.chromosome import ChromosomeLayout, chromosome_layout, decode, seed_individuals
+from trajplan.method.chromosome import (
+    ChromosomeLayout,
+    chromosome_layout,
+    decode,
+    path_individuals,
+    seed_individuals,
+)
 from trajplan.method.genetic import Fitness, GeneticSettings, evolve, rank_order
 from trajplan.method.profile import (
     CompositeProfile,
@@ -37,8 +43,9 @@ from trajplan.plan.evaluate import (
     sample_trajectory,
     trajectory_usage,
 )
-from trajplan.plan.limits import CLEARANCE, VERIFY_TOLERANCE
+from trajplan.plan.limits import CLEARANCE
 from trajplan.plan.refine import refine_profile, spline_seeds
+from trajplan.plan.route import routes_around
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
 from trajplan.problem.bind import Problem, build_problem
 from trajplan.problem.spec import OptimizerSettings, Task
@@ -183,6 +190,13 @@ def _solve_problem(
         via=None if problem.via is None else problem.via.q,
     )
 
+    # With an obstacle on the straight line, ways around it join the seeds, each with the rest-to-rest cubic motion
+    # (their own stream: the GA's draws stay those of the seed alone).
+    routes = routes_around(problem, np.random.default_rng([settings.seed, ROUTE_STREAM]))
+    around = np.concatenate(
+        [np.zeros((0, layout.n_genes))] + [path_individuals(layout, r.segments)[:1] for r in routes]
+    )
+
     def evaluate(genes: np.ndarray) -> Fitness:
         path, motion = decode(layout, genes)
         evaluation = evaluate_profiles(problem, path, motion, settings.samples, search=True)
@@ -201,7 +215,7 @@ def _solve_problem(
             }
         ),
         np.random.default_rng(settings.seed),
-        initial=seed_individuals(layout),
+        initial=np.concatenate([seed_individuals(layout), around]),
         on_generation=progress,
     )
     n_dense = dense_samples(settings.samples)
@@ -214,7 +228,7 @@ def _solve_problem(
             path, motion = decode(layout, genes)
             profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
             via_xi = motion_times(motion[0], layout.via_lam, problem.ends)
-            if clear_between(problem, profile, n_dense):
+            if CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
                 best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
             else:
                 failure = "every feasible profile found comes inside an obstacle's margin between the dense samples"
@@ -225,7 +239,7 @@ def _solve_problem(
     # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
     # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
     if settings.refine and (best is not None or problem.scene is not None or problem.via is not None):
-        refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness)
+        refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness, around)
         if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
             best = refined
     history = History(
@@ -255,10 +269,11 @@ def _solve_problem(
 REFINE_STARTS = (
     2  # distinct profiles refined: the search's best and the straight line, or another basin (README §Refinement)
 )
+ROUTE_STREAM = 1  # the random stream of the way around the obstacles (`trajplan.plan.route`), beside the GA's
 
 
 def refine_search(
-    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness
+    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness, around: np.ndarray
 ) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...]]:
     """Refine the final population's best distinct profiles and the straight line (README §Refinement).
 
@@ -274,7 +289,7 @@ def refine_search(
         order = order[fitness.violation[order] == 0]
     # The search's best, then the thesis's seed (the straight line, rest-to-rest cubic: a population converges to
     # one basin, and on example 4 the straight line's is the better one), then the rest of the population.
-    candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], genes[order[1:]]])
+    candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], around, genes[order[1:]]])
     path, motion = decode(layout, candidates)
     T = evaluate_profiles(problem, path, motion, settings.samples).duration
     if constrained and not np.isfinite(T).any():
@@ -282,7 +297,8 @@ def refine_search(
         # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
         T = evaluate_profiles(dataclasses.replace(problem, scene=None), path, motion, settings.samples).duration
     feasible = np.isfinite(T)
-    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], REFINE_STARTS, problem.ends, layout.via_lam)
+    n_starts = REFINE_STARTS + len(around)
+    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], n_starts, problem.ends, layout.via_lam)
     refinement = refine_profile(
         problem,
         seeds,
@@ -296,7 +312,7 @@ def refine_search(
     stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
     dense = evaluate_splines(problem, ordinates[None], n_dense)
     profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
-    if dense.admissible.violation[0] > 0 or not clear_between(problem, profile, n_dense):
+    if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
         tightened = refine_profile(
             problem,
             [(ordinates, refinement.T, via_xi)],
@@ -309,18 +325,9 @@ def refine_search(
         stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
         dense = evaluate_splines(problem, ordinates[None], n_dense)
         profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
-        if dense.admissible.violation[0] > 0 or not clear_between(problem, profile, n_dense):
+        if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
             return None, stages
     return (profile, dense, via_xi), stages
-
-
-def clear_between(problem: Problem, profile: Profile, n_dense: int) -> bool:
-    """Whether every body keeps the margin from every obstacle at every instant, not only at the dense grid's
-    samples (`trajplan.plan.limits.Clearance.between`): what `verify` checks, so that a result that passes is
-    collision-free throughout."""
-    if not CLEARANCE.active(problem):
-        return True
-    return CLEARANCE.between(problem, profile, xi_grid(n_dense)).distance >= problem.scene.margin - VERIFY_TOLERANCE
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")

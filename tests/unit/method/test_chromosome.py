@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trajplan.method.chromosome import MIN_MARGIN, chromosome_layout, decode, encode, seed_individuals
+from trajplan.method.chromosome import (
+    MIN_MARGIN,
+    chromosome_layout,
+    decode,
+    encode,
+    path_individuals,
+    seed_individuals,
+)
 
 START = np.array([0.0, -np.pi / 3, -np.pi / 10])
 GOAL = np.array([np.pi, 0.0, 0.0])
@@ -131,3 +138,35 @@ def test_via_knots_are_fixed_in_the_path_and_the_seed_runs_through_them() -> Non
     np.testing.assert_allclose(seed_path[0, 2], 0.5 * (start + via[0]), rtol=0, atol=1e-15)  # linear per segment
     # gene bounds span the via points too (joint 1 reaches 2.0 at via 0, above both ends)
     assert layout.gene_upper[1] >= 2.0
+
+
+def test_a_polyline_path_puts_the_knots_on_it_at_equal_arc_lengths() -> None:
+    # an L-shaped detour of length 2 between start and via point, then straight to the goal
+    start, via, goal = np.zeros(2), np.array([1.0, 1.0]), np.array([2.0, 1.0])
+    layout = chromosome_layout(start, goal, np.full(2, -10.0), np.full(2, 10.0), 5, 4, via=via[None])
+    detour = np.array([start, [0.0, 1.0], via])  # up, then right
+    genes = path_individuals(layout, (detour, np.array([via, goal])))
+    path, motion = decode(layout, genes)
+    # knots 0..4 on the detour at arc lengths 0, 0.5, 1, 1.5, 2; knots 4..8 on the straight stretch
+    expected = np.array([[0, 0], [0, 0.5], [0, 1], [0.5, 1], [1, 1], [1.25, 1], [1.5, 1], [1.75, 1], [2, 1]])
+    np.testing.assert_allclose(path[0], expected, atol=1e-15)
+    np.testing.assert_array_equal(motion, decode(layout, seed_individuals(layout))[1])  # the seeds' motions
+
+
+def test_straight_polylines_give_the_seed_individuals_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(1, 7))
+        start, goal, via = rng.normal(size=n), rng.normal(size=n), rng.normal(size=(int(rng.integers(0, 3)), n))
+        layout = chromosome_layout(
+            start,
+            goal,
+            np.full(n, -np.inf),
+            np.full(n, np.inf),
+            int(rng.integers(2, 7)),
+            5,
+            via=via if via.size else None,
+        )
+        passed = np.concatenate([start[None], via, goal[None]])
+        straight = tuple(passed[k : k + 2] for k in range(len(passed) - 1))
+        np.testing.assert_array_equal(path_individuals(layout, straight), seed_individuals(layout))
