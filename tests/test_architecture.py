@@ -17,6 +17,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "trajplan"
 # The layers, bottom first: a module may import modules of its own layer listed before it, and any of a lower one.
 LAYERS: list[tuple[str, list[str]]] = [
     ("errors", ["errors"]),
+    ("files", ["files"]),  # a user's input file opened and read, bounded
     ("terms", ["terms"]),
     ("method", ["profile", "admissible", "criterion", "chromosome", "genetic", "local"]),
     ("robot", ["model", "chain", "urdf", "dynamics", "collision"]),
@@ -72,7 +73,7 @@ def _target(name: str) -> str | None:
         return None
     if len(parts) == 1:
         return "facade"
-    if parts[1] in ("errors", "terms", "__main__"):
+    if parts[1] in ("errors", "files", "terms", "__main__"):
         return parts[1]
     if len(parts) == 2:  # a package itself: its __init__
         return f"{parts[1]}.__init__" if parts[1] == "cli" else None

@@ -18,13 +18,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from trajplan.batch.summary import RunResult
-from trajplan.errors import InfeasibleTaskError, TrajplanError
+from trajplan.errors import InfeasibleTaskError, RobotError, TrajplanError
+from trajplan.files import read_bounded
 from trajplan.io.result import RESULT_H5, write_result
-from trajplan.io.toml_task import parse_task, with_overrides
+from trajplan.io.toml_task import parse_task, read_task_text, with_overrides
 from trajplan.plan.budget import check_task
 from trajplan.plan.solve import reuse_freed_memory, solve_problem
 from trajplan.problem.bind import load_task_robot
 from trajplan.problem.spec import Task
+from trajplan.robot.urdf import MAX_URDF_BYTES
 
 _LOGGER = logging.getLogger(__name__)
 
@@ -94,26 +96,21 @@ def plan_jobs(
     overrides = dict(overrides or {})
     jobs = []
     for path in discover_tasks(directory):
-        text = path.read_text(encoding="utf-8", errors="replace")
         key = path.relative_to(directory).with_suffix("").as_posix()
         task: Task | None = None
-        error, robot_bytes = "", b""
-        try:
+        text, error, robot_bytes = "", "", b""
+        try:  # a task that cannot be read (EACCES, 6 GB, a FIFO) is a failed job: the batch goes on
+            text = read_task_text(path)
             task = parse_task(text, path)
-            robot_bytes = task.robot_path.read_bytes()
+            robot_bytes = read_bounded(task.robot_path, "URDF file", RobotError, MAX_URDF_BYTES)
         except TrajplanError as err:
-            error = str(err)
-        except OSError as err:  # the robot file vanished or is unreadable between parsing and reading
-            error = f"{path}: robot: expected a readable URDF file, got {err}"
+            task, error = None, str(err)
         base = seed if seed is not None else (task.optimizer.seed if task is not None else 0)
         robot_sha = hashlib.sha256(robot_bytes).hexdigest()
         # the limits file is an input too: a result solved with other limits is no result of this task
         limits_sha = ""
         if task is not None and task.limits_file is not None:
-            try:
-                limits_sha = hashlib.sha256(task.limits_file.path.read_bytes()).hexdigest()
-            except OSError as err:  # read a moment ago by the task's parser: gone or unreadable since
-                task, error = None, f"{task.limits_file.path}: file: expected a readable limits file, got {err}"
+            limits_sha = hashlib.sha256(task.limits_file.data).hexdigest()  # the bytes the task was parsed from
         for k in range(runs):
             folder = output / key if runs == 1 else output / key / f"run-{k:03d}"
             run_seed = base + k

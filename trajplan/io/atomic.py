@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from trajplan.errors import OutputError
+from trajplan.files import os_reason
 
 _RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2  # renameat2(2) flags, from <linux/fs.h>
 
@@ -35,19 +36,13 @@ class _RenameUnsupportedError(Exception):
     """renameat2(2) is missing (not Linux, glibc < 2.28) or the file system refuses its flags (e.g. NFS)."""
 
 
-def _reason(err: OSError) -> str:
-    """The operating system's reason, e.g. ``No space left on device (ENOSPC)``."""
-    name = errno.errorcode.get(err.errno, "") if err.errno else ""
-    return f"{err.strerror or err}" + (f" ({name})" if name else "")
-
-
 @contextmanager
 def reported_as_output_error(path: Path, expected: str) -> Iterator[None]:
     """Turn an operating-system error (full or read-only disk, no permission, a file in the way) into the error line."""
     try:
         yield
     except OSError as err:
-        raise OutputError(path, expected, _reason(err)) from err
+        raise OutputError(path, expected, os_reason(err)) from err
 
 
 def _permissions(mode: int) -> int:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from trajplan.errors import TaskError, escaped, shorten
+from trajplan.files import read_bounded
 from trajplan.io.fields import boolean_field, number_field, string_field
 from trajplan.problem.spec import JointValues, LimitOverrides, LimitsFile
 
@@ -59,14 +60,12 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
     if name is None:
         return None
     file = (folder / name).resolve()
-    if not file.is_file():
+    if not file.exists():
         raise TaskError(path, "limits_file", "an existing MoveIt joint_limits.yaml file", shorten(name))
-    if file.stat().st_size > LIMITS_FILE_MAX_BYTES:
-        raise TaskError(path, "limits_file", f"a file of at most {LIMITS_FILE_MAX_BYTES} bytes", shorten(name))
+    data = read_bounded(file, "MoveIt joint_limits.yaml", TaskError, LIMITS_FILE_MAX_BYTES)
     import yaml  # deferred: only tasks with a limits file pay for PyYAML's import
 
     try:
-        data = file.read_bytes()
         text = data.decode("utf-8")
         _check_events(yaml.parse(text), file)
         limits = yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)

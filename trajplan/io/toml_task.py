@@ -16,6 +16,7 @@ from typing import Any, cast, get_args
 import numpy as np
 
 from trajplan.errors import TaskError, Verbatim, shorten
+from trajplan.files import read_bounded
 from trajplan.io.expression import EXPRESSION
 from trajplan.io.fields import (
     array_of_tables,
@@ -173,13 +174,22 @@ def load_task(source: Path | str | Mapping[str, Any], base_dir: Path | str | Non
         folder = Path.cwd() if base_dir is None else Path(base_dir)
         return parse_document(source, _as_text(source), MAPPING_SOURCE, folder.resolve())
     path = Path(source)
+    return parse_task(read_task_text(path), path)
+
+
+def read_task_text(path: Path) -> str:
+    """The text of the task file ``path``: a regular file of at most `MAX_INPUT_BYTES`, in UTF-8.
+
+    Raises
+    ------
+    TaskError
+        The file is missing, unreadable (EACCES), a folder or a special file, too large, or not UTF-8.
+    """
+    data = read_bounded(path, "task file (TOML)", TaskError)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise TaskError(path, "file", "an existing task file (TOML)", str(path)) from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise TaskError(path, "file", "a readable UTF-8 task file (TOML)", f"{type(err).__name__}: {err}") from err
-    return parse_task(text, path)
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise TaskError(path, "file", "a task file (TOML) in UTF-8", f"byte {err.start}: {err.reason}") from err
 
 
 MAPPING_SOURCE = Path("<mapping>")  # how errors name a task given as a mapping

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.errors import RobotError
+from trajplan.files import read_bounded
 from trajplan.robot.chain import (
     ACTUATED,
     body_inertias,
@@ -201,16 +202,7 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, et
     import yourdfpy
     from lxml import etree
 
-    if not path.is_file():
-        raise RobotError(path, "file", "an existing URDF file", str(path))
-    too_big = f"a URDF of at most {MAX_URDF_BYTES} bytes (10 MB)"
-    size = path.stat().st_size
-    if size > MAX_URDF_BYTES:
-        raise RobotError(path, "file", too_big, f"{size} bytes")
-    with path.open("rb") as file:
-        data = file.read(MAX_URDF_BYTES + 1)  # bounded even if the file has grown since stat()
-    if len(data) > MAX_URDF_BYTES:
-        raise RobotError(path, "file", too_big, f"more than {MAX_URDF_BYTES} bytes")
+    data = read_bounded(path, "URDF file", RobotError, MAX_URDF_BYTES)
     try:
         root = etree.fromstring(data, etree.XMLParser(recover=False, remove_comments=True), base_url=str(path))
     except etree.XMLSyntaxError as err:

@@ -74,7 +74,7 @@ def test_an_oversized_file_is_refused_before_it_is_read(tmp_path: Path) -> None:
     with pytest.raises(RobotError) as info:
         load_robot(path)
     assert str(info.value) == (
-        f"{path}: file: expected a URDF of at most {MAX_URDF_BYTES} bytes (10 MB), got '{MAX_URDF_BYTES + 1} bytes'"
+        f"{path}: file: expected a URDF file of at most {MAX_URDF_BYTES} bytes, got {MAX_URDF_BYTES + 1} bytes"
     )
     assert info.value.__cause__ is None  # refused on its size: no parser was involved
 
