@@ -195,7 +195,9 @@ def test_rate_and_dt_are_a_usage_error_when_not_exactly_one(result: Path, args: 
 def test_a_missing_or_foreign_file_is_exit_1(tmp_path: Path) -> None:
     missing = tmp_path / "nope.h5"
     done = runner.invoke(app, ["export", str(missing), "--format", "csv", "--rate", "100"])
-    assert done.exit_code == 1 and done.stderr == f"error: {missing}: file: expected an existing trajectory.h5\n"
+    assert done.exit_code == 1 and done.stderr == (
+        f"error: {missing}: file: expected an existing trajectory.h5, got No such file or directory (ENOENT)\n"
+    )
     foreign = tmp_path / "task.toml"
     foreign.write_text("name = 'x'\n")
     done = runner.invoke(app, ["export", str(foreign), "--format", "npz", "--rate", "100"])

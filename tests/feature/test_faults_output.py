@@ -753,7 +753,10 @@ def test_an_item_of_the_wrong_type_is_the_error_line(stored: Path, tmp_path: Pat
         f["solution"].attrs["T"] = "fast"
     result = runner.invoke(app, ["verify", str(tampered)])
     assert result.exit_code == 1
-    assert result.output.startswith(f"error: {tampered}: layout: expected the trajplan HDF5 layout, got ")
+    assert result.output == (
+        f"error: {tampered}: /solution/@T: expected numbers, a scalar (the trajplan HDF5 layout), "
+        "got text of shape ()\n"
+    )
     assert len(result.output.splitlines()) == 1
 
 

@@ -7,26 +7,34 @@ import hashlib
 import io
 import json
 import math
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
 
-from trajplan.errors import InputError
+from trajplan.errors import InputError, Verbatim, escaped, shorten
+from trajplan.files import open_regular
 from trajplan.io.atomic import atomic_file, reported_as_output_error
-from trajplan.io.toml_task import task_document
+from trajplan.io.moveit import LIMITS_FILE_MAX_BYTES
+from trajplan.io.toml_task import (
+    MAX_GENERATIONS,
+    MAX_KNOTS,
+    MAX_POPULATION,
+    MAX_REFINE_KNOTS,
+    MAX_SAMPLES,
+    task_document,
+)
 from trajplan.method.admissible import JointLimits, LimitUsage
 from trajplan.method.profile import CompositeProfile, Profile, SplineProfile
+from trajplan.plan.evaluate import dense_samples
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory, series_unit
 from trajplan.problem.bind import Problem
 from trajplan.problem.spec import Reference
 from trajplan.robot.collision import ClosestApproach
+from trajplan.robot.urdf import MAX_URDF_BYTES
 from trajplan.terms import ENDS, LIMIT_KINDS, VERSION
-
-if TYPE_CHECKING:
-    pass
 
 # (stored task document or None, its TOML text, its path) -> the problem it binds to
 Bind = Callable[[dict | None, str, str, dict[str, bytes]], Problem]
@@ -74,19 +82,220 @@ RECOMPUTED = frozenset(
 )
 
 
-def _items(f: h5py.File) -> dict[str, object]:
-    """Every dataset (``/a/b``) and attribute (``/a/@name``, ``/@name`` at the root) of a file, as h5py reads it."""
-    items: dict[str, object] = {f"/@{name}": value for name, value in f.attrs.items()}
+# The layout's items, checked before their data is read: (kind, number of axes). "finite": floats that must all be
+# finite; "number": floats or integers (a limit may be inf); "int"; "flag": a bool; "text": strings; "bytes": uint8.
+# An item not listed (one trajplan never writes) is read within the same size bound, and `integrity_problems` names it.
+_SETTING_KIND = {"int": "int", "float": "number", "str": "text", "bool": "flag"}
 
-    def visit(name: str, obj: h5py.Group | h5py.Dataset) -> None:
-        if name == INTEGRITY or name.startswith(f"{INTEGRITY}/"):
-            return
-        if isinstance(obj, h5py.Dataset):
-            items[f"/{name}"] = obj[()]
-        items.update({f"/{name}/@{key}": value for key, value in obj.attrs.items()})
 
-    f.visititems(visit)
+_LAYOUT: dict[str, tuple[str, int]] = {
+    "/t": ("finite", 1),
+    "/t/@unit": ("text", 0),
+    **{f"/{kind}": ("finite", 2) for kind in _TIME_SERIES},
+    **{f"/{kind}/@unit": ("text", 1) for kind in _TIME_SERIES},
+    **{f"/@{name}": ("text", 1) for name in ("joint_names", "units")},
+    **{
+        f"/@{name}": ("text", 0)
+        for name in (
+            "task_name",
+            "task_toml",
+            "task_document",
+            "task_path",
+            "robot_path",
+            "robot_sha256",
+            "trajplan_version",
+        )
+    },
+    "/files/robot": ("bytes", 1),
+    "/files/limits": ("bytes", 1),
+    "/profile/ordinates": ("finite", 2),
+    "/profile/path_ordinates": ("finite", 2),
+    "/profile/motion_ordinates": ("finite", 1),
+    "/profile/xi": ("finite", 1),
+    **{f"/profile/@{name}": ("text", 0) for name in ("kind", "ends", "spline", "path_spline", "motion_spline")},
+    **{f"/limits/{name}": ("number", 1) for name in _LIMIT_NAMES},
+    **{f"/solution/@{name}": ("number", 0) for name in ("T", "J", "alpha", "beta")},
+    "/solution/@interval": ("number", 1),
+    "/solution/@binding": ("text", 0),
+    **{f"/solution/usage/{kind}": ("number", 1) for kind in LIMIT_KINDS},
+    **{f"/optimizer/@{field.name}": (_SETTING_KIND[field.type], 0) for field in dataclasses.fields(SolveSettings)},
+    **{f"/optimizer/@{name}": ("int" if read is int else "number", 0) for name, read in _HISTORY_ATTRS.items()},
+    **{f"/optimizer/{name}": ("number", 1) for name in ("best", "mean", "feasible")},
+    **{f"/optimizer/stages/{field.name}": ("number", 1) for field in dataclasses.fields(RefinementStage)},
+    "/optimizer/stages/status": ("text", 1),
+    "/reference/@source": ("text", 0),
+    "/reference/@T": ("number", 0),
+    "/reference/@J": ("number", 0),
+    "/via/q": ("finite", 2),
+    "/via/tolerance": ("finite", 2),
+    "/via/xi": ("finite", 1),
+    "/via/t": ("finite", 1),
+    "/via/t/@unit": ("text", 0),
+    **{f"/clearance/@{name}": ("number", 0) for name in ("distance", "margin", "t")},
+    **{f"/clearance/@{name}": ("text", 0) for name in ("link", "obstacle")},
+    "/clearance/@sample": ("int", 0),
+    f"/{INTEGRITY}/@sha256": ("text", 0),
+}
+
+
+_KINDS = {"finite": "f", "number": "fiu", "int": "iu", "flag": "b", "text": "OSU", "bytes": "u"}
+
+
+_KIND_WORDS = {"finite": "finite floats", "number": "numbers", "int": "an integer", "flag": "a bool", "text": "text"}
+
+
+_MAX_DENSE = dense_samples(MAX_SAMPLES)  # samples of a stored series: the dense re-check of the largest search grid
+
+
+# The longest first axis of an item (knots, samples, bytes): a stored 10^6-knot profile is refused, not evaluated.
+_MOST = {
+    "/t": _MAX_DENSE,
+    **{f"/{kind}": _MAX_DENSE for kind in _TIME_SERIES},
+    "/profile/xi": _MAX_DENSE,
+    "/profile/ordinates": MAX_REFINE_KNOTS,
+    "/profile/path_ordinates": MAX_REFINE_KNOTS,
+    "/profile/motion_ordinates": MAX_REFINE_KNOTS,
+    "/files/robot": MAX_URDF_BYTES,
+    "/files/limits": LIMITS_FILE_MAX_BYTES,
+    "/optimizer/@samples": MAX_SAMPLES,
+    "/optimizer/@dense_samples": _MAX_DENSE,
+    "/optimizer/@population": MAX_POPULATION,
+    "/optimizer/@elitism": MAX_POPULATION,
+    "/optimizer/@generations": MAX_GENERATIONS,
+    "/optimizer/@stall_generations": MAX_GENERATIONS,
+    "/optimizer/@path_knots": MAX_KNOTS,
+    "/optimizer/@motion_knots": MAX_KNOTS,
+    "/optimizer/@refine_knots": MAX_REFINE_KNOTS,
+}
+
+
+_MAX_OBJECTS = 256  # groups and datasets of a file (the layout has about 50)
+
+
+_MAX_DEPTH = 3  # names per path: /optimizer/stages/J is the layout's deepest
+
+
+_LINK_WORDS = {h5py.SoftLink: "a soft link", h5py.ExternalLink: "an external link (to another file)"}
+
+
+_FILE_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)  # what h5py raises on a damaged file
+
+
+def _check_declared(path: Path, name: str, shape: tuple[int, ...] | None, dtype: np.dtype, size: float) -> None:
+    """Refuse an item by what it declares, before a byte of its data is read: a type or a number of axes other than
+    the layout's, more elements than the layout allows, or more bytes than the whole file holds (trajplan writes
+    no compression, so a dataset larger than its file is declared, never stored: an HDF5 bomb)."""
+    where = escaped(name)
+    text = h5py.check_string_dtype(dtype) is not None or dtype.kind in "SU"
+    if shape is None or not (text or dtype.kind in "fiub"):
+        raise InputError(path, where, "numbers or strings (the trajplan HDF5 layout)", Verbatim(f"{dtype} {shape}"))
+    n_bytes = math.prod(shape) * dtype.itemsize
+    if n_bytes > size:
+        got = Verbatim(f"shape {shape} of {dtype}, {n_bytes} bytes")
+        raise InputError(path, where, f"at most {size:.0f} bytes: no more than the whole file holds", got)
+    if name not in _LAYOUT:
+        return
+    kind, ndim = _LAYOUT[name]
+    if len(shape) != ndim or not ((dtype.kind in _KINDS[kind] and not text) or (kind == "text" and text)):
+        wanted = f"{_KIND_WORDS.get(kind, 'bytes (uint8)')}, {'a scalar' if ndim == 0 else f'{ndim} axes'}"
+        got = Verbatim(f"{'text' if text else dtype} of shape {shape}")
+        raise InputError(path, where, f"{wanted} (the trajplan HDF5 layout)", got)
+    most = _MOST.get(name)
+    if most is not None and ndim and shape[0] > most:
+        raise InputError(path, where, f"at most {most} along its first axis", Verbatim(f"shape {shape}"))
+
+
+def _check_value(path: Path, name: str, value: object) -> object:
+    """Refuse a value the layout bounds: NaN or inf where numbers must be finite, an integer beyond its bound."""
+    kind = _LAYOUT.get(name, ("", 0))[0]
+    if kind == "finite" and not np.all(np.isfinite(value)):
+        raise InputError(path, escaped(name), "finite numbers", Verbatim("NaN or inf"))
+    if kind == "int" and name in _MOST and not 0 <= int(value) <= _MOST[name]:
+        raise InputError(path, escaped(name), f"an integer from 0 to {_MOST[name]}", int(value))
+    return value
+
+
+def _attributes(obj: h5py.Group | h5py.Dataset, where: str, path: Path, size: float, items: dict[str, object]) -> None:
+    for key in obj.attrs:
+        name = f"{where}/@{key}"
+        declared = h5py.h5a.open(obj.id, key.encode())
+        _check_declared(path, name, declared.shape, declared.dtype, size)
+        items[name] = _check_value(path, name, obj.attrs[key])
+
+
+def _dataset(dataset: h5py.Dataset, name: str, path: Path, size: float) -> object:
+    """A dataset's value, read only once its storage and its declared shape are known to be this file's."""
+    if dataset.is_virtual:
+        raise InputError(path, escaped(name), "data stored in this file", Verbatim("a virtual dataset (other files)"))
+    if dataset.id.get_create_plist().get_external_count():
+        raise InputError(path, escaped(name), "data stored in this file", Verbatim("external raw storage"))
+    _check_declared(path, name, dataset.shape, dataset.dtype, size)
+    return _check_value(path, name, dataset[()])
+
+
+def _stored_items(f: h5py.File, path: Path, size: float) -> dict[str, object]:
+    """Every dataset (``/a/b``) and attribute (``/a/@name``, ``/@name`` at the root) of a file: the one guarded reader.
+
+    Links are inspected before they are followed (only hard links: no soft link, no external link), each dataset's
+    storage before its data (no virtual dataset, no external raw storage: they read other files), and each item's
+    type, shape and size against the layout before its value (`_check_declared`, `_check_value`); ``size`` is the
+    file's, in bytes.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the item.
+    """
+    items: dict[str, object] = {}
+    _attributes(f, "", path, size, items)
+    pending, count = [("", f)], 0
+    while pending:
+        prefix, group = pending.pop()
+        for key in group:
+            name = f"{prefix}/{key}"
+            link = group.get(key, getlink=True)
+            if not isinstance(link, h5py.HardLink):  # a soft link (a loop), an external one (another file)
+                got = Verbatim(_LINK_WORDS.get(type(link), "a user-defined link"))
+                raise InputError(path, escaped(name), "a dataset or group stored in this file", got)
+            count += 1
+            if count > _MAX_OBJECTS:
+                raise InputError(path, "file", f"at most {_MAX_OBJECTS} groups and datasets", "more")
+            obj = group[key]
+            if isinstance(obj, h5py.Group):
+                if name.count("/") >= _MAX_DEPTH:
+                    raise InputError(path, escaped(name), f"groups nested at most {_MAX_DEPTH - 1} deep", "deeper")
+                pending.append((name, obj))
+            elif isinstance(obj, h5py.Dataset):
+                items[name] = _dataset(obj, name, path, size)
+            else:
+                raise InputError(path, escaped(name), "a dataset or a group", Verbatim(type(obj).__name__))
+            _attributes(obj, name, path, size, items)
     return items
+
+
+def _items(f: h5py.File, path: Path = Path("trajectory.h5"), size: float = math.inf) -> dict[str, object]:
+    """The items of `_stored_items` but /integrity: those its digests cover."""
+    return {
+        name: value for name, value in _stored_items(f, path, size).items() if not name.startswith(f"/{INTEGRITY}/")
+    }
+
+
+def read_items(path: Path) -> dict[str, object]:
+    """Every item of the ``trajectory.h5`` at ``path``, read through `_stored_items` from the regular file opened once.
+
+    Raises
+    ------
+    InputError
+        The file is missing, unreadable, not a regular file, not HDF5, or holds an item the layout refuses.
+    """
+    path = Path(path)
+    with open_regular(path, "trajectory.h5") as stream:
+        size = os.fstat(stream.fileno()).st_size
+        try:
+            with h5py.File(stream, "r") as f:  # HDF5 reads this descriptor: the file checked is the file read
+                return _stored_items(f, path, size)
+        except _FILE_ERRORS as err:
+            raise InputError(path, "file", "an HDF5 file written by trajplan", shorten(str(err))) from err
 
 
 def _digest(value: object) -> str:
@@ -141,15 +350,11 @@ def integrity_problems(path: Path) -> tuple[str, ...]:
     Raises
     ------
     InputError
-        The file is not HDF5.
+        The file is not HDF5, or holds an item the layout refuses (`read_items`).
     """
-    path = Path(path)
-    try:
-        with h5py.File(path, "r") as f:
-            items = _items(f)
-            recorded = f[INTEGRITY].attrs.get("sha256") if INTEGRITY in f else None
-    except OSError as err:
-        raise InputError(path, "file", "an HDF5 file written by trajplan", str(err)) from err
+    stored = read_items(Path(path))
+    recorded = stored.get(f"/{INTEGRITY}/@sha256")
+    items = {name: value for name, value in stored.items() if not name.startswith(f"/{INTEGRITY}/")}
     try:
         digests = json.loads(_text(recorded)) if recorded is not None else None
     except ValueError:
@@ -159,11 +364,12 @@ def integrity_problems(path: Path) -> tuple[str, ...]:
     problems = []
     for name in sorted(items.keys() - RECOMPUTED):
         if name not in digests:
-            problems.append(f"{name}: not written by trajplan")
+            problems.append(f"{escaped(name)}: not written by trajplan")
         elif _digest(items[name]) != digests[name]:
             problems.append(f"{name}: its SHA-256 differs from the one recorded when the file was written")
     problems += [
-        f"{name}: recorded when the file was written, now missing" for name in sorted(digests.keys() - items.keys())
+        f"{escaped(name)}: recorded when the file was written, now missing"
+        for name in sorted(digests.keys() - items.keys())
     ]
     return tuple(problems)
 
@@ -268,26 +474,25 @@ def read_stored(path: Path, bind: Bind) -> Solution:
     Raises
     ------
     InputError
-        The file is missing, not HDF5, or lacks a part of the layout (the field names it).
+        The file is missing, not HDF5, holds an item the layout refuses (`read_items`), or lacks a part of the layout
+        (the field names it).
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "file", "an existing trajectory.h5")
+    items = read_items(path)
     try:
-        with h5py.File(path, "r") as f:
-            solution = _read(f, bind)
-    except OSError as err:
-        raise InputError(path, "file", "an HDF5 file written by trajplan", str(err)) from err
+        solution = _read(items, bind)
     except KeyError as err:
         raise InputError(path, str(err.args[0]) if err.args else "layout", "the trajplan HDF5 layout") from err
     except (ValueError, TypeError) as err:  # an item of the wrong type or shape, e.g. a text where T was
-        raise InputError(path, "layout", "the trajplan HDF5 layout", str(err)[:80]) from err
-    _check_series(path, solution)
+        raise InputError(path, "layout", "the trajplan HDF5 layout", shorten(str(err))) from err
+    _check_shapes(path, solution)
     return solution
 
 
-def _check_series(path: Path, solution: Solution) -> None:
-    """Refuse time series that do not share one time axis and one column per joint (a plot would not draw them)."""
+def _check_shapes(path: Path, solution: Solution) -> None:
+    """Refuse arrays that cannot be one result of these joints: time series that do not share one time axis and one
+    column per joint (a plot would not draw them), per-joint limits and usage of another length, a profile whose
+    arrays cannot be a profile of these joints (nothing could be rebuilt), a T that is no duration."""
     trajectory, n_dof = solution.trajectory, len(solution.joint_names)
     n_t = trajectory.t.shape[0] if trajectory.t.ndim == 1 else -1
     if n_t < 2:
@@ -301,6 +506,29 @@ def _check_series(path: Path, solution: Solution) -> None:
                 f"shape ({n_t}, {n_dof}): one row per time of /t, one column per joint",
                 f"shape {shape}",
             )
+    per_joint = {f"/limits/{k}": getattr(solution.limits, k) for k in _LIMIT_NAMES}
+    per_joint |= {f"/solution/usage/{k}": getattr(solution.usage, k) for k in LIMIT_KINDS}
+    for name, array in per_joint.items():
+        if array.shape != (n_dof,):
+            raise InputError(path, name, f"shape ({n_dof},): one value per joint", f"shape {array.shape}")
+    profile = solution.profile
+    if isinstance(profile, SplineProfile):
+        arrays = {"/profile/ordinates": (profile.ordinates, 2)}
+    else:
+        arrays = {
+            "/profile/path_ordinates": (profile.path_ordinates, 2),
+            "/profile/motion_ordinates": (profile.motion_ordinates, 1),
+        }
+    for name, (array, ndim) in arrays.items():
+        if not (array.shape[0] >= 3 and (ndim == 1 or array.shape[1] == n_dof)):
+            shape = "(n_knots ≥ 3,)" if ndim == 1 else f"(n_knots ≥ 3, {n_dof})"
+            raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
+    if not (np.isfinite(solution.T) and solution.T > 0):
+        raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
+    if solution.clearance is not None and not solution.clearance.sample < n_t:
+        raise InputError(path, "/clearance/@sample", f"a sample of /t, below {n_t}", solution.clearance.sample)
+    if solution.settings.samples < 5:
+        raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
 
 
 def _text(value: object) -> str:
@@ -318,107 +546,110 @@ _STAGE_FIELDS = tuple(field.name for field in dataclasses.fields(RefinementStage
 _STAGE_READ = {field.name: _READ_AS[field.type] for field in dataclasses.fields(RefinementStage)}
 
 
-def _read_profile(profile: h5py.Group) -> Profile:
+def _read_profile(items: Mapping[str, object]) -> Profile:
     """The profile of either kind (README, Output): the thesis's P(λ(ξ)) or the refinement's Q(ξ)."""
-    kind = _text(profile.attrs.get("kind", "composite"))
-    ends = _text(profile.attrs.get("ends", "velocity"))  # files of trajplan 0.1 have the thesis's profile
+    kind = _text(items.get("/profile/@kind", "composite"))
+    ends = _text(items.get("/profile/@ends", "velocity"))  # files of trajplan 0.1 have the thesis's profile
     if ends not in ENDS:
-        raise KeyError("profile/@ends")
+        raise KeyError("/profile/@ends")
     if kind == "spline":
-        return SplineProfile(ordinates=profile["ordinates"][()], ends=ends)
+        return SplineProfile(ordinates=_item(items, "/profile/ordinates"), ends=ends)
     if kind != "composite":
-        raise KeyError("profile/@kind")
+        raise KeyError("/profile/@kind")
     return CompositeProfile(
-        path_ordinates=profile["path_ordinates"][()], motion_ordinates=profile["motion_ordinates"][()], ends=ends
+        path_ordinates=_item(items, "/profile/path_ordinates"),
+        motion_ordinates=_item(items, "/profile/motion_ordinates"),
+        ends=ends,
     )
 
 
-def _read(f: h5py.File, bind: Bind) -> Solution:
-    def attr(group: h5py.Group | h5py.File, name: str) -> object:
-        if name not in group.attrs:
-            raise KeyError(f"{group.name.rstrip('/')}/@{name}")
-        return group.attrs[name]
+def _item(items: Mapping[str, object], name: str) -> object:
+    """The item ``name`` of the layout; a missing one is a KeyError naming it (`read_stored` reports it)."""
+    if name not in items:
+        raise KeyError(name)
+    return items[name]
 
-    def dataset(name: str) -> np.ndarray:
-        if name not in f:
-            raise KeyError(name)
-        return f[name][()]
 
-    def group(name: str) -> h5py.Group:
-        if name not in f:
-            raise KeyError(name)
-        return f[name]
+def _has(items: Mapping[str, object], group: str) -> bool:
+    """Whether the group ``/group`` holds any item (the reader keeps items, not groups)."""
+    return any(name.startswith(f"/{group}/") for name in items)
 
-    optimizer = group("optimizer")
-    stored = group("optimizer/stages")
-    columns = {name: stored[name][()] for name in _STAGE_FIELDS}
+
+def _read(items: Mapping[str, object], bind: Bind) -> Solution:
+    def item(name: str) -> object:
+        return _item(items, name)
+
+    columns = {name: np.atleast_1d(item(f"/optimizer/stages/{name}")) for name in _STAGE_FIELDS}
+    if len({column.shape for column in columns.values()}) != 1:
+        raise ValueError("/optimizer/stages: columns of different lengths")
     stages = tuple(
         RefinementStage(**{name: _STAGE_READ[name](columns[name][row]) for name in _STAGE_FIELDS})
         for row in range(len(columns["knots"]))
     )
     history = History(
-        best=dataset("optimizer/best"),
-        mean=dataset("optimizer/mean"),
-        feasible=dataset("optimizer/feasible"),
+        best=item("/optimizer/best"),
+        mean=item("/optimizer/mean"),
+        feasible=item("/optimizer/feasible"),
         stages=stages,
-        **{name: read(attr(optimizer, name)) for name, read in _HISTORY_ATTRS.items()},
+        **{name: read(item(f"/optimizer/@{name}")) for name, read in _HISTORY_ATTRS.items()},
     )
     settings = SolveSettings(
-        **{field.name: _READ_AS[field.type](attr(optimizer, field.name)) for field in dataclasses.fields(SolveSettings)}
+        **{
+            field.name: _READ_AS[field.type](item(f"/optimizer/@{field.name}"))
+            for field in dataclasses.fields(SolveSettings)
+        }
     )
-    solution = group("solution")
     reference = None
-    if "reference" in f:
-        stored = f["reference"].attrs
+    if _has(items, "reference"):
         reference = Reference(
-            source=_text(attr(f["reference"], "source")),
-            T=float(stored["T"]) if "T" in stored else None,
-            J=float(stored["J"]) if "J" in stored else None,
+            source=_text(item("/reference/@source")),
+            T=float(items["/reference/@T"]) if "/reference/@T" in items else None,
+            J=float(items["/reference/@J"]) if "/reference/@J" in items else None,
         )
-    text, task_path = _text(attr(f, "task_toml")), _text(attr(f, "task_path"))
-    files = {name: bytes(f["files"][name][()].tobytes()) for name in f["files"]} if "files" in f else {}
+    text, task_path = _text(item("/@task_toml")), _text(item("/@task_path"))
+    files = {
+        name.removeprefix("/files/"): bytes(np.asarray(value).tobytes())
+        for name, value in items.items()
+        if name.startswith("/files/") and "/@" not in name
+    }
     try:
-        document = json.loads(_text(f.attrs["task_document"])) if "task_document" in f.attrs else None
+        document = json.loads(_text(items["/@task_document"])) if "/@task_document" in items else None
     except json.JSONDecodeError as err:
         raise KeyError("/@task_document") from err
     return Solution(
         problem=bind(document, text, task_path, files),
-        task_name=_text(attr(f, "task_name")),
+        task_name=_text(item("/@task_name")),
         task_text=text,
         task_path=task_path,
-        robot_path=_text(attr(f, "robot_path")),
-        robot_sha256=_text(attr(f, "robot_sha256")),
-        joint_names=tuple(_text(n) for n in attr(f, "joint_names")),
-        joint_units=tuple(_text(u) for u in attr(f, "units")),
-        trajectory=Trajectory(t=dataset("t"), **{k: dataset(k) for k in _TIME_SERIES}),
-        limits=JointLimits(**{k: dataset(f"limits/{k}") for k in _LIMIT_NAMES}),
-        profile=_read_profile(group("profile")),
-        xi=dataset("profile/xi"),
-        T=float(attr(solution, "T")),
-        J=float(attr(solution, "J")),
-        alpha=float(attr(solution, "alpha")),
-        beta=float(attr(solution, "beta")),
-        interval=tuple(float(x) for x in attr(solution, "interval")),
-        binding=_text(attr(solution, "binding")),
-        usage=LimitUsage(**{k: dataset(f"solution/usage/{k}") for k in LIMIT_KINDS}),
+        robot_path=_text(item("/@robot_path")),
+        robot_sha256=_text(item("/@robot_sha256")),
+        joint_names=tuple(_text(n) for n in item("/@joint_names")),
+        joint_units=tuple(_text(u) for u in item("/@units")),
+        trajectory=Trajectory(t=item("/t"), **{k: item(f"/{k}") for k in _TIME_SERIES}),
+        limits=JointLimits(**{k: item(f"/limits/{k}") for k in _LIMIT_NAMES}),
+        profile=_read_profile(items),
+        xi=item("/profile/xi"),
+        T=float(item("/solution/@T")),
+        J=float(item("/solution/@J")),
+        alpha=float(item("/solution/@alpha")),
+        beta=float(item("/solution/@beta")),
+        interval=tuple(float(x) for x in item("/solution/@interval")),
+        binding=_text(item("/solution/@binding")),
+        usage=LimitUsage(**{k: item(f"/solution/usage/{k}") for k in LIMIT_KINDS}),
         history=history,
         settings=settings,
         reference=reference,
-        via_xi=dataset("via/xi") if "via" in f else np.zeros(0),
-        clearance=_read_clearance(f),
+        via_xi=item("/via/xi") if _has(items, "via") else np.zeros(0),
+        clearance=_read_clearance(items),
     )
 
 
-def _read_clearance(f: h5py.File) -> ClosestApproach | None:
-    if "clearance" not in f:
+def _read_clearance(items: Mapping[str, object]) -> ClosestApproach | None:
+    if not _has(items, "clearance"):
         return None
-    stored = f["clearance"].attrs
-    missing = [name for name in ("distance", "link", "obstacle", "sample") if name not in stored]
-    if missing:
-        raise KeyError(f"/clearance/@{missing[0]}")  # read_solution names it
     return ClosestApproach(
-        distance=float(stored["distance"]),
-        link=_text(stored["link"]),
-        obstacle=_text(stored["obstacle"]),
-        sample=int(stored["sample"]),
+        distance=float(_item(items, "/clearance/@distance")),
+        link=_text(_item(items, "/clearance/@link")),
+        obstacle=_text(_item(items, "/clearance/@obstacle")),
+        sample=int(_item(items, "/clearance/@sample")),
     )

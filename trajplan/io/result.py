@@ -14,15 +14,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from trajplan.errors import InputError, OutputError
 from trajplan.io.atomic import atomic_file, atomic_folder, reported_as_output_error, write_new
 from trajplan.io.hdf5 import integrity_problems, read_stored, solution_image
 from trajplan.io.toml_task import parse_document, parse_task
-from trajplan.method.profile import (
-    SplineProfile,
-)
 from trajplan.plan.solution import Solution
 from trajplan.plan.verify import Verification, verify_solution
 from trajplan.plots.figures import figures, save_figure
@@ -102,27 +97,6 @@ def read_solution(
     )
 
 
-def _check_shapes(path: Path, solution: Solution) -> None:
-    """Refuse a profile whose arrays cannot be a profile of this result's joints (nothing could be rebuilt)."""
-    n_dof, profile = len(solution.joint_names), solution.profile
-    if isinstance(profile, SplineProfile):
-        arrays = {"/profile/ordinates": (profile.ordinates, 2)}
-    else:
-        arrays = {
-            "/profile/path_ordinates": (profile.path_ordinates, 2),
-            "/profile/motion_ordinates": (profile.motion_ordinates, 1),
-        }
-    for name, (array, ndim) in arrays.items():
-        wanted = ndim == array.ndim and array.shape[0] >= 3 and (ndim == 1 or array.shape[1] == n_dof)
-        if not (wanted and np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))):
-            shape = "(n_knots ≥ 3,)" if ndim == 1 else f"(n_knots ≥ 3, {n_dof})"
-            raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
-    if not (np.isfinite(solution.T) and solution.T > 0):
-        raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
-    if not 5 <= solution.settings.samples <= 10**6:
-        raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
-
-
 def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path | str | None = None) -> Verification:
     """Check a ``trajectory.h5`` completely: `verify_solution`, every other item's SHA-256, and the folder's manifest.
 
@@ -142,7 +116,6 @@ def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path 
     """
     path = Path(path)
     solution = read_solution(path, robot, robot_file=robot_file)
-    _check_shapes(path, solution)
     check = verify_solution(solution)
     manifest = manifest_problems(path.parent)
     problems = check.problems + integrity_problems(path) + (manifest or ())
