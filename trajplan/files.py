@@ -20,7 +20,7 @@ MAX_INPUT_BYTES = 10_000_000
 _OPEN_READ = os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
     """What a file that is not a regular one is, for the message."""
     kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"), (stat.S_ISSOCK, "a socket"))
     kinds += ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
@@ -53,7 +53,7 @@ def open_regular(path: Path | str, what: str, error: type[InputError] = InputErr
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
-            raise error(path, "file", f"a {what} that is a regular file", Verbatim(_kind(mode)))
+            raise error(path, "file", f"a {what} that is a regular file", Verbatim(file_kind(mode)))
         os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:

@@ -23,6 +23,9 @@ SURVIVALS: tuple[Survival, ...] = ("plus", "generational")
 PlotFormat = Literal["png", "svg", "pdf"]
 PLOT_FORMATS: tuple[PlotFormat, ...] = ("png", "svg", "pdf")
 DEFAULT_DPI = 200  # px per inch of a PNG: sharp in print at a column's width, ~100 kB per figure
+# px per inch: below MIN_DPI nothing is legible; at MAX_DPI a figure is already ~36 MB of pixels (100000 asks for 10^5
+# times that, a MemoryError after the solve)
+MIN_DPI, MAX_DPI = 10, 1200
 
 ExportFormat = Literal["csv", "json", "npz"]
 EXPORT_FORMATS: tuple[ExportFormat, ...] = ("csv", "json", "npz")

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from trajplan.batch.summary import RunResult
-from trajplan.errors import InfeasibleTaskError, RobotError, TrajplanError
+from trajplan.errors import InfeasibleTaskError, RobotError, TaskError, TrajplanError, Verbatim
 from trajplan.files import read_bounded
 from trajplan.io.result import RESULT_H5, write_result
 from trajplan.io.toml_task import parse_task, read_task_text, with_overrides
@@ -137,7 +137,31 @@ def plan_jobs(
                     plots=plots,
                 )
             )
+    _check_apart(jobs)
     return jobs
+
+
+def _check_apart(jobs: list[Job]) -> None:
+    """Refuse a batch in which one result folder would hold another: ``a.toml`` and ``a/b.toml`` (``out/a`` and
+    ``out/a/b``), or ``a.toml`` run twice beside ``a/run-000.toml``. A result folder is replaced as a whole, so the
+    inner one could never be written (README, batches); the batch is refused before anything is solved.
+
+    Raises
+    ------
+    TaskError
+        Naming both task files and the two folders.
+    """
+    # Sorted by their parts, a folder that holds others comes right before the first of them.
+    ordered = sorted(jobs, key=lambda job: Path(job.output_dir).parts)
+    for outer_job, inner_job in zip(ordered, ordered[1:]):
+        outer, inner = Path(outer_job.output_dir).parts, Path(inner_job.output_dir).parts
+        if inner[: len(outer)] == outer:
+            raise TaskError(
+                inner_job.task_path,
+                "result folder",
+                "a result folder apart from every other task's (results go to <output>/<task path without .toml>)",
+                Verbatim(f"{inner_job.output_dir} inside {outer_job.output_dir}, the result of {outer_job.task_path}"),
+            )
 
 
 def run_job(job: Job) -> RunResult:

@@ -13,6 +13,7 @@ import typer
 
 from trajplan import __version__
 from trajplan.errors import InfeasibleTaskError, TrajplanError
+from trajplan.terms import MAX_DPI, MIN_DPI
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -77,7 +78,9 @@ def memory_bound(text: str | None) -> int | None:
         raise typer.BadParameter(str(err), param_hint="--max-memory") from err
 
 
-DPI_OPTION = typer.Option("--dpi", min=1, help="Resolution of PNG plots, pixels per inch.")
+DPI_OPTION = typer.Option(
+    "--dpi", min=MIN_DPI, max=MAX_DPI, help=f"Resolution of PNG plots, pixels per inch ({MIN_DPI} to {MAX_DPI})."
+)
 
 
 FORMAT_HELP = "png, svg or pdf"

@@ -19,6 +19,7 @@ from trajplan.cli.app import (
     POPULATION_HELP,
     REFINE_OPTION,
     app,
+    reported,
 )
 from trajplan.errors import InputError
 
@@ -93,7 +94,8 @@ def batch(
         given = dict(population=population, generations=generations, knots=knots, refine=refine)
         overrides = {k: v for k, v in given.items() if v is not None}
         # The same checks as `solve` (trajplan.task.with_overrides): a bad value is an error row of each task.
-        planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots, overrides=overrides)
+        with reported():  # a batch whose result folders would nest is refused before anything starts
+            planned = plan_jobs(directory, output, runs=runs, seed=seed, ship=ship, plots=plots, overrides=overrides)
         if not planned:
             typer.echo(f"error: {directory}: expected *.toml task files, found none", err=True)
             raise typer.Exit(code=EXIT_INPUT)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from trajplan.errors import OutputError
-from trajplan.files import os_reason
+from trajplan.files import file_kind, os_reason
 
 _RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2  # renameat2(2) flags, from <linux/fs.h>
 
@@ -84,6 +84,35 @@ def write_new(path: Path, data: bytes) -> None:
         os.close(fd)
 
 
+_PSEUDO_FILE_SYSTEMS = ("/proc", "/sys")  # their "regular files" are the kernel's: replacing one is never a result
+
+
+def check_destination(path: Path) -> None:
+    """Refuse to write ``path`` unless it is a new name or a regular file (a symlink there is replaced, unfollowed).
+
+    A rename onto a device, a named pipe or a socket would replace it with a regular file (``--output /dev/null``
+    as root swaps /dev/null for a file); a /proc or /sys entry looks regular but is the kernel's. A symlink is
+    judged by what it points at, so ``/dev/stdout`` is refused too.
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what it is.
+    """
+    with reported_as_output_error(path, "a regular file or a new name"):
+        try:
+            status = os.lstat(path)
+            if stat.S_ISLNK(status.st_mode):
+                status = os.stat(path)
+        except FileNotFoundError:  # a new name, or a dangling symlink: replaced
+            return
+        pseudo = {os.stat(root).st_dev for root in _PSEUDO_FILE_SYSTEMS if os.path.isdir(root)}
+        if not stat.S_ISREG(status.st_mode):
+            raise OutputError(path, "a regular file or a new name", file_kind(status.st_mode))
+        if status.st_dev in pseudo:
+            raise OutputError(path, "a regular file or a new name", "a file of the kernel's (/proc, /sys)")
+
+
 @contextmanager
 def atomic_file(path: Path) -> Iterator[BinaryIO]:
     """Yield a binary stream to a fresh temporary file beside ``path``; when the block succeeds, flush it and rename
@@ -91,9 +120,11 @@ def atomic_file(path: Path) -> Iterator[BinaryIO]:
 
     The temporary file (``.<name>.<random>.partial``, created exclusively and private by `tempfile.mkstemp`, and
     written through its descriptor, never reopened by name) is removed if the block fails, so ``path`` either
-    keeps its old content or holds the complete new one. A symlink at ``path`` is replaced, never followed.
+    keeps its old content or holds the complete new one. A symlink at ``path`` is replaced, never followed; a
+    device, a named pipe, a socket or a kernel file there is refused (`check_destination`).
     """
     path = Path(path)
+    check_destination(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     temporary, done = Path(name), False
     try:
@@ -215,7 +246,7 @@ def atomic_folder(folder: Path) -> Iterator[Path]:
     name). On success its files and entries are flushed to disk and it replaces ``folder`` as a whole
     (`_swap_into_place`); the earlier content is then removed. The parent is created.
     """
-    folder = Path(folder)
+    folder = Path(os.path.abspath(folder))  # "." cannot be renamed (EBUSY): the folder is swapped by its own name
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     replaced: list[Path] = []

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from trajplan.errors import InputError, TrajplanError
+from trajplan.io.atomic import check_destination
 from trajplan.plan.solution import Solution, Trajectory, series_unit
 from trajplan.terms import EXPORT_FORMATS, SERIES, ExportFormat
 
@@ -336,12 +337,16 @@ def export_trajectory(
 
 
 def check_export_path(path: Path) -> None:
-    """Check that ``path`` can take an export file: it must not be a folder.
+    """Check, before any work, that ``path`` can take an export file: not a folder, and a new name or a regular file
+    (`check_destination`: no device, named pipe, socket or kernel file).
 
     Raises
     ------
     InputError
         ``path`` is an existing folder.
+    OutputError
+        ``path`` is a device, a named pipe, a socket or a /proc entry.
     """
     if Path(path).is_dir():
         raise InputError(path, "output", "a file to write, not a folder", "a folder")
+    check_destination(Path(path))

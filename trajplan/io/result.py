@@ -9,6 +9,7 @@ import hashlib
 import io
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -160,12 +161,22 @@ def check_result_folder(folder: Path) -> None:
             raise OutputError(
                 folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
             )
+        if entries:
+            _refuse_read_only(folder)
         parent = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists() or p.is_symlink())
         if parent == folder.absolute():
             parent = parent.parent  # the swap renames in the folder's parent
         if not parent.is_dir():
             raise OutputError(parent, "a folder to hold the result folder", "a file")
         os.rmdir(tempfile.mkdtemp(prefix=".trajplan-probe.", dir=parent))
+
+
+def _refuse_read_only(folder: Path) -> None:
+    """Refuse to replace a result folder whose owner made it read-only: the swap renames in its parent, so it would
+    succeed (as root, always) and hand back a writable folder."""
+    mode = os.stat(folder).st_mode
+    if not mode & 0o222:
+        raise OutputError(folder, "a writable result folder", f"a read-only folder (mode {stat.S_IMODE(mode):04o})")
 
 
 def _result_files(folder: Path, files: Mapping[str, bytes]) -> None:
@@ -261,7 +272,7 @@ def add_files(
         folder or does not match its manifest, or a name is one of the result's own files (``trajectory.h5``,
         ``manifest.json``).
     """
-    directory = Path(directory)
+    given, directory = Path(directory), Path(os.path.abspath(directory))  # "." too is re-staged by its name
     own = sorted({RESULT_H5, MANIFEST} & set(files))
     if own:  # the result's own files are the solve's: nothing else writes them
         raise OutputError(directory / own[0], "a new file beside the result", "one of the result's own files")
@@ -275,6 +286,7 @@ def add_files(
                 raise OutputError(
                     directory, "a result folder that matches its manifest (`trajplan verify`)", mismatch[0]
                 )
+            _refuse_read_only(directory)
             kept = {}
             for child in sorted(directory.iterdir()):
                 if child.name in files or child.name == MANIFEST:
@@ -288,7 +300,7 @@ def add_files(
             for name, data in files.items():
                 with atomic_file(directory / name) as stream:
                     stream.write(data)
-    return [directory / name for name in files]
+    return [given / name for name in files]
 
 
 def manifest_problems(folder: Path) -> tuple[str, ...] | None:

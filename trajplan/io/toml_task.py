@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Mapping
@@ -147,6 +148,11 @@ MAX_OBSTACLES = 1000  # obstacles per task (the distance matrix is primitives ×
 
 
 MAX_LINK_SPHERES = 1000  # spheres of one [[collision.link]]
+
+
+# m: an obstacle's sizes (radius, edge) and coordinates. Below a micrometre a size is a typo (mm for m); beyond a
+# kilometre no arm reaches, and 1e300 overflows the distance computations after the whole solve.
+MIN_OBSTACLE_SIZE, MAX_OBSTACLE_SIZE = 1e-6, 1e3
 
 
 def load_task(source: Path | str | Mapping[str, Any], base_dir: Path | str | None = None) -> Task:
@@ -499,14 +505,23 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
         for key in ("center", "a", "b", "rpy", "size"):
             if key in keys and (key in entry or key == "rpy"):
                 read[key] = vector_field(entry, key, 3, (0.0, 0.0, 0.0), path, f"{field_}.{key}")
-        if "size" in read and not np.all(read["size"] > 0):
-            raise TaskError(path, f"{field_}.size", "3 edge lengths > 0 (m)", shorten(list(read["size"])))
+        sizes = f"from {MIN_OBSTACLE_SIZE:g} to {MAX_OBSTACLE_SIZE:g} m"
+        for key in ("center", "a", "b"):
+            if key in read and not np.all(np.abs(read[key]) <= MAX_OBSTACLE_SIZE):
+                where = f"{field_}.{key}"
+                raise TaskError(path, where, f"3 coordinates within ±{MAX_OBSTACLE_SIZE:g} m", shorten(list(read[key])))
+        if "size" in read and not np.all((read["size"] >= MIN_OBSTACLE_SIZE) & (read["size"] <= MAX_OBSTACLE_SIZE)):
+            raise TaskError(path, f"{field_}.size", f"3 edge lengths {sizes}", shorten(list(read["size"])))
         if "radius" in keys:
             read["radius"] = number_field(
-                entry["radius"], f"{field_}.radius", path, lambda v: 0 < v < math.inf, "a finite number > 0 (m)"
+                entry["radius"], f"{field_}.radius", path, _obstacle_size, f"a radius {sizes}"
             )
         obstacles.append(Obstacle(field=field_, shape=shape, **read))
     return tuple(obstacles)
+
+
+def _obstacle_size(value: float) -> bool:
+    return MIN_OBSTACLE_SIZE <= value <= MAX_OBSTACLE_SIZE
 
 
 def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
@@ -538,10 +553,14 @@ def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
         spheres = np.array(
             [vector_field({"s": s}, "s", 4, (), path, f"{field_}.spheres[{m}]") for m, s in enumerate(raw)], dtype=float
         )
-        bad = np.flatnonzero(spheres[:, 3] <= 0)
+        radii = spheres[:, 3]
+        bad = np.flatnonzero(~((radii >= MIN_OBSTACLE_SIZE) & (radii <= MAX_OBSTACLE_SIZE)))
         if bad.size:
             m = int(bad[0])
-            raise TaskError(path, f"{field_}.spheres[{m}][3]", "a radius > 0 (m)", float(spheres[m, 3]))
+            where = f"{field_}.spheres[{m}][3]"
+            raise TaskError(
+                path, where, f"a radius from {MIN_OBSTACLE_SIZE:g} to {MAX_OBSTACLE_SIZE:g} m", float(radii[m])
+            )
         spheres.setflags(write=False)
         links.append(LinkSpheres(field=field_, name=name, spheres=spheres))
     return CollisionSettings(margin=margin, links=tuple(links))
@@ -651,7 +670,9 @@ def _output(table: Mapping[str, Any], name: str, folder: Path, path: Path) -> Ou
         raise TaskError(path, "output.format", f"one of {', '.join(PLOT_FORMATS)}", shorten(fmt))
     # Given: relative to the task file, so a task folder is self-contained. Defaulted: relative to the
     # working directory, so that running many tasks collects their results under one ./outputs.
-    resolved = DEFAULT_OUTPUT_ROOT / name if directory is None else (folder / directory).resolve()
+    # Made absolute without resolving: a symlink at the folder's name is refused (`check_result_folder`), as for
+    # --output, instead of being followed to wherever it points.
+    resolved = DEFAULT_OUTPUT_ROOT / name if directory is None else Path(os.path.abspath(folder / directory))
     return OutputSettings(directory=resolved, format=cast(PlotFormat, fmt))
 
 

@@ -46,6 +46,11 @@ _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 MAX_URDF_BYTES = 10_000_000
 
 
+# kg and kg·m²: a link beyond them (a 1e308 typo) is no arm's, and its torques overflow to inf and nan in the solve.
+MAX_MASS = 1e6
+MAX_INERTIA = 1e6
+
+
 # Drake's URDF extensions (https://drake.mit.edu/doxygen_cxx/group__multibody__parsing.html):
 # <limit drake:acceleration="…"> with xmlns:drake="http://drake.mit.edu"; drake:jerk is read the same way.
 DRAKE_NAMESPACE = "http://drake.mit.edu"
@@ -379,8 +384,13 @@ def _check_inertials(path: Path, raw_links: Iterable[etree._Element]) -> None:
         missing = [key for key in _INERTIA_KEYS if inertia.get(key) is None]
         if missing:
             raise RobotError(path, place, expected, f"<inertia> without {', '.join(missing)}")
-        if float(mass.get("value")) < 0:  # a finite number: _check_numbers has read it
-            raise RobotError(path, f"{place} mass", expected, mass.get("value"))
+        if not 0 <= float(mass.get("value")) <= MAX_MASS:  # a finite number: _check_numbers has read it
+            raise RobotError(path, f"{place} <mass value>", f"a mass from 0 to {MAX_MASS:g} kg", mass.get("value"))
+        for key in _INERTIA_KEYS:
+            # A negative moment stays a warning (`trajplan.robot.chain`): the thesis's own PUMA data has one.
+            if not abs(float(inertia.get(key))) <= MAX_INERTIA:
+                bound = f"within ±{MAX_INERTIA:g} kg·m²"
+                raise RobotError(path, f"{place} <inertia {key}>", f"an inertia {bound}", inertia.get(key))
 
 
 def _drake_limits(path: Path, raw_chain: list[etree._Element]) -> tuple[np.ndarray, np.ndarray]:
