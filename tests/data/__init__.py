@@ -6,7 +6,9 @@ Test modules import this package as ``data`` (pytest puts ``tests/`` on ``sys.pa
 
 from __future__ import annotations
 
+import os
 import re
+import threading
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parent
@@ -75,3 +77,17 @@ def with_own_robot(tmp_path: Path, name: str = "ibm-small.toml") -> tuple[Path, 
     task = tmp_path / "t.toml"
     task.write_text(text.replace(str(original), str(urdf), 1))
     return task, urdf
+
+
+def unblock_later(fifo: Path, seconds: float = 20.0) -> threading.Timer:
+    """Open the named pipe ``fifo`` for writing after ``seconds``, so that a reader wrongly blocked on it fails its
+    test instead of hanging the suite; cancel the returned timer when the test is done."""
+
+    def release() -> None:
+        if fifo.exists():
+            os.close(os.open(fifo, os.O_RDWR))  # a writer comes and goes: a blocked open returns, a read sees EOF
+
+    timer = threading.Timer(seconds, release)
+    timer.daemon = True
+    timer.start()
+    return timer

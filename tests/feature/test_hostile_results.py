@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from data import task_text
+from data import task_text, unblock_later
 from typer.testing import CliRunner
 
 from trajplan.cli.app import app
@@ -128,19 +127,6 @@ HOSTILE: dict[str, tuple[Callable[[h5py.File, Path], None], str]] = {
 }
 
 
-def _unblock(fifo: Path) -> threading.Timer:
-    """Open the FIFO for writing after 20 s, so that a reader blocked on it fails the test instead of hanging it."""
-
-    def release() -> None:
-        if fifo.exists():
-            os.close(os.open(fifo, os.O_RDWR))  # a writer comes and goes: a blocked open returns, a read sees EOF
-
-    timer = threading.Timer(20.0, release)
-    timer.daemon = True
-    timer.start()
-    return timer
-
-
 @pytest.mark.parametrize("command", ["verify", "export", "plot"])
 @pytest.mark.parametrize("name", list(HOSTILE))
 def test_a_hostile_result_is_one_line_naming_the_item(stored: Path, tmp_path: Path, name: str, command: str) -> None:
@@ -155,7 +141,7 @@ def test_a_hostile_result_is_one_line_naming_the_item(stored: Path, tmp_path: Pa
         "export": ["export", str(path), "--format", "csv", "--rate", "100", "--no-check"],
         "plot": ["plot", str(path), "--no-check"],
     }[command]
-    timer = _unblock(tmp_path / "fifo")
+    timer = unblock_later(tmp_path / "fifo")
     try:
         done = runner.invoke(app, args)
     finally:
@@ -168,7 +154,7 @@ def test_a_hostile_result_is_one_line_naming_the_item(stored: Path, tmp_path: Pa
 def test_a_result_that_is_a_named_pipe_is_refused_without_waiting(tmp_path: Path) -> None:
     fifo = tmp_path / "trajectory.h5"
     os.mkfifo(fifo)
-    timer = _unblock(fifo)
+    timer = unblock_later(fifo)
     try:
         done = runner.invoke(app, ["verify", str(fifo)])
     finally:
