@@ -18,13 +18,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from trajplan.batch.summary import RunResult
-from trajplan.errors import InfeasibleTaskError, TrajplanError
+from trajplan.errors import InfeasibleTaskError, RobotError, TaskError, TrajplanError, Verbatim
+from trajplan.files import read_bounded
 from trajplan.io.result import RESULT_H5, write_result
-from trajplan.io.toml_task import parse_task, with_overrides
+from trajplan.io.toml_task import parse_task, read_task_text, with_overrides
 from trajplan.plan.budget import check_task
 from trajplan.plan.solve import reuse_freed_memory, solve_problem
 from trajplan.problem.bind import load_task_robot
 from trajplan.problem.spec import Task
+from trajplan.robot.urdf import MAX_URDF_BYTES
 
 _LOGGER = logging.getLogger(__name__)
 
@@ -94,26 +96,21 @@ def plan_jobs(
     overrides = dict(overrides or {})
     jobs = []
     for path in discover_tasks(directory):
-        text = path.read_text(encoding="utf-8", errors="replace")
         key = path.relative_to(directory).with_suffix("").as_posix()
         task: Task | None = None
-        error, robot_bytes = "", b""
-        try:
+        text, error, robot_bytes = "", "", b""
+        try:  # a task that cannot be read (EACCES, 6 GB, a FIFO) is a failed job: the batch goes on
+            text = read_task_text(path)
             task = parse_task(text, path)
-            robot_bytes = task.robot_path.read_bytes()
+            robot_bytes = read_bounded(task.robot_path, "URDF file", RobotError, MAX_URDF_BYTES)
         except TrajplanError as err:
-            error = str(err)
-        except OSError as err:  # the robot file vanished or is unreadable between parsing and reading
-            error = f"{path}: robot: expected a readable URDF file, got {err}"
+            task, error = None, str(err)
         base = seed if seed is not None else (task.optimizer.seed if task is not None else 0)
         robot_sha = hashlib.sha256(robot_bytes).hexdigest()
         # the limits file is an input too: a result solved with other limits is no result of this task
         limits_sha = ""
         if task is not None and task.limits_file is not None:
-            try:
-                limits_sha = hashlib.sha256(task.limits_file.path.read_bytes()).hexdigest()
-            except OSError as err:  # read a moment ago by the task's parser: gone or unreadable since
-                task, error = None, f"{task.limits_file.path}: file: expected a readable limits file, got {err}"
+            limits_sha = hashlib.sha256(task.limits_file.data).hexdigest()  # the bytes the task was parsed from
         for k in range(runs):
             folder = output / key if runs == 1 else output / key / f"run-{k:03d}"
             run_seed = base + k
@@ -140,7 +137,31 @@ def plan_jobs(
                     plots=plots,
                 )
             )
+    _check_apart(jobs)
     return jobs
+
+
+def _check_apart(jobs: list[Job]) -> None:
+    """Refuse a batch in which one result folder would hold another: ``a.toml`` and ``a/b.toml`` (``out/a`` and
+    ``out/a/b``), or ``a.toml`` run twice beside ``a/run-000.toml``. A result folder is replaced as a whole, so the
+    inner one could never be written (README, batches); the batch is refused before anything is solved.
+
+    Raises
+    ------
+    TaskError
+        Naming both task files and the two folders.
+    """
+    # Sorted by their parts, a folder that holds others comes right before the first of them.
+    ordered = sorted(jobs, key=lambda job: Path(job.output_dir).parts)
+    for outer_job, inner_job in zip(ordered, ordered[1:]):
+        outer, inner = Path(outer_job.output_dir).parts, Path(inner_job.output_dir).parts
+        if inner[: len(outer)] == outer:
+            raise TaskError(
+                inner_job.task_path,
+                "result folder",
+                "a result folder apart from every other task's (results go to <output>/<task path without .toml>)",
+                Verbatim(f"{inner_job.output_dir} inside {outer_job.output_dir}, the result of {outer_job.task_path}"),
+            )
 
 
 def run_job(job: Job) -> RunResult:

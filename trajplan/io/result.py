@@ -9,20 +9,16 @@ import hashlib
 import io
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from trajplan.errors import InputError, OutputError
 from trajplan.io.atomic import atomic_file, atomic_folder, reported_as_output_error, write_new
 from trajplan.io.hdf5 import integrity_problems, read_stored, solution_image
 from trajplan.io.toml_task import parse_document, parse_task
-from trajplan.method.profile import (
-    SplineProfile,
-)
 from trajplan.plan.solution import Solution
 from trajplan.plan.verify import Verification, verify_solution
 from trajplan.plots.figures import figures, save_figure
@@ -102,27 +98,6 @@ def read_solution(
     )
 
 
-def _check_shapes(path: Path, solution: Solution) -> None:
-    """Refuse a profile whose arrays cannot be a profile of this result's joints (nothing could be rebuilt)."""
-    n_dof, profile = len(solution.joint_names), solution.profile
-    if isinstance(profile, SplineProfile):
-        arrays = {"/profile/ordinates": (profile.ordinates, 2)}
-    else:
-        arrays = {
-            "/profile/path_ordinates": (profile.path_ordinates, 2),
-            "/profile/motion_ordinates": (profile.motion_ordinates, 1),
-        }
-    for name, (array, ndim) in arrays.items():
-        wanted = ndim == array.ndim and array.shape[0] >= 3 and (ndim == 1 or array.shape[1] == n_dof)
-        if not (wanted and np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))):
-            shape = "(n_knots ≥ 3,)" if ndim == 1 else f"(n_knots ≥ 3, {n_dof})"
-            raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
-    if not (np.isfinite(solution.T) and solution.T > 0):
-        raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
-    if not 5 <= solution.settings.samples <= 10**6:
-        raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
-
-
 def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path | str | None = None) -> Verification:
     """Check a ``trajectory.h5`` completely: `verify_solution`, every other item's SHA-256, and the folder's manifest.
 
@@ -142,7 +117,6 @@ def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path 
     """
     path = Path(path)
     solution = read_solution(path, robot, robot_file=robot_file)
-    _check_shapes(path, solution)
     check = verify_solution(solution)
     manifest = manifest_problems(path.parent)
     problems = check.problems + integrity_problems(path) + (manifest or ())
@@ -187,12 +161,22 @@ def check_result_folder(folder: Path) -> None:
             raise OutputError(
                 folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
             )
+        if entries:
+            _refuse_read_only(folder)
         parent = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists() or p.is_symlink())
         if parent == folder.absolute():
             parent = parent.parent  # the swap renames in the folder's parent
         if not parent.is_dir():
             raise OutputError(parent, "a folder to hold the result folder", "a file")
         os.rmdir(tempfile.mkdtemp(prefix=".trajplan-probe.", dir=parent))
+
+
+def _refuse_read_only(folder: Path) -> None:
+    """Refuse to replace a result folder whose owner made it read-only: the swap renames in its parent, so it would
+    succeed (as root, always) and hand back a writable folder."""
+    mode = os.stat(folder).st_mode
+    if not mode & 0o222:
+        raise OutputError(folder, "a writable result folder", f"a read-only folder (mode {stat.S_IMODE(mode):04o})")
 
 
 def _result_files(folder: Path, files: Mapping[str, bytes]) -> None:
@@ -288,7 +272,7 @@ def add_files(
         folder or does not match its manifest, or a name is one of the result's own files (``trajectory.h5``,
         ``manifest.json``).
     """
-    directory = Path(directory)
+    given, directory = Path(directory), Path(os.path.abspath(directory))  # "." too is re-staged by its name
     own = sorted({RESULT_H5, MANIFEST} & set(files))
     if own:  # the result's own files are the solve's: nothing else writes them
         raise OutputError(directory / own[0], "a new file beside the result", "one of the result's own files")
@@ -302,6 +286,7 @@ def add_files(
                 raise OutputError(
                     directory, "a result folder that matches its manifest (`trajplan verify`)", mismatch[0]
                 )
+            _refuse_read_only(directory)
             kept = {}
             for child in sorted(directory.iterdir()):
                 if child.name in files or child.name == MANIFEST:
@@ -315,7 +300,7 @@ def add_files(
             for name, data in files.items():
                 with atomic_file(directory / name) as stream:
                     stream.write(data)
-    return [directory / name for name in files]
+    return [given / name for name in files]
 
 
 def manifest_problems(folder: Path) -> tuple[str, ...] | None:

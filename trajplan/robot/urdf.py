@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.errors import RobotError
+from trajplan.files import read_bounded
 from trajplan.robot.chain import (
     ACTUATED,
     body_inertias,
@@ -43,6 +44,11 @@ _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 # costs ~2 s and ~55 MB of memory per MB of URDF (measured: 9.9 MB of 35 730 links, 19 s and 0.55 GB), so a bigger
 # file is a mistake (inlined data, a generator gone wrong) and is refused before it is parsed.
 MAX_URDF_BYTES = 10_000_000
+
+
+# kg and kg·m²: a link beyond them (a 1e308 typo) is no arm's, and its torques overflow to inf and nan in the solve.
+MAX_MASS = 1e6
+MAX_INERTIA = 1e6
 
 
 # Drake's URDF extensions (https://drake.mit.edu/doxygen_cxx/group__multibody__parsing.html):
@@ -201,16 +207,7 @@ def _read(path: Path) -> tuple[yourdfpy.URDF, list[etree._Element], dict[str, et
     import yourdfpy
     from lxml import etree
 
-    if not path.is_file():
-        raise RobotError(path, "file", "an existing URDF file", str(path))
-    too_big = f"a URDF of at most {MAX_URDF_BYTES} bytes (10 MB)"
-    size = path.stat().st_size
-    if size > MAX_URDF_BYTES:
-        raise RobotError(path, "file", too_big, f"{size} bytes")
-    with path.open("rb") as file:
-        data = file.read(MAX_URDF_BYTES + 1)  # bounded even if the file has grown since stat()
-    if len(data) > MAX_URDF_BYTES:
-        raise RobotError(path, "file", too_big, f"more than {MAX_URDF_BYTES} bytes")
+    data = read_bounded(path, "URDF file", RobotError, MAX_URDF_BYTES)
     try:
         root = etree.fromstring(data, etree.XMLParser(recover=False, remove_comments=True), base_url=str(path))
     except etree.XMLSyntaxError as err:
@@ -387,8 +384,13 @@ def _check_inertials(path: Path, raw_links: Iterable[etree._Element]) -> None:
         missing = [key for key in _INERTIA_KEYS if inertia.get(key) is None]
         if missing:
             raise RobotError(path, place, expected, f"<inertia> without {', '.join(missing)}")
-        if float(mass.get("value")) < 0:  # a finite number: _check_numbers has read it
-            raise RobotError(path, f"{place} mass", expected, mass.get("value"))
+        if not 0 <= float(mass.get("value")) <= MAX_MASS:  # a finite number: _check_numbers has read it
+            raise RobotError(path, f"{place} <mass value>", f"a mass from 0 to {MAX_MASS:g} kg", mass.get("value"))
+        for key in _INERTIA_KEYS:
+            # A negative moment stays a warning (`trajplan.robot.chain`): the thesis's own PUMA data has one.
+            if not abs(float(inertia.get(key))) <= MAX_INERTIA:
+                bound = f"within ±{MAX_INERTIA:g} kg·m²"
+                raise RobotError(path, f"{place} <inertia {key}>", f"an inertia {bound}", inertia.get(key))
 
 
 def _drake_limits(path: Path, raw_chain: list[etree._Element]) -> tuple[np.ndarray, np.ndarray]:
