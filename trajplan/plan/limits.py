@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from trajplan.problem.bind import Problem
     from trajplan.robot.dynamics import TorqueTerms
 
+VIA_SPARE = 2e-6  # rad or m: twice SLSQP's accuracy on a row (`trajplan.plan.refine.SQP_TOLERANCE`)
 VERIFY_TOLERANCE = 1e-9  # normalised use (or m) allowed beyond a limit by `verify`: rounding, nothing more
 POSITION_MARGIN = 2e-6  # of the range: twice SLSQP's accuracy, so that the exact check (1e-12 rad) holds
 # m: the search keeps this much more than the margin. Its bound between samples (`clearance_deficit`) takes a chord
@@ -237,16 +238,18 @@ class Clearance(Limit):
         dC = np.einsum("smj,sk->mskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
         return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
 
-    def stage_pairs(self, problem: Problem, grid: StageGrid, C: np.ndarray) -> np.ndarray:
+    def stage_pairs(
+        self, problem: Problem, grid: StageGrid, C: np.ndarray, influence: float = STAGE_INFLUENCE
+    ) -> np.ndarray:
         """The pairs that get rows in a stage started from ordinates C: those whose distance comes within
-        STAGE_INFLUENCE of the margin somewhere on the stage's distance grid, shape (m, 2) (primitive, obstacle).
+        ``influence`` of the margin somewhere on the stage's distance grid, shape (m, 2) (primitive, obstacle).
 
         A pair farther than that at the start would have to move STAGE_INFLUENCE within one stage to break the
         margin; if one does, the dense re-check after the refinement catches it and refines again, from there.
         """
         scene = problem.scene
         spheres, capsules = scene_primitives(problem.robot, scene, grid.clearance @ C)
-        reach = scene.margin + CLEARANCE_PAD + STAGE_INFLUENCE
+        reach = scene.margin + CLEARANCE_PAD + influence
         near = near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach  # (p, o)
         return np.argwhere(near)
 
@@ -364,8 +367,8 @@ class ViaPoints(Limit):
         if state.via_xi.size == 0:
             return (np.zeros(0), np.zeros((0, n_var)), 1), (np.zeros(0), np.zeros((0, n_var)))
         residual, jacobian = self.residuals(state)
-        tolerance = state.problem.via.tolerance
-        loose = tolerance > 0
+        loose = state.problem.via.tolerance > 0
+        tolerance = self.aimed(state.problem)
         g = np.concatenate([(tolerance - residual)[loose], (tolerance + residual)[loose]])
         dg = np.concatenate([-jacobian[loose], jacobian[loose]])
         n_via = state.via_xi.size
@@ -377,6 +380,12 @@ class ViaPoints(Limit):
 
     def rows(self, state: StageState) -> Rows:
         return self.rows_and_equalities(state)[0]
+
+    def aimed(self, problem: Problem) -> np.ndarray:
+        """The tolerance the refinement aims at (n_via, n_dof): VIA_SPARE inside the task's (half of it when
+        narrower), beyond SLSQP's accuracy on its rows, so that `verify`'s check of the result passes."""
+        tolerance = problem.via.tolerance
+        return tolerance - np.minimum(VIA_SPARE, 0.5 * tolerance)
 
     def usage(self, problem: Problem, profile: Profile, via_xi: np.ndarray) -> np.ndarray:
         """Verification face: how far each joint passes beyond each via point's tolerance at its ξ, rad or m, shape

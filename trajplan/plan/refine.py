@@ -66,6 +66,7 @@ CARRY = 0.05  # first-stage optima within this of the best (relative J) also go 
 TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
+VIA_PASSES = 4  # corrections at most, each from the residual the last one left
 PAIR_ROUNDS = 3  # a stage is run again at most this many times less one, with the clearance pairs it came near
 
 
@@ -81,18 +82,25 @@ class Refinement:
 
 
 def meet_via_points(problem: Problem, C: np.ndarray, via_xi: np.ndarray, ends: Ends) -> np.ndarray:
-    """Move the interior ordinates by the least amount that puts every via point within its tolerance exactly.
+    """Move the interior ordinates by the least amount that puts every via point within its tolerance.
 
     SLSQP meets its equalities to ~1e-6; the correction, ΔC = Bᵀ(BBᵀ)⁻¹ e per joint with B the basis at the via
-    points' ξ and e the excess over the tolerance, is of that size, and makes them hold to rounding.
+    points' ξ and e the excess over the aimed tolerance, is of that size, and makes them hold to rounding.
     """
     if via_xi.size == 0:
         return C
     basis = family_basis(rest_spline(C.shape[0], ends), via_xi)[0]  # (n_via, n_knots)
-    residual = basis @ C - problem.via.q
-    excess = residual - np.clip(residual, -problem.via.tolerance, problem.via.tolerance)
+    inverse = np.linalg.pinv(basis[:, 1:-1])  # the least-norm correction, B⁺ = Bᵀ(BBᵀ)⁻¹
+    # Aimed inside the tolerance (`ViaPoints.aimed`), and applied until it holds: with many via points close together
+    # B is ill-conditioned and one correction leaves ~1e-8 (64 via points, tolerance 0.01: `verify` refused 4).
+    target = VIA.aimed(problem)
     met = np.array(C, dtype=float)
-    met[1:-1] -= np.linalg.pinv(basis[:, 1:-1]) @ excess  # the least-norm correction, B⁺ = Bᵀ(BBᵀ)⁻¹
+    for _ in range(VIA_PASSES):
+        residual = basis @ met - problem.via.q
+        excess = residual - np.clip(residual, -target, target)
+        if not np.any(excess):
+            break
+        met[1:-1] -= inverse @ excess
     return met
 
 
@@ -188,13 +196,14 @@ def optimise_stage(
         result = _stage_optimum(model, x0, lower, upper, max_iterations, problem.scene is not None or n_via > 0)
         if pairs is None:
             break
-        # A pair left out because it was far at the start may have come near on the way (a seed that goes round
-        # an obstacle, and an optimum that cuts through it): then again from the seed, with that pair in.
+        # A pair left out because it was far at the start may have broken the margin on the way (a seed that goes
+        # round an obstacle, and an optimum that cuts through it): then again from the seed, with the pairs near
+        # where it ended in too.
         reached = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
-        more = np.unique(np.concatenate([pairs, CLEARANCE.stage_pairs(problem, grid, reached)]), axis=0)
-        if len(more) == len(pairs):
+        broken = CLEARANCE.stage_pairs(problem, grid, reached, influence=0.0)
+        if np.unique(np.concatenate([pairs, broken]), axis=0).shape[0] == pairs.shape[0]:
             break
-        pairs = more
+        pairs = np.unique(np.concatenate([pairs, CLEARANCE.stage_pairs(problem, grid, reached)]), axis=0)
     C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
     via_xi = result.x[n_ordinates + 1 :]
     C = meet_via_points(problem, C, via_xi, problem.ends)

@@ -43,7 +43,7 @@ from trajplan.plan.evaluate import (
     sample_trajectory,
     trajectory_usage,
 )
-from trajplan.plan.limits import CLEARANCE
+from trajplan.plan.limits import CLEARANCE, VIA
 from trajplan.plan.refine import refine_profile, spline_seeds
 from trajplan.plan.route import routes_around
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
@@ -239,7 +239,10 @@ def _solve_problem(
     # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
     # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
     if settings.refine and (best is not None or problem.scene is not None or problem.via is not None):
-        refined, stages = refine_search(problem, layout, result.population_genes, result.population_fitness, around)
+        # The ways around are in the search's population; as starts of their own only when it found nothing feasible.
+        refined, stages = refine_search(
+            problem, layout, result.population_genes, result.population_fitness, around if best is None else around[:0]
+        )
         if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
             best = refined
     history = History(
@@ -312,7 +315,7 @@ def refine_search(
     stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
     dense = evaluate_splines(problem, ordinates[None], n_dense)
     profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
-    if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
+    if not _holds(problem, dense, profile, via_xi, n_dense):
         tightened = refine_profile(
             problem,
             [(ordinates, refinement.T, via_xi)],
@@ -325,9 +328,17 @@ def refine_search(
         stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
         dense = evaluate_splines(problem, ordinates[None], n_dense)
         profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
-        if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
+        if not _holds(problem, dense, profile, via_xi, n_dense):
             return None, stages
     return (profile, dense, via_xi), stages
+
+
+def _holds(problem: Problem, dense: Evaluation, profile: Profile, via_xi: np.ndarray, n_dense: int) -> bool:
+    """Whether a refined profile passes what `verify` will check: every limit on the dense grid, the clearance at
+    every instant, and every via point within its tolerance."""
+    if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
+        return False
+    return not VIA.active(problem) or float(VIA.usage(problem, profile, via_xi).max()) <= 0.0
 
 
 _TASK_SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings) if f.name != "dense_samples")

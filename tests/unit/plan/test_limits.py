@@ -24,6 +24,7 @@ from trajplan.plan.limits import (
     VELOCITY,
     VERIFY_TOLERANCE,
     VIA,
+    VIA_SPARE,
     SearchSamples,
     clearance_deficit,
 )
@@ -153,8 +154,9 @@ def test_via_usage_is_the_distance_beyond_the_tolerance(problem, profile) -> Non
     np.testing.assert_allclose(excess, np.abs(at - [1.0, 0.6]) - [0.05, 0.02], rtol=0, atol=1e-15)
     state = stage_state(problem, stage_grid(N_KNOTS, 201, profile.ends), profile.ordinates, 1.0, xi)
     (g, _, _), (equality, _) = VIA.rows_and_equalities(state)
-    # both joints have a tolerance: two rows each, no equality; the rows are the tolerance minus |residual|
-    np.testing.assert_allclose(np.minimum(g[:2], g[2:4]), -excess[0], rtol=0, atol=1e-12)
+    # both joints have a tolerance: two rows each, no equality; the rows are the tolerance the refinement aims at
+    # (VIA_SPARE inside) minus |residual|
+    np.testing.assert_allclose(np.minimum(g[:2], g[2:4]), -excess[0] - VIA_SPARE, rtol=0, atol=1e-12)
     assert equality.size == 0
 
 

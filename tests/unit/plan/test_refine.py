@@ -118,3 +118,34 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     )
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
+
+
+def test_64_via_points_are_met_inside_their_tolerance_as_verify_checks(tmp_path: Path) -> None:
+    # 64 via points close together on a wavy line (issue: `solve` wrote a result its own `verify` refused, four via
+    # points passed 1.2e-8 beyond the tolerance 0.01 after one ill-conditioned correction)
+    from data import bound_problem
+
+    from trajplan.method.profile import SplineProfile
+    from trajplan.plan.limits import VIA, VIA_SPARE
+    from trajplan.plan.refine import meet_via_points
+    from trajplan.plan.verify import END_TOLERANCE
+
+    start, goal = np.array([0.0, -np.pi / 3, -np.pi / 10]), np.array([np.pi, 0.0, 0.0])
+    f = np.arange(1, 65)[:, None] / 65
+    via = start + f * (goal - start) + np.array([0.05, -0.05, 0.05]) * np.sin(6 * np.pi * f)
+    robot = Path(__file__).resolve().parents[3] / "robots" / "planar3r.urdf"
+    lines = [
+        f'name = "via64"\nrobot = "{robot.as_posix()}"\n[motion]\nstart = {start.tolist()}\ngoal = {goal.tolist()}'
+    ]
+    lines += [f"[[motion.via]]\nq = {q.tolist()}\ntolerance = 0.01" for q in via]
+    (tmp_path / "via64.toml").write_text("\n".join(lines) + "\n[limits]\nacceleration = 8\njerk = [10, 15, 20]\n")
+    problem = bound_problem(tmp_path / "via64.toml")
+    rng = np.random.default_rng(0)
+    xi = np.arange(1, 65) / 65 + rng.uniform(-0.003, 0.003, 64)  # about where a solve passes them
+    for n_knots in (129, 257):
+        line = start + np.linspace(0, 1, n_knots)[:, None] * (goal - start)
+        C = line + rng.normal(scale=0.02, size=line.shape)
+        C[0], C[-1] = start, goal
+        met = meet_via_points(problem, C, xi, "velocity")
+        excess = VIA.usage(problem, SplineProfile(ordinates=met, ends="velocity"), xi)
+        assert excess.max() <= -0.5 * VIA_SPARE < END_TOLERANCE  # inside, by the spare (less rounding)
