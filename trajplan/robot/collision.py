@@ -320,17 +320,18 @@ def near_distances(
     square = np.sum(p_center**2, axis=-1)[..., None] + np.sum(o_center**2, axis=-1) - 2.0 * (p_center @ o_center.T)
     gap = np.sqrt(np.maximum(square, 0.0))  # (..., n_p, n_o)
     lower = gap - p_outer[..., None] - o_outer - BROAD_SLACK
-    if obstacles.boxes is not None:  # a flat box (a table) is far from its bounding sphere: its slabs bound better
-        first, count = _obstacle_columns(obstacles)["box"]
-        box = obstacles.boxes
-        axes = np.swapaxes(box.rotation, -1, -2).reshape(-1, 3)  # (n_b * 3, 3): each box's axes in the base frame
-        local = p_center @ axes.T - np.sum(axes * np.repeat(box.center, 3, axis=0), axis=-1)  # (..., n_p, 3 n_b)
-        slab = np.abs(local).reshape(*local.shape[:-1], count, 3) - box.half_size  # beyond each pair of faces
-        lower[..., first : first + count] = np.maximum(
-            lower[..., first : first + count], slab.max(axis=-1) - p_outer[..., None] - BROAD_SLACK
-        )
     if reach is None:
         reach = float(np.min(gap - p_inner[..., None] - o_inner + BROAD_SLACK, initial=np.inf))
+    if obstacles.boxes is not None:  # a flat box (a table) is far from its bounding sphere: its slabs bound better
+        first, count = _obstacle_columns(obstacles)["box"]
+        box, boxes = obstacles.boxes, lower[..., first : first + count]
+        # only where the spheres' bound is near: elsewhere it already clears the reach, and the slabs of every
+        # pair were most of the cost of a cell's search (a Panda's 58 spheres, 8 boxes, 40 profiles of 201 samples)
+        candidate = np.nonzero(boxes < np.broadcast_to(reach, lower.shape)[..., first : first + count])
+        at, k = candidate[:-1], candidate[-1]
+        local = np.einsum("mij,mi->mj", box.rotation[k], p_center[at] - box.center[k])  # in the box's axes
+        slab = (np.abs(local) - box.half_size[k]).max(axis=-1) - p_outer[at] - BROAD_SLACK  # beyond its faces
+        boxes[candidate] = np.maximum(boxes[candidate], slab)
     near = lower < reach
     if neighbours and near.shape[-3] > 1:
         alone = near.copy()
@@ -645,7 +646,7 @@ def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndar
     """Points (n, 3) fixed on bodies (n,), in the base frame at every sample: shape (..., n, 3)."""
     placed = frames[..., body, :, :]  # (..., n, 4, 4); indexed apart, so that no advanced index moves the batch axes
     rotation, origin = placed[..., :3, :3], placed[..., :3, 3]
-    return np.einsum("...nab,nb->...na", rotation, points) + origin
+    return (rotation @ points[:, :, None])[..., 0] + origin  # a stacked matmul: twice einsum's speed here
 
 
 def scene_primitives(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[Spheres, Capsules]:
