@@ -35,3 +35,20 @@ def test_ur10_wrists_that_need_not_move_stay_within_a_milliradian(tmp_path: Path
     assert verify_solution(solution).ok
     ends = solution.sample(np.array([0.0, solution.T]))
     assert np.max(np.abs(ends.qdd)) <= 1e-9
+
+
+@pytest.mark.slow
+def test_at_alpha_one_half_the_idle_wrists_rest_when_that_costs_under_a_thousandth(tmp_path: Path) -> None:
+    # issue: at α < 1 the wrists swung out and back (0.07-0.17 rad here), gaining 3e-5 of J; the rule now puts them
+    # back whenever that costs at most 0.1 % of J
+    (tmp_path / "ur10.toml").write_text(
+        f'name = "ur10"\nrobot = "{UR10.as_posix()}"\n[motion]\n'
+        "start = [0.0, -1.2, 1.0, 0.0, 1.57, 0.0]\ngoal = [1.5, -1.0, 1.4, 0.0, 1.57, 0.0]\n"
+        "[limits]\nacceleration = 10\njerk = 100\n[objective]\nalpha = 0.5\n"
+    )
+    task = load_task(tmp_path / "ur10.toml")
+    problem = build_problem(task, load_robot(task.robot_path))
+    solution = solve_problem(problem)
+    q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
+    assert np.all(np.max(np.abs(q - problem.start), axis=0)[3:] <= 1e-12)
+    assert verify_solution(solution).ok

@@ -20,7 +20,7 @@ dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1
 The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
 spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
 reached. A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
-joint sets T): a final check puts it back at rest (`hold_still`) when that keeps every limit and costs at most TIE
+joint sets T): a final check puts it back at rest (`hold_still`) when that keeps every limit and costs at most IDLE_COST
 of J. Where its motion does lower J (example 2: moving joint 1 makes the arm faster), it keeps it.
 
 The splines are those of `trajplan.profile.rest_spline` for the task's ends: with "acceleration" ends Q'' = 0 at
@@ -63,7 +63,8 @@ FIRST_KNOTS = 9  # the first stage's knots per joint spline, ends included (8 pi
 SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on the constraint rows alike
 SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
-TIE = 1e-4  # relative J: a profile this close to the optimum is as good, and the one whose idle joints rest is kept
+TIE = 1e-4  # relative J: first-stage optima this close are one (the first kept)
+IDLE_COST = 1e-3  # relative J: joints that need not move are put back at rest when that costs at most this
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 VIA_PASSES = 4  # corrections at most, each from the residual the last one left
@@ -335,22 +336,22 @@ def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
 def rest_idle_joints(
     problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int, via_xi: np.ndarray | None = None
 ) -> tuple[np.ndarray, float, float]:
-    """Put the joints that need not move back at rest when every limit still holds and J grows by at most TIE.
+    """Put the joints that need not move back at rest when every limit still holds and J grows by at most IDLE_COST (0.1 %).
 
     With α = 1 the search's profiles let such a joint wander at no cost, and the refinement, which follows J's
-    gradient, has no reason to bring it back; a gain in J below TIE is no reason to move either. Checked on the
-    stage's own rows (every limit's, `trajplan.plan.limits.LIMITS`) at T and at T (1 + TIE); the caller's dense
+    gradient, has no reason to bring it back; a gain in J below 0.1 % is no reason to move either (an engineer reads a wrist that swings out and back as a fault). Checked on the
+    stage's own rows (every limit's, `trajplan.plan.limits.LIMITS`) at T and at T (1 + IDLE_COST); the caller's dense
     check follows.
     """
     held = hold_still(problem, C)
     if np.array_equal(held, C):
         return C, T, J
     grid = stage_grid(C.shape[0], min_samples, problem.ends)
-    for duration in (T, T * (1 + TIE)):
+    for duration in (T, T * (1 + IDLE_COST)):
         state = stage_state(problem, grid, held, duration, via_xi)
         rows = np.concatenate([limit.rows(state)[0] for limit in LIMITS])
         J_held = stage_criterion(state)[0]
-        if rows.min() >= -FEASIBLE and J_held <= J * (1 + TIE):
+        if rows.min() >= -FEASIBLE and J_held <= J * (1 + IDLE_COST):
             return held, duration, J_held
     return C, T, J
 
