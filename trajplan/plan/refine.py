@@ -336,12 +336,12 @@ def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
 def rest_idle_joints(
     problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int, via_xi: np.ndarray | None = None
 ) -> tuple[np.ndarray, float, float]:
-    """Put the joints that need not move back at rest when every limit still holds and J grows by at most IDLE_COST (0.1 %).
+    """Put the joints that need not move back at rest when every limit still holds and J grows by at most IDLE_COST.
 
     With α = 1 the search's profiles let such a joint wander at no cost, and the refinement, which follows J's
-    gradient, has no reason to bring it back; a gain in J below 0.1 % is no reason to move either (an engineer reads a wrist that swings out and back as a fault). Checked on the
-    stage's own rows (every limit's, `trajplan.plan.limits.LIMITS`) at T and at T (1 + IDLE_COST); the caller's dense
-    check follows.
+    gradient, has no reason to bring it back; a gain in J below 0.1 % is no reason to move either (an engineer
+    reads a wrist that swings out and back as a fault). Checked on the stage's own rows (every limit's,
+    `trajplan.plan.limits.LIMITS`) at T and at T (1 + IDLE_COST); the caller's dense check follows.
     """
     held = hold_still(problem, C)
     if np.array_equal(held, C):
