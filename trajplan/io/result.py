@@ -145,16 +145,21 @@ def check_result_folder(folder: Path) -> None:
     """
     folder = Path(folder)
     with reported_as_output_error(folder, "a folder where the result can be written"):
-        if folder.is_symlink():
+        # One lstat and one listing decide: another writer may swap the folder between two looks at it (seen under
+        # load: its old content renamed aside between a listing and a look for trajectory.h5, or between a look that
+        # found the name and one that asked whether it is a folder).
+        try:
+            status = os.lstat(folder)
+        except FileNotFoundError:
+            status = None
+        if status is not None and stat.S_ISLNK(status.st_mode):
             raise OutputError(
                 folder, "a folder for the result", "a symbolic link (results are never written through one)"
             )
-        if folder.exists() and not folder.is_dir():
+        if status is not None and not stat.S_ISDIR(status.st_mode):
             raise OutputError(folder, "a folder for the result", "a file")
-        # One listing decides: another writer may swap the folder between two looks at it (seen under load, when its
-        # old content was renamed aside between a listing and a look for trajectory.h5).
         try:
-            entries = set(os.listdir(folder)) if folder.is_dir() else set()
+            entries = set(os.listdir(folder)) if status is not None else set()
         except FileNotFoundError:  # swapped away this instant: as absent
             entries = set()
         if entries and RESULT_H5 not in entries:
@@ -162,7 +167,7 @@ def check_result_folder(folder: Path) -> None:
                 folder, "a new or empty folder, or an earlier result folder (with trajectory.h5)", "other files"
             )
         if entries:
-            _refuse_read_only(folder)
+            _refuse_read_only(folder, status.st_mode)
         parent = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists() or p.is_symlink())
         if parent == folder.absolute():
             parent = parent.parent  # the swap renames in the folder's parent
@@ -171,10 +176,10 @@ def check_result_folder(folder: Path) -> None:
         os.rmdir(tempfile.mkdtemp(prefix=".trajplan-probe.", dir=parent))
 
 
-def _refuse_read_only(folder: Path) -> None:
-    """Refuse to replace a result folder whose owner made it read-only: the swap renames in its parent, so it would
-    succeed (as root, always) and hand back a writable folder."""
-    mode = os.stat(folder).st_mode
+def _refuse_read_only(folder: Path, mode: int | None = None) -> None:
+    """Refuse to replace a result folder whose owner made it read-only (``mode``: its st_mode, if known): the swap
+    renames in its parent, so it would succeed (as root, always) and hand back a writable folder."""
+    mode = os.stat(folder).st_mode if mode is None else mode
     if not mode & 0o222:
         raise OutputError(folder, "a writable result folder", f"a read-only folder (mode {stat.S_IMODE(mode):04o})")
 
