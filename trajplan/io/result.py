@@ -150,7 +150,7 @@ def check_result_folder(folder: Path) -> None:
         # found the name and one that asked whether it is a folder).
         try:
             status = os.lstat(folder)
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # absent, or under a file (said below, of its parent)
             status = None
         if status is not None and stat.S_ISLNK(status.st_mode):
             raise OutputError(
