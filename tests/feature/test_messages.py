@@ -81,3 +81,43 @@ def test_checks_mesh_only_refusal_names_every_such_link(tmp_path: Path) -> None:
     assert done.exit_code == 1 and str(path) in done.output
     for i in range(1, 8):  # the Panda's URDF has meshes only, on every moving link
         assert f"'panda_link{i}' (only meshes)" in done.output
+
+
+def test_infeasibility_names_the_limits_the_closest_profile_breaks_and_by_how_much(tmp_path: Path) -> None:
+    # a 2R arm lifted from hanging to upright through the horizontal: gravity there needs 13 N·m of joint 1 even
+    # folded, against 3 N·m; no T helps, and the message says which limits and by how much
+    planar2r = Path(__file__).resolve().parents[1] / "data" / "planar2r.urdf"
+    task = tmp_path / "lift.toml"
+    task.write_text(
+        f'name = "lift"\nrobot = "{planar2r.as_posix()}"\ngravity = [0, -9.81, 0]\n'
+        '[motion]\nstart = ["-90*deg", 0]\ngoal = ["90*deg", 0]\n'
+        "[limits]\nacceleration = 10\njerk = 100\neffort = [3, 2]\n"
+    )
+    result = runner.invoke(app, ["solve", str(task), "--output", str(tmp_path / "out"), "--quiet"])
+    assert result.exit_code == 3, result.output
+    line = " ".join(result.output.split())
+    assert "the effort of joint 'j1' at" in line and "% of its limit" in line, line
+    used = float(line.split("the effort of joint 'j1' at ")[1].split(" %")[0])
+    assert used > 100  # over its limit, as the message claims
+    assert "slower does not help the torques" in line
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_infeasibility_behind_walls_names_the_link_the_obstacle_and_the_planner(tmp_path: Path) -> None:
+    # ~20 s: the pick-and-place with two walls that leave no way from pick to place
+    text = (ROOT / "tasks" / "examples" / "planar3r-pick-place.toml").read_text()
+    robot = (ROOT / "robots" / "planar3r.urdf").as_posix()
+    text = text.replace('robot = "../../robots/planar3r.urdf"', f'robot = "{robot}"')
+    walls = "".join(
+        f'[[obstacle]]\nshape = "box"\ncenter = [{c}, {c}, 0.0]\nsize = [1.6, 0.05, 0.5]\nrpy = [0, 0, 0.785398]\n\n'
+        for c in (0.9, -0.9)
+    )
+    text = text[: text.index("[[obstacle]]")] + walls + text[text.index("[collision]") :]
+    task = tmp_path / "walled.toml"
+    task.write_text(text)
+    result = runner.invoke(app, ["solve", str(task), "--output", str(tmp_path / "out"), "--quiet"])
+    assert result.exit_code == 3, result.output
+    line = " ".join(result.output.split())
+    assert "link 'link" in line and "mm inside the margin of obstacle[" in line, line
+    assert "no collision-free way around the obstacles was found" in line

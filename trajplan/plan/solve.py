@@ -38,6 +38,7 @@ from trajplan.plan.evaluate import (
     admissible_interval,
     binding_limit,
     dense_samples,
+    evaluate_profile,
     evaluate_profiles,
     evaluate_splines,
     sample_trajectory,
@@ -86,6 +87,60 @@ def diagnose_infeasibility(problem: Problem, violation: float) -> str:
         "no profile satisfies every limit (closest violation "
         f"{violation:.3g} in normalised units); raise the effort limits or the population and generations"
         + ("; the via points and obstacles constrain the path too" if constrained else "")
+    )
+
+
+EXPLAIN_STRETCH = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0)  # multiples of T* at which the least infeasible is timed
+EXPLAIN_LIMITS = 3  # broken joint limits named, the worst first
+
+
+def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, routes_tried: bool) -> str:
+    """What the search's least infeasible profile still breaks, and by how much, at the T where it breaks least
+    (README §5): the joint limits over 100 %, the obstacle it enters, with the advice that follows from them."""
+    xi = xi_grid(n_xi)
+    evaluation = evaluate_profile(problem, profile, n_xi)
+    Q = Derivatives(*(d[0] for d in (evaluation.Q.value, evaluation.Q.first, evaluation.Q.second, evaluation.Q.third)))
+    t_star = float(evaluation.admissible.t_star[0])
+    t_star = t_star if math.isfinite(t_star) and t_star > 0 else 1.0
+    timed = []
+    for stretch in EXPLAIN_STRETCH:
+        trajectory = sample_trajectory(problem, Q, xi, stretch * t_star)
+        usage = trajectory_usage(problem, trajectory)
+        timed.append((max(float(np.max(getattr(usage, kind), initial=0.0)) for kind in LIMIT_KINDS), trajectory, usage))
+    worst, trajectory, usage = min(timed, key=lambda entry: entry[0])
+    names = problem.robot.joint_names
+    broken = sorted(
+        ((float(use), kind, names[i]) for kind in LIMIT_KINDS for i, use in enumerate(getattr(usage, kind)) if use > 1),
+        reverse=True,
+    )
+    parts = [
+        f"the {kind} of joint '{name}' at {100 * use:.0f} % of its limit" for use, kind, name in broken[:EXPLAIN_LIMITS]
+    ]
+    if len(broken) > EXPLAIN_LIMITS:
+        parts.append(f"{len(broken) - EXPLAIN_LIMITS} more")
+    advice = []
+    if any(kind == "effort" for _, kind, _ in broken):
+        advice.append("raise the effort limits or lighten the payload: slower does not help the torques any further")
+    if any(kind == "position" for _, kind, _ in broken):
+        advice.append("the path leaves the position limits: widen them or move the via points")
+    if CLEARANCE.active(problem):
+        closest = closest_approach(problem.robot, problem.scene, trajectory.q)
+        if closest.distance < problem.scene.margin:
+            parts.append(
+                f"link '{closest.link}' {1000 * (problem.scene.margin - closest.distance):.3g} mm inside the margin "
+                f"of {closest.obstacle}"
+            )
+            advice.append(
+                "no collision-free way around the obstacles was found (RRT-Connect through the via points)"
+                if routes_tried
+                else "raise the population and generations"
+            )
+    if not parts:
+        return ""
+    return (
+        f"the least infeasible profile found, timed at T = {trajectory.t[-1]:.4g} s where it breaks least: "
+        + "; ".join(parts)
+        + ("; " + "; ".join(advice) if advice else "")
     )
 
 
@@ -258,11 +313,14 @@ def _solve_problem(
         stages=stages,
     )
     if best is None:
-        if raise_on_failure:
-            raise InfeasibleTaskError(failure)
         p = int(rank_order(result.population_fitness)[0])
         path, motion = decode(layout, result.population_genes[p : p + 1])
         least = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
+        if failure.startswith("no profile satisfies"):  # the generic reason: say what the closest profile breaks
+            explained = explain_least_infeasible(problem, least, settings.samples, problem.scene is not None)
+            failure = failure if not explained else f"no profile satisfies every limit: {explained}"
+        if raise_on_failure:
+            raise InfeasibleTaskError(failure)
         violation = float(result.population_fitness.violation[p])
         return Failure(reason=failure, violation=violation, profile=least, history=history, problem=problem)
     profile, evaluation, via_xi = best
