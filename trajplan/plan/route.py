@@ -39,17 +39,17 @@ class Route:
     segments: tuple[np.ndarray, ...]  # each (n_waypoints, n_dof), rad or m, from its first end to its last
 
 
-def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTES) -> tuple[Route, ...]:
+def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTES) -> tuple[Route, ...] | None:
     """Up to ``count`` collision-free ways through the via points, each planned afresh (they often pass the
-    obstacles on different sides); none when there is no obstacle, when the straight line is already clear, or when
-    no way is found within MAX_NODES per tree.
+    obstacles on different sides); None when none is needed (no obstacle, or the straight line already clear), none
+    when no way is found within MAX_NODES per tree.
 
     Each segment is planned on its own (start → via 1 → … → goal), keeping ``margin + ROUTE_PAD`` from every
     obstacle, or the margin alone where the pad closes the way.
     """
     scene = problem.scene
     if scene is None:
-        return ()
+        return None
     passed = [problem.start, *([] if problem.via is None else problem.via.q), problem.goal]
     ends = list(zip(passed[:-1], passed[1:]))
     lower, upper = _joint_box(problem, np.array(passed))
@@ -60,7 +60,7 @@ def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTE
     checks = [padded] if padded.slack(np.array(passed)).min() >= 0 else []
     checks.append(_Checker(problem, scene.margin, levers))
     if all(checks[0].edge(a, b) for a, b in ends):
-        return ()
+        return None
     routes: list[Route] = []
     while len(routes) < count and checks:
         check = checks[0]

@@ -94,9 +94,10 @@ EXPLAIN_STRETCH = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0)  # multiples of T*
 EXPLAIN_LIMITS = 3  # broken joint limits named, the worst first
 
 
-def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, routes_tried: bool) -> str:
+def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, no_way_around: bool) -> str:
     """What the search's least infeasible profile still breaks, and by how much, at the T where it breaks least
-    (README §5): the joint limits over 100 %, the obstacle it enters, with the advice that follows from them."""
+    (README §5): the joint limits over 100 %, the obstacle it enters, with the advice that follows from them
+    (``no_way_around``: the straight path is blocked and `trajplan.plan.route` found no way around it)."""
     xi = xi_grid(n_xi)
     evaluation = evaluate_profile(problem, profile, n_xi)
     Q = Derivatives(*(d[0] for d in (evaluation.Q.value, evaluation.Q.first, evaluation.Q.second, evaluation.Q.third)))
@@ -107,7 +108,7 @@ def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, rout
         trajectory = sample_trajectory(problem, Q, xi, stretch * t_star)
         usage = trajectory_usage(problem, trajectory)
         timed.append((max(float(np.max(getattr(usage, kind), initial=0.0)) for kind in LIMIT_KINDS), trajectory, usage))
-    worst, trajectory, usage = min(timed, key=lambda entry: entry[0])
+    _, trajectory, usage = min(timed, key=lambda entry: entry[0])
     names = problem.robot.joint_names
     broken = sorted(
         ((float(use), kind, names[i]) for kind in LIMIT_KINDS for i, use in enumerate(getattr(usage, kind)) if use > 1),
@@ -132,7 +133,7 @@ def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, rout
             )
             advice.append(
                 "no collision-free way around the obstacles was found (RRT-Connect through the via points)"
-                if routes_tried
+                if no_way_around
                 else "raise the population and generations"
             )
     if not parts:
@@ -249,7 +250,7 @@ def _solve_problem(
     # (their own stream: the GA's draws stay those of the seed alone).
     routes = routes_around(problem, np.random.default_rng([settings.seed, ROUTE_STREAM]))
     around = np.concatenate(
-        [np.zeros((0, layout.n_genes))] + [path_individuals(layout, r.segments)[:1] for r in routes]
+        [np.zeros((0, layout.n_genes))] + [path_individuals(layout, r.segments)[:1] for r in routes or ()]
     )
 
     def evaluate(genes: np.ndarray) -> Fitness:
@@ -317,7 +318,7 @@ def _solve_problem(
         path, motion = decode(layout, result.population_genes[p : p + 1])
         least = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
         if failure.startswith("no profile satisfies"):  # the generic reason: say what the closest profile breaks
-            explained = explain_least_infeasible(problem, least, settings.samples, problem.scene is not None)
+            explained = explain_least_infeasible(problem, least, settings.samples, no_way_around=routes == ())
             failure = failure if not explained else f"no profile satisfies every limit: {explained}"
         if raise_on_failure:
             raise InfeasibleTaskError(failure)

@@ -69,7 +69,7 @@ def test_the_same_seed_plans_the_same_routes(pick_place: Problem) -> None:
 
 
 def test_no_route_without_an_obstacle_on_the_way(pick_place: Problem) -> None:
-    assert routes_around(dataclasses.replace(pick_place, scene=None), np.random.default_rng(0)) == ()
+    assert routes_around(dataclasses.replace(pick_place, scene=None), np.random.default_rng(0)) is None
     # the obstacle moved far away: the straight line is clear, so the search's own seed is enough
     scene = pick_place.scene
     far = dataclasses.replace(
@@ -77,7 +77,7 @@ def test_no_route_without_an_obstacle_on_the_way(pick_place: Problem) -> None:
         spheres=dataclasses.replace(scene.obstacles.spheres, center=scene.obstacles.spheres.center + 50),
     )
     moved = dataclasses.replace(pick_place, scene=dataclasses.replace(scene, obstacles=far))
-    assert routes_around(moved, np.random.default_rng(0)) == ()
+    assert routes_around(moved, np.random.default_rng(0)) is None
 
 
 def test_the_levers_bound_how_far_any_body_moves(pick_place: Problem) -> None:
