@@ -68,7 +68,7 @@ IDLE_COST = 1e-3  # relative J: joints that need not move are put back at rest w
 FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints allows (rounding)
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 VIA_PASSES = 4  # corrections at most, each from the residual the last one left
-PAIR_ROUNDS = 3  # a stage is run again at most this many times less one, with the clearance pairs it came near
+PAIR_ROUNDS = 3  # runs of a stage at most: the first, then again with the clearance pairs its optimum broke
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,8 +297,9 @@ def refine_profile(
     # A basin's ranking can change with the knots (example 4: the straight line's is 1 % worse at 9 knots and 4 %
     # better at 17), so every distinct first-stage optimum within CARRY of the best goes on to the finer stages.
     carried = [r for r in first if r[2] <= (1 + CARRY) * first[0][2]]
-    # One of each basin: optima whose profiles differ by less than DISTINCT, or whose J ties (α = 1: the same T, set
-    # by a limit of one joint that the others' paths do not change; on the Panda in a box five seeds met one T).
+    # Once per basin: an optimum goes on only when its profile differs from every one before it by more than DISTINCT
+    # and its J does not tie theirs (α = 1: the same T, set by one joint's limit that the other joints' paths do not
+    # change; in the Panda's box cell five seeds met T = 1.5131 s, and each was refined at 17 knots).
     carried = [
         r
         for k, r in enumerate(carried)
