@@ -52,6 +52,34 @@ def terminal(stderr: bool = False) -> Console:
 TaskArgument = Annotated[Path, typer.Argument(help="Task file (TOML).", show_default=False)]
 
 
+# `solve` and `check` read a task file, MoveIt's files, or both (the options then replace the task's keys)
+OptionalTaskArgument = Annotated[
+    Path | None,
+    typer.Argument(help="Task file (TOML); optional with --request and --robot.", show_default=False),
+]
+
+
+REQUEST_OPTION = typer.Option(
+    "--request",
+    help="MoveIt motion-plan request (YAML): the start and goal where the task's [motion] gives none.",
+    show_default=False,
+)
+
+
+SCENE_OPTION = typer.Option(
+    "--scene", help="MoveIt planning scene (YAML): obstacles beside the task's own.", show_default=False
+)
+
+
+ROBOT_OPTION = typer.Option("--robot", help="The robot's URDF (default: the task's robot).", show_default=False)
+
+
+MARGIN_OPTION = typer.Option(
+    "--margin", min=0.0, help="Clearance kept from every obstacle, m (default: the task's collision.margin, 0.01).",
+    show_default=False,
+)  # fmt: skip
+
+
 REFINE_OPTION = typer.Option(
     "--refine/--no-refine",
     help="Refine the search's best locally (default: the task's optimizer.refine, true); "

@@ -12,11 +12,15 @@ from trajplan.cli.app import (
     DPI_OPTION,
     GENERATIONS_HELP,
     KNOTS_HELP,
+    MARGIN_OPTION,
     MAX_MEMORY_OPTION,
     POPULATION_HELP,
     REFINE_OPTION,
+    REQUEST_OPTION,
+    ROBOT_OPTION,
+    SCENE_OPTION,
     TASK_DEFAULT,
-    TaskArgument,
+    OptionalTaskArgument,
     app,
     memory_bound,
     progress_columns,
@@ -28,12 +32,16 @@ from trajplan.terms import DEFAULT_DPI
 if TYPE_CHECKING:
     from trajplan.plan.solution import Solution
     from trajplan.problem.bind import Problem
-    from trajplan.problem.spec import OptimizerSettings
+    from trajplan.problem.spec import OptimizerSettings, Task
 
 
 @app.command()
 def solve(
-    task_path: TaskArgument,
+    task_path: OptionalTaskArgument = None,
+    request: Annotated[Path | None, REQUEST_OPTION] = None,
+    scene: Annotated[Path | None, SCENE_OPTION] = None,
+    robot: Annotated[Path | None, ROBOT_OPTION] = None,
+    margin: Annotated[float | None, MARGIN_OPTION] = None,
     output: Annotated[
         Path | None,
         typer.Option("--output", "-o", help="Output folder (default: the task's output.directory, outputs/NAME)."),
@@ -69,7 +77,7 @@ def solve(
     """Plan the optimal motion of one task; write trajectory.h5 and the plots."""
     import trajplan
     from trajplan.io.result import check_result_folder, write_result
-    from trajplan.io.toml_task import load_task, with_overrides
+    from trajplan.io.toml_task import with_overrides
     from trajplan.plan.solve import reuse_freed_memory
 
     reuse_freed_memory()  # this process is the command's own
@@ -88,7 +96,7 @@ def solve(
             ).items()
             if v is not None
         }
-        task = with_overrides(load_task(task_path), **overrides)
+        task = with_overrides(_load(task_path, request, scene, robot, margin), **overrides)
         directory = output if output is not None else task.output.directory
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         checked = trajplan.check(task, max_memory=bound)  # before any generation: a task too large wastes no time
@@ -101,6 +109,26 @@ def solve(
         folder = write_result(directory, solution, task.output.format if plots else None, dpi=dpi)
         if not quiet:
             _print_summary(solution, folder)
+
+
+def _load(
+    task_path: Path | None, request: Path | None, scene: Path | None, robot: Path | None, margin: float | None
+) -> Task:
+    """The task file with the MoveIt options replacing its keys, or, with no task file, MoveIt's files alone."""
+    from trajplan.io.toml_task import load_task, moveit_task, with_task_overrides
+
+    if task_path is None:
+        if request is None or robot is None:
+            raise typer.BadParameter("give a task file, or --request and --robot", param_hint="TASK_PATH")
+        task = moveit_task(request, robot, scene)
+        files = {}
+    else:
+        task = load_task(task_path)
+        given = (("request", request), ("scene", scene), ("robot", robot))
+        files = {key: str(file.resolve()) for key, file in given if file is not None}
+    if margin is not None:
+        files["collision"] = {"margin": margin}
+    return with_task_overrides(task, **files) if files else task
 
 
 def _solve_with_progress(problem: Problem, settings: OptimizerSettings, quiet: bool) -> Solution:
@@ -167,17 +195,23 @@ def _print_summary(solution: Solution, folder: Path) -> None:
 
 
 @app.command()
-def check(task_path: TaskArgument, max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None) -> None:
+def check(
+    task_path: OptionalTaskArgument = None,
+    request: Annotated[Path | None, REQUEST_OPTION] = None,
+    scene: Annotated[Path | None, SCENE_OPTION] = None,
+    robot: Annotated[Path | None, ROBOT_OPTION] = None,
+    margin: Annotated[float | None, MARGIN_OPTION] = None,
+    max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None,
+) -> None:
     """Validate a task and its robot and print them; solve nothing."""
     from rich.table import Table
 
     import trajplan
-    from trajplan.io.toml_task import load_task
     from trajplan.plan.budget import format_size
 
     bound = memory_bound(max_memory)
     with reported():
-        task = load_task(task_path)
+        task = _load(task_path, request, scene, robot, margin)
         checked = trajplan.check(task, max_memory=bound)
         problem, memory = checked.problem, checked.memory
         model, limits = problem.robot, problem.limits
@@ -255,6 +289,8 @@ def _print_limit_sources(problem: Problem) -> None:
         typer.echo(f"{label}: {', '.join(kinds)}")
     if problem.ignored_limit_joints:
         typer.echo(f"limits file: joints not in the chain, ignored: {', '.join(problem.ignored_limit_joints)}")
+    if problem.ignored_request_joints:
+        typer.echo(f"request: joints not in the chain, ignored: {', '.join(problem.ignored_request_joints)}")
     rest = "q̇ = q̈ = 0" if problem.ends == "acceleration" else "q̇ = 0"
     typer.echo(f"ends: {problem.ends} ({rest} at t = 0 and t = T)")
     if problem.via is not None:

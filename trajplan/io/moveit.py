@@ -1,4 +1,5 @@
-"""MoveIt's `joint_limits.yaml` → the limits a task reads between the robot's and its own `[limits]`."""
+"""MoveIt's files, read as MoveIt writes them: `joint_limits.yaml` → the limits a task reads between the robot's and
+its own `[limits]`; a planning scene → obstacles; a motion-plan request → the start and the goal."""
 
 from __future__ import annotations
 
@@ -8,10 +9,23 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from trajplan.errors import TaskError, escaped, shorten
 from trajplan.files import read_bounded
 from trajplan.io.fields import boolean_field, number_field, string_field
-from trajplan.problem.spec import JointValues, LimitOverrides, LimitsFile
+from trajplan.problem.spec import (
+    MAX_OBSTACLE_SIZE,
+    MAX_OBSTACLES,
+    MIN_OBSTACLE_SIZE,
+    JointValues,
+    LimitOverrides,
+    LimitsFile,
+    MotionRequest,
+    Obstacle,
+    SceneFile,
+    obstacle_size,
+)
 
 # MoveIt's joint_limits.yaml (moveit_core's joint_limits_interface, as its setup assistant writes it): the keys of a
 # joint's entry that trajplan reads, and those it knows and leaves (MoveIt's own planning-time settings).
@@ -63,18 +77,7 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
     if not file.exists():
         raise TaskError(path, "limits_file", "an existing MoveIt joint_limits.yaml file", shorten(name))
     data = read_bounded(file, "MoveIt joint_limits.yaml", TaskError, LIMITS_FILE_MAX_BYTES)
-    import yaml  # deferred: only tasks with a limits file pay for PyYAML's import
-
-    try:
-        text = data.decode("utf-8")
-        _check_events(yaml.parse(text), file)
-        limits = yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        place = getattr(err, "problem_mark", None)
-        where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
-        raise TaskError(file, where, "valid YAML", str(err).splitlines()[0][:80]) from err
-    except RecursionError as err:
-        raise TaskError(file, "file", f"YAML nested at most {MAX_DEPTH} deep") from err
+    limits = _parse_yaml(data, file)
     if not isinstance(limits, dict) or not isinstance(limits.get("joint_limits"), dict):
         raise TaskError(file, "joint_limits", "a mapping from joint names to their limits (MoveIt's format)")
     unknown = sorted(set(limits) - set(_MOVEIT_TOP))
@@ -124,6 +127,22 @@ def read_limits_file(doc: Mapping[str, Any], folder: Path, path: Path) -> Limits
         if table
     }
     return LimitsFile(path=file, limits=LimitOverrides(**overrides), data=data)
+
+
+def _parse_yaml(data: bytes, file: Path) -> Any:
+    """The document of a MoveIt YAML file, read by the guarded loader (`_check_events`, `_loader`)."""
+    import yaml  # deferred: only tasks with a MoveIt file pay for PyYAML's import
+
+    try:
+        text = data.decode("utf-8")
+        _check_events(yaml.parse(text), file)
+        return yaml.load(text, Loader=_loader())  # noqa: S506 (a SafeLoader that refuses duplicate keys)
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        place = getattr(err, "problem_mark", None)
+        where = f"line {place.line + 1}, column {place.column + 1}" if place is not None else "file"
+        raise TaskError(file, where, "valid YAML", str(err).splitlines()[0][:80]) from err
+    except RecursionError as err:
+        raise TaskError(file, "file", f"YAML nested at most {MAX_DEPTH} deep") from err
 
 
 def _physical(value: float) -> bool:
@@ -186,3 +205,260 @@ def _loader() -> type:
             return _unique_mapping(self, node, deep)
 
     return UniqueKeyLoader
+
+
+# shape_msgs/SolidPrimitive: the type constants, as integers or (MotionBenchMaker, moveit_msgs' YAML) as names, and
+# the number of dimensions each takes: a box's edge lengths, a sphere's radius, a cylinder's or cone's
+# [height, radius] along its local z axis.
+_PRIMITIVE_TYPES = {1: "box", 2: "sphere", 3: "cylinder", 4: "cone"}
+_PRIMITIVE_DIMENSIONS = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}
+
+
+# moveit_msgs/CollisionObject's keys: those read, and those that carry nothing trajplan can use but do no harm.
+# Meshes and planes are refused when they hold anything (no exact distance to them).
+_OBJECT_KEYS = ("id", "pose", "primitives", "primitive_poses", "meshes", "mesh_poses", "planes", "plane_poses")
+_OBJECT_LEFT = ("header", "type", "operation", "subframe_names", "subframe_poses")
+
+
+_QUATERNION_MIN_NORM = 1e-6  # below it a quaternion's direction is noise: [0, 0, 0, 0] is a typo, not a rotation
+
+
+def read_scene_file(doc: Mapping[str, Any], folder: Path, path: Path) -> SceneFile | None:
+    """Read ``scene``: a MoveIt planning scene (``moveit_msgs/PlanningScene`` as YAML) relative to the task file.
+
+    Each primitive of ``world.collision_objects[]`` becomes an obstacle in the robot's base frame, at the object's
+    ``pose`` (where given) composed with the primitive's pose: a box stays a box (MoveIt's dimensions are full edge
+    lengths), a sphere a sphere, and a cylinder or a cone ``[height, radius]`` becomes the capsule that contains it
+    (its axis as the segment, its radius), overshooting by the two caps (docs, tasks: scene).
+
+    Raises
+    ------
+    TaskError
+        The file is missing or not YAML (naming the task's ``scene``), or a field is wrong (naming the scene file and
+        the YAML path: ``world.collision_objects[3].primitives[0].dimensions``); a mesh or plane object.
+    """
+    file = _moveit_file(doc, "scene", "MoveIt planning scene (YAML)", folder, path)
+    if file is None:
+        return None
+    data = read_bounded(file, "MoveIt planning scene (YAML)", TaskError)
+    scene = _parse_yaml(data, file)
+    world = scene.get("world") if isinstance(scene, dict) else None
+    objects = world.get("collision_objects", []) if isinstance(world, dict) else None
+    if not isinstance(objects, list):
+        raise TaskError(file, "world.collision_objects", "a list of collision objects (moveit_msgs/PlanningScene)")
+    obstacles: list[Obstacle] = []
+    for n, entry in enumerate(objects):
+        obstacles += _collision_object(entry, f"world.collision_objects[{n}]", file)
+        if len(obstacles) > MAX_OBSTACLES:
+            raise TaskError(file, "world.collision_objects", f"at most {MAX_OBSTACLES} primitives", "more")
+    return SceneFile(path=file, obstacles=tuple(obstacles), data=data)
+
+
+def _moveit_file(doc: Mapping[str, Any], key: str, what: str, folder: Path, path: Path) -> Path | None:
+    """The absolute path of the MoveIt file the task's ``key`` names, relative to the task file; None if absent."""
+    name = string_field(doc, key, None, path)
+    if name is None:
+        return None
+    file = (folder / name).resolve()
+    if not file.exists():
+        raise TaskError(path, key, f"an existing {what} file", shorten(name))
+    return file
+
+
+def _collision_object(entry: object, where: str, file: Path) -> list[Obstacle]:
+    """One ``moveit_msgs/CollisionObject``: its primitives as obstacles, named ``<file>:<id>`` (``[k]`` if several)."""
+    if not isinstance(entry, dict):
+        expected = "a collision object (a mapping with id, primitives, primitive_poses)"
+        raise TaskError(file, where, expected, shorten(entry))
+    unknown = sorted(set(entry) - set(_OBJECT_KEYS) - set(_OBJECT_LEFT), key=str)
+    if unknown:
+        raise TaskError(file, f"{where}.{escaped(unknown[0])}", "a key of moveit_msgs/CollisionObject")
+    name = entry.get("id", "")
+    if not isinstance(name, str):
+        raise TaskError(file, f"{where}.id", "a string", shorten(name))
+    label = f"{file.name}:{escaped(name) or where}"
+    for key in ("meshes", "planes"):
+        if entry.get(key):
+            raise TaskError(
+                file, f"{where}.{key}", f"box, sphere, cylinder or cone primitives only: object '{escaped(name)}' "
+                f"has {key} (give it as primitives)",
+            )  # fmt: skip
+    primitives, poses = entry.get("primitives", []), entry.get("primitive_poses", [])
+    for key, value in (("primitives", primitives), ("primitive_poses", poses)):
+        if not isinstance(value, list):
+            raise TaskError(file, f"{where}.{key}", "a list", shorten(value))
+    if len(poses) != len(primitives):
+        raise TaskError(
+            file, f"{where}.primitive_poses", f"one pose per primitive ({len(primitives)})", f"{len(poses)} poses"
+        )
+    placed = _pose(entry["pose"], f"{where}.pose", file) if "pose" in entry else np.eye(4)
+    obstacles = []
+    for k, (primitive, pose) in enumerate(zip(primitives, poses, strict=True)):
+        shape, dimensions = _primitive(primitive, f"{where}.primitives[{k}]", file)
+        frame = placed @ _pose(pose, f"{where}.primitive_poses[{k}]", file)  # object pose ∘ primitive pose
+        center, axes = frame[:3, 3], frame[:3, :3]
+        if not np.all(np.abs(center) <= MAX_OBSTACLE_SIZE):
+            raise TaskError(
+                file, f"{where}.primitive_poses[{k}].position", f"a position within ±{MAX_OBSTACLE_SIZE:g} m",
+                shorten(center.tolist()),
+            )  # fmt: skip
+        field_ = label if len(primitives) == 1 else f"{label}[{k}]"
+        for array in (center, axes):
+            array.setflags(write=False)
+        if shape == "box":
+            size = np.array(dimensions)
+            size.setflags(write=False)
+            obstacles.append(Obstacle(field=field_, shape="box", center=center, size=size, rotation=axes))
+        elif shape == "sphere":
+            obstacles.append(Obstacle(field=field_, shape="sphere", center=center, radius=dimensions[0]))
+        else:  # cylinder or cone, [height, radius] along z: the capsule on its axis contains it (a cone too)
+            height, radius = dimensions
+            half = 0.5 * height * axes[:, 2]
+            a, b = center - half, center + half
+            for array in (a, b):
+                array.setflags(write=False)
+            obstacles.append(Obstacle(field=field_, shape="capsule", a=a, b=b, radius=radius, stands_for=shape))
+    return obstacles
+
+
+def _primitive(primitive: object, where: str, file: Path) -> tuple[str, tuple[float, ...]]:
+    """A ``shape_msgs/SolidPrimitive``: its shape's name and its dimensions (m), checked."""
+    if not isinstance(primitive, dict):
+        raise TaskError(file, where, "a primitive (a mapping with type and dimensions)", shorten(primitive))
+    kind = primitive.get("type")
+    shape = _PRIMITIVE_TYPES.get(kind) if isinstance(kind, int) and not isinstance(kind, bool) else None
+    if isinstance(kind, str) and kind.lower() in _PRIMITIVE_DIMENSIONS:
+        shape = kind.lower()
+    if shape is None:
+        raise TaskError(
+            file, f"{where}.type", "a primitive type: box, sphere, cylinder, cone (or 1, 2, 3, 4)", shorten(kind)
+        )
+    extra = sorted(set(primitive) - {"type", "dimensions"}, key=str)
+    if extra:
+        raise TaskError(file, f"{where}.{escaped(extra[0])}", "only type and dimensions (shape_msgs/SolidPrimitive)")
+    if "dimensions" not in primitive:
+        raise TaskError(file, f"{where}.dimensions", f"the {shape}'s dimensions (required)")
+    raw, count = primitive["dimensions"], _PRIMITIVE_DIMENSIONS[shape]
+    meaning = {"box": "edge lengths x, y, z", "sphere": "radius"}.get(shape, "height, radius")
+    if not isinstance(raw, list) or len(raw) != count:
+        raise TaskError(file, f"{where}.dimensions", f"a list of {count} ({meaning}) for a {shape}", shorten(raw))
+    sizes = f"a size from {MIN_OBSTACLE_SIZE:g} to {MAX_OBSTACLE_SIZE:g} m"
+    return shape, tuple(
+        number_field(x, f"{where}.dimensions[{i}]", file, obstacle_size, sizes) for i, x in enumerate(raw)
+    )
+
+
+def _pose(pose: object, where: str, file: Path) -> np.ndarray:
+    """A ``geometry_msgs/Pose`` as a (4, 4) transform: position ``[x, y, z]`` and orientation ``[x, y, z, w]``
+    (lists, as MotionBenchMaker writes them, or mappings with those keys, as ``rostopic echo`` does)."""
+    if not isinstance(pose, dict) or set(pose) - {"position", "orientation"}:
+        raise TaskError(file, where, "a pose: a mapping with position and orientation", shorten(pose))
+    position = _components(pose.get("position", [0.0, 0.0, 0.0]), "xyz", f"{where}.position", file)
+    quaternion = _components(pose.get("orientation", [0.0, 0.0, 0.0, 1.0]), "xyzw", f"{where}.orientation", file)
+    norm = float(np.linalg.norm(quaternion))
+    if not norm >= _QUATERNION_MIN_NORM:
+        raise TaskError(file, f"{where}.orientation", "a quaternion [x, y, z, w] of non-zero norm", quaternion.tolist())
+    frame = np.eye(4)
+    frame[:3, :3] = quaternion_matrix(quaternion / norm)
+    frame[:3, 3] = position
+    return frame
+
+
+def _components(raw: object, names: str, where: str, file: Path) -> np.ndarray:
+    if isinstance(raw, dict) and set(raw) <= set(names):
+        raw = [raw.get(c, 0.0) for c in names]
+    if not isinstance(raw, list) or len(raw) != len(names):
+        listed = ", ".join(names)
+        raise TaskError(file, where, f"a list [{listed}] or a mapping with keys {listed}", shorten(raw))
+    return np.array([number_field(x, f"{where}[{i}]", file) for i, x in enumerate(raw)])
+
+
+def quaternion_matrix(quaternion: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a unit quaternion ``[x, y, z, w]`` (ROS's order; Hamilton's convention, as Eigen).
+
+    quaternion: shape (..., 4). Returns shape (..., 3, 3), the rotated frame's axes as columns.
+    """
+    x, y, z, w = np.moveaxis(np.asarray(quaternion, float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def read_request_file(doc: Mapping[str, Any], folder: Path, path: Path) -> MotionRequest | None:
+    """Read ``request``: a MoveIt motion-plan request (``moveit_msgs/MotionPlanRequest`` as YAML).
+
+    The start is ``start_state.joint_state`` (``name[]``, ``position[]``), the goal the joint constraints of
+    ``goal_constraints[0]`` (MoveIt's goals are alternatives: the first is planned to); the rest of the request
+    (planner, time, scaling factors, workspace) is MoveIt's planning settings and left.
+
+    Raises
+    ------
+    TaskError
+        The file is missing or not YAML (naming the task's ``request``), or a field is wrong (naming the request
+        file and the YAML path: ``goal_constraints[0].joint_constraints[2].position``).
+    """
+    file = _moveit_file(doc, "request", "MoveIt motion-plan request (YAML)", folder, path)
+    if file is None:
+        return None
+    data = read_bounded(file, "MoveIt motion-plan request (YAML)", TaskError)
+    request = _parse_yaml(data, file)
+    if not isinstance(request, dict):
+        raise TaskError(file, "file", "a motion-plan request (moveit_msgs/MotionPlanRequest)", shorten(request))
+    state = request.get("start_state")
+    joint_state = state.get("joint_state") if isinstance(state, dict) else None
+    where = "start_state.joint_state"
+    if not isinstance(joint_state, dict):
+        raise TaskError(file, where, "the start's joint state (name[], position[]) (required)", shorten(joint_state))
+    names, positions = joint_state.get("name"), joint_state.get("position")
+    if not isinstance(names, list):
+        raise TaskError(file, f"{where}.name", "a list of joint names", shorten(names))
+    if not isinstance(positions, list) or len(positions) != len(names):
+        expected = f"a list of {len(names)} positions (one per name)"
+        raise TaskError(file, f"{where}.position", expected, shorten(positions))
+    start_places = tuple(f"{where}.name[{k}]" for k in range(len(names)))
+    start = [
+        (_joint_name(name, place, file), number_field(q, f"{where}.position[{k}]", file))
+        for k, (name, q, place) in enumerate(zip(names, positions, start_places, strict=True))
+    ]
+    goals = request.get("goal_constraints")
+    if not isinstance(goals, list) or not goals or not isinstance(goals[0], dict):
+        raise TaskError(file, "goal_constraints", "a list of goal constraints (required)", shorten(goals))
+    where = "goal_constraints[0].joint_constraints"
+    constraints = goals[0].get("joint_constraints")
+    if not isinstance(constraints, list) or not constraints:
+        # position and orientation constraints would need inverse kinematics, which trajplan does not do
+        raise TaskError(file, where, "a list of joint constraints (a goal in joint space)", shorten(constraints))
+    goal, goal_places = [], []
+    for k, constraint in enumerate(constraints):
+        if not isinstance(constraint, dict) or "joint_name" not in constraint or "position" not in constraint:
+            expected = "a joint constraint with joint_name and position"
+            raise TaskError(file, f"{where}[{k}]", expected, shorten(constraint))
+        goal_places.append(f"{where}[{k}].joint_name")
+        goal.append(
+            (
+                _joint_name(constraint["joint_name"], goal_places[-1], file),
+                number_field(constraint["position"], f"{where}[{k}].position", file),
+            )
+        )
+    ends = []
+    for values, field_, places in ((start, "start_state.joint_state", start_places), (goal, where, goal_places)):
+        seen: dict[str, str] = {}
+        for (name, _), place in zip(values, places, strict=True):
+            if name in seen:
+                raise TaskError(file, place, f"each joint once (also at {seen[name]})", name)
+            seen[name] = place
+        ends.append(JointValues(field=field_, names=tuple(n for n, _ in values), values=tuple(v for _, v in values)))
+    return MotionRequest(
+        path=file, start=ends[0], goal=ends[1], start_places=start_places, goal_places=tuple(goal_places), data=data
+    )
+
+
+def _joint_name(name: object, place: str, file: Path) -> str:
+    if not isinstance(name, str) or not name:
+        raise TaskError(file, place, "a joint name", shorten(name))
+    return name

@@ -31,7 +31,7 @@ from trajplan.io.fields import (
     toml_float,
     vector_field,
 )
-from trajplan.io.moveit import read_limits_file
+from trajplan.io.moveit import read_limits_file, read_request_file, read_scene_file
 from trajplan.problem.spec import (
     DEFAULT_ALPHA,
     DEFAULT_BETA,
@@ -51,6 +51,9 @@ from trajplan.problem.spec import (
     DEFAULT_SEED,
     DEFAULT_STALL_GENERATIONS,
     DEFAULT_SURVIVAL,
+    MAX_OBSTACLE_SIZE,
+    MAX_OBSTACLES,
+    MIN_OBSTACLE_SIZE,
     REFINED_GENERATIONS,
     REFINED_POPULATION,
     REFINED_STALL_GENERATIONS,
@@ -67,6 +70,7 @@ from trajplan.problem.spec import (
     Reference,
     Task,
     ViaPoint,
+    obstacle_size,
 )
 from trajplan.terms import DEFAULT_ENDS, GRAVITY, PLOT_FORMATS, Ends, PlotFormat, Survival
 
@@ -115,6 +119,8 @@ _TOP_KEYS = (
     "reference",
     "obstacle",
     "collision",
+    "scene",
+    "request",
 )
 
 
@@ -144,15 +150,7 @@ _SEARCH_BUDGET_KEYS = ("population", "generations", "stall_generations")
 MAX_VIA_POINTS = 64  # via points per task (each adds a fixed knot per path segment and a variable to the refinement)
 
 
-MAX_OBSTACLES = 1000  # obstacles per task (the distance matrix is primitives × obstacles at every sample)
-
-
 MAX_LINK_SPHERES = 1000  # spheres of one [[collision.link]]
-
-
-# m: an obstacle's sizes (radius, edge) and coordinates. Below a micrometre a size is a typo (mm for m); beyond a
-# kilometre no arm reaches, and 1e300 overflows the distance computations after the whole solve.
-MIN_OBSTACLE_SIZE, MAX_OBSTACLE_SIZE = 1e-6, 1e3
 
 
 def load_task(source: Path | str | Mapping[str, Any], base_dir: Path | str | None = None) -> Task:
@@ -271,9 +269,14 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
         raise TaskError(path, "tip_link", "a link name", shorten(tip_link))
     gravity = vector_field(doc, "gravity", 3, GRAVITY, path, "gravity")
 
-    motion = table_field(doc, "motion", path, required=True)
+    request = read_request_file(doc, folder, path)
+    motion = table_field(doc, "motion", path, required=request is None)
     check_keys(motion, ("start", "goal", "ends", "via"), "motion", path)
-    start, goal = (_motion_end(motion, key, path) for key in ("start", "goal"))
+    # the task's own [motion] keys win over the request's
+    start, goal = (
+        getattr(request, key) if request is not None and key not in motion else _motion_end(motion, key, path)
+        for key in ("start", "goal")
+    )
     if start.names is None and goal.names is None and len(start.values) != len(goal.values):
         raise TaskError(
             path, "motion.goal", f"{len(start.values)} values (as many as motion.start)", shorten(list(goal.values))
@@ -306,7 +309,29 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
         via=_via_points(motion, path),
         obstacles=_obstacles(doc, path),
         collision=_collision(table_field(doc, "collision", path), path),
+        scene=read_scene_file(doc, folder, path),
+        request=request,
     )
+
+
+COMMAND_LINE_SOURCE = Path("<command line>")  # how errors name a task made of command-line files (`moveit_task`)
+
+
+def moveit_task(request: Path | str, robot: Path | str, scene: Path | str | None = None) -> Task:
+    """A task made of MoveIt's files alone, with no task file: the request's start and goal, the URDF's limits, the
+    scene's obstacles, every other key at its default; named after the request file (``request0001``).
+
+    Raises
+    ------
+    TaskError
+        As `load_task` for the keys ``request``, ``robot`` and ``scene``, naming ``<command line>``; a request
+        file whose stem is no folder name (field ``name``).
+    """
+    doc: dict[str, Any] = {"name": Path(request).stem, "robot": str(Path(robot).resolve())}
+    doc["request"] = str(Path(request).resolve())
+    if scene is not None:
+        doc["scene"] = str(Path(scene).resolve())
+    return parse_document(doc, _as_text(doc), COMMAND_LINE_SOURCE, Path.cwd())
 
 
 def with_overrides(task: Task, **overrides: int | float | None) -> Task:
@@ -513,15 +538,9 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
         if "size" in read and not np.all((read["size"] >= MIN_OBSTACLE_SIZE) & (read["size"] <= MAX_OBSTACLE_SIZE)):
             raise TaskError(path, f"{field_}.size", f"3 edge lengths {sizes}", shorten(list(read["size"])))
         if "radius" in keys:
-            read["radius"] = number_field(
-                entry["radius"], f"{field_}.radius", path, _obstacle_size, f"a radius {sizes}"
-            )
+            read["radius"] = number_field(entry["radius"], f"{field_}.radius", path, obstacle_size, f"a radius {sizes}")
         obstacles.append(Obstacle(field=field_, shape=shape, **read))
     return tuple(obstacles)
-
-
-def _obstacle_size(value: float) -> bool:
-    return MIN_OBSTACLE_SIZE <= value <= MAX_OBSTACLE_SIZE
 
 
 def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
@@ -701,12 +720,18 @@ def task_document(task: Task) -> dict[str, Any]:
     A task changed in memory (`with_overrides`, `dataclasses.replace`) is written into a result file this way, so
     that reading the result binds the task that was solved, not the stale text of its file. Paths are absolute.
     """
+    request = task.request
+    motion: dict[str, Any] = {
+        key: _joint_document(getattr(task, key))
+        for key in ("start", "goal")
+        if request is None or getattr(task, key) is not getattr(request, key)  # the request's are read from it again
+    }
     doc: dict[str, Any] = {
         "name": task.name,
         "description": task.description,
         "robot": str(task.robot_path),
         "gravity": [float(g) for g in task.gravity],
-        "motion": {"start": _joint_document(task.start), "goal": _joint_document(task.goal), "ends": task.ends},
+        "motion": motion | {"ends": task.ends},
         "objective": {"alpha": task.objective.alpha, "beta": task.objective.beta},
         "optimizer": {key: getattr(task.optimizer, key) for key in _OPTIMIZER_KEYS if key != "knots"},
         "output": {"directory": str(task.output.directory.resolve()), "format": task.output.format},
@@ -718,8 +743,10 @@ def task_document(task: Task) -> dict[str, Any]:
             {"q": _joint_document(v.q)} | ({} if v.tolerance is None else {"tolerance": _joint_document(v.tolerance)})
             for v in task.via
         ]
-    if task.limits_file is not None:
-        doc["limits_file"] = str(task.limits_file.path)
+    for key in ("limits_file", "scene", "request"):
+        file = getattr(task, key)
+        if file is not None:
+            doc[key] = str(file.path)
     for section, values in (("limits", task.limits), ("dynamics", task.dynamics)):
         table = {
             key: _joint_document(getattr(values, key))

@@ -39,6 +39,7 @@ class Problem:
     # file's name, "task" ([limits]), or "none" (no limit). `trajplan check` prints them.
     limit_sources: dict[str, tuple[str, ...]]
     ignored_limit_joints: tuple[str, ...] = ()  # joints the limits file names that the chain does not hold
+    ignored_request_joints: tuple[str, ...] = ()  # joints the MoveIt request names that the chain does not hold
     via: ViaPoints | None = None  # None: no via point
     scene: Scene | None = None  # the robot's primitives and the obstacles; None: no obstacle
     # (link, what stands for it) for every link of the URDF when there are obstacles: `trajplan check` lists them
@@ -105,8 +106,7 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
             f"beta = 1 when joints lack a velocity limit (power is normalised by it): {no_velocity}",
             beta,
         )
-    start = task.start.resolve(names, path)
-    goal = task.goal.resolve(names, path)
+    (start, goal), off_chain = _ends(task, robot)
     if np.all(np.abs(goal - start) <= STILL):
         raise TaskError(path, "motion.goal", "a goal different from the start (nothing to plan)", task.goal.values)
     for field, q in (("motion.start", start), ("motion.goal", goal)):
@@ -148,10 +148,44 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
         ends=task.ends,
         limit_sources=sources,
         ignored_limit_joints=ignored,
+        ignored_request_joints=off_chain,
         via=via,
         scene=scene,
         link_geometry=link_geometry,
     )
+
+
+def _ends(task: Task, robot: RobotModel) -> tuple[tuple[np.ndarray, np.ndarray], tuple[str, ...]]:
+    """The start and the goal in chain order, and the request's joints off the chain (ignored: the fingers).
+
+    An end the MoveIt request gives may name any joint of the URDF (its fingers, fixed in a spherized Panda); a name
+    that is no joint of the URDF at all is a misspelling, refused with the closest name.
+
+    Raises
+    ------
+    TaskError
+        Naming the request file and the YAML place (``start_state.joint_state.name[8]``) of an unknown joint, or a
+        chain joint the request leaves out.
+    """
+    names, request = robot.joint_names, task.request
+    resolved, off_chain = [], []
+    for key in ("start", "goal"):
+        values: JointValues = getattr(task, key)
+        if request is None or values is not getattr(request, key):
+            resolved.append(values.resolve(names, task.path))
+            continue
+        places = request.start_places if key == "start" else request.goal_places
+        for name, place in zip(values.names or (), places, strict=True):
+            if name in names or name in robot.urdf_joints:
+                continue
+            close = difflib.get_close_matches(name, robot.urdf_joints, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise TaskError(request.path, place, f"a joint of {robot.path.name}{hint}", escaped(name))
+        kept = [(n, v) for n, v in zip(values.names or (), values.values, strict=True) if n in names]
+        off_chain += [n for n in values.names or () if n not in names]
+        on_chain = JointValues(field=values.field, names=tuple(n for n, _ in kept), values=tuple(v for _, v in kept))
+        resolved.append(on_chain.resolve(names, request.path))
+    return (resolved[0], resolved[1]), tuple(dict.fromkeys(off_chain))
 
 
 def _via_points(task: Task, names: tuple[str, ...], limits: JointLimits) -> ViaPoints | None:

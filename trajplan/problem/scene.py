@@ -39,7 +39,11 @@ def _rotation_rpy(rpy: np.ndarray) -> np.ndarray:
 
 
 def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str, ...]]:
-    """The task's obstacles as `trajplan.collision.Obstacles` (spheres, then boxes, then capsules) and their names."""
+    """The task's obstacles as `trajplan.collision.Obstacles` (spheres, then boxes, then capsules) and their names.
+
+    A name says what a capsule stands for when the file gave another shape: ``scene.yaml:Can1 (capsule containing
+    the cylinder)``.
+    """
     by_shape = {shape: [o for o in obstacles if o.shape == shape] for shape in ("sphere", "box", "capsule")}
     spheres, boxes, capsules = (by_shape[shape] for shape in ("sphere", "box", "capsule"))
     return (
@@ -50,7 +54,7 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
             boxes=Boxes(
                 np.array([o.center for o in boxes]),
                 np.array([0.5 * o.size for o in boxes]),
-                np.array([_rotation_rpy(o.rpy) for o in boxes]),
+                np.array([_rotation_rpy(o.rpy) if o.rotation is None else o.rotation for o in boxes]),
             )
             if boxes
             else None,
@@ -62,7 +66,10 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
             if capsules
             else None,
         ),
-        tuple(f"{o.field} ({o.shape})" for o in spheres + boxes + capsules),
+        tuple(
+            f"{o.field} ({o.shape}" + (f" containing the {o.stands_for}" if o.stands_for else "") + ")"
+            for o in spheres + boxes + capsules
+        ),
     )
 
 
@@ -88,7 +95,7 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
                 task.path, f"{entry.field}.name", f"a link of {model.path.name} ({', '.join(geometry.link_names)})",
                 entry.name,
             )  # fmt: skip
-    if not task.obstacles:
+    if not task.all_obstacles:
         return None, ()
     sphere_body, sphere_center, sphere_radius, sphere_link = [], [], [], []
     capsule_body, capsule_a, capsule_b, capsule_radius, capsule_link = [], [], [], [], []
@@ -145,7 +152,7 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
             f"geometry for every moving link when there are obstacles: {len(missing)} link(s) lack it: {listed} "
             f'(give each [[collision.link]] name = "{missing[0]}", spheres = [[x, y, z, r], ...] in its frame)',
         )
-    obstacles, names = obstacle_set(task.obstacles)
+    obstacles, names = obstacle_set(task.all_obstacles)
 
     def frozen(values: list, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
         array = np.array(values, dtype=dtype).reshape(shape)

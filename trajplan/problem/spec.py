@@ -289,6 +289,19 @@ ObstacleShape = Literal["sphere", "box", "capsule"]
 DEFAULT_MARGIN = 0.01  # m: the clearance every robot body keeps from every obstacle ([collision] margin)
 
 
+MAX_OBSTACLES = 1000  # obstacles per task (the distance matrix is primitives × obstacles at every sample)
+
+
+# m: an obstacle's sizes (radius, edge) and coordinates, from a task or a MoveIt scene. Below a micrometre a size is a
+# typo (mm for m); beyond a kilometre no arm reaches, and 1e300 overflows the distance computations after the solve.
+MIN_OBSTACLE_SIZE, MAX_OBSTACLE_SIZE = 1e-6, 1e3
+
+
+def obstacle_size(value: float) -> bool:
+    """Whether ``value`` (m) is a plausible size of an obstacle (a radius, an edge, a height)."""
+    return MIN_OBSTACLE_SIZE <= value <= MAX_OBSTACLE_SIZE
+
+
 @dataclass(frozen=True, eq=False)
 class ViaPoint:
     """A configuration the path passes through, in motion, at a time the optimiser chooses (``[[motion.via]]``)."""
@@ -310,6 +323,35 @@ class Obstacle:
     rpy: np.ndarray | None = None  # (3,) rad, roll-pitch-yaw of the box's axes (URDF's convention): box
     a: np.ndarray | None = None  # (3,) m, the axis's ends: capsule
     b: np.ndarray | None = None
+    # (3, 3), the box's axes as columns, given instead of rpy: a MoveIt scene's quaternion, kept exact (rpy is
+    # singular at pitch ±π/2, where a quaternion is not)
+    rotation: np.ndarray | None = None
+    stands_for: str = ""  # what the file gave when the shape is not it ("cylinder"): `trajplan check` names it
+
+
+@dataclass(frozen=True, eq=False)
+class SceneFile:
+    """Obstacles read from a MoveIt planning scene (``scene``): its collision objects' primitives, in file order."""
+
+    path: Path  # absolute
+    obstacles: tuple[Obstacle, ...]
+    data: bytes = b""  # the file's bytes as read: a result stores them, so that it travels without the file
+
+
+@dataclass(frozen=True, eq=False)
+class MotionRequest:
+    """The start and goal of a MoveIt motion-plan request (``request``): tables by joint name, in file order.
+
+    They may name joints the chain does not hold (the fingers): `trajplan.problem` ignores those the URDF has.
+    """
+
+    path: Path  # absolute
+    start: JointValues  # start_state.joint_state
+    goal: JointValues  # goal_constraints[0].joint_constraints
+    # the YAML path of each joint's name, for messages: start_state.joint_state.name[8], ...
+    start_places: tuple[str, ...] = ()
+    goal_places: tuple[str, ...] = ()
+    data: bytes = b""
 
 
 @dataclass(frozen=True, eq=False)
@@ -352,5 +394,12 @@ class Task:
     output: OutputSettings
     reference: Reference | None
     via: tuple[ViaPoint, ...] = ()  # in the order they are passed
-    obstacles: tuple[Obstacle, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()  # the task's own [[obstacle]]s
     collision: CollisionSettings = CollisionSettings()
+    scene: SceneFile | None = None  # a MoveIt planning scene's obstacles, beside the task's own
+    request: MotionRequest | None = None  # a MoveIt request: start and goal where [motion] gives none
+
+    @property
+    def all_obstacles(self) -> tuple[Obstacle, ...]:
+        """The task's own obstacles, then the scene's."""
+        return self.obstacles + (self.scene.obstacles if self.scene is not None else ())
