@@ -61,13 +61,16 @@ OptionalTaskArgument = Annotated[
 
 REQUEST_OPTION = typer.Option(
     "--request",
-    help="MoveIt motion-plan request (YAML): the start and goal where the task's [motion] gives none.",
+    help="MoveIt motion-plan request (YAML): the start and goal where the task's [motion] gives none "
+    "(default: the task's request, none).",
     show_default=False,
 )
 
 
 SCENE_OPTION = typer.Option(
-    "--scene", help="MoveIt planning scene (YAML): obstacles beside the task's own.", show_default=False
+    "--scene",
+    help="MoveIt planning scene (YAML): obstacles beside the task's own (default: the task's scene, none).",
+    show_default=False,
 )
 
 
