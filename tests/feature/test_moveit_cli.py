@@ -57,7 +57,20 @@ def test_a_bad_moveit_file_is_one_line_exit_1_and_nothing_written(
 
 @pytest.mark.slow
 def test_solve_plans_a_bookshelf_problem_from_moveit_s_files(tmp_path: Path) -> None:
+    # solved from copies of MoveIt's files, which are then removed: the result stores their bytes and verifies alone
+    copies = tmp_path / "moveit"
+    copies.mkdir()
+    shelf = []
+    for arg in SHELF:
+        if arg.startswith("--"):
+            shelf.append(arg)
+        else:
+            (copies / Path(arg).name).write_bytes(Path(arg).read_bytes())
+            shelf.append(str(copies / Path(arg).name))
     output = tmp_path / "out"
-    result = runner.invoke(app, ["solve", *SHELF, "-o", str(output), "--no-plots", "--quiet", "--generations", "10"])
+    result = runner.invoke(app, ["solve", *shelf, "-o", str(output), "--no-plots", "--quiet", "--generations", "10"])
     assert result.exit_code == 0, result.output
-    assert (output / "trajectory.h5").is_file()
+    for copy in copies.iterdir():
+        copy.unlink()
+    verified = runner.invoke(app, ["verify", str(output / "trajectory.h5")])
+    assert verified.exit_code == 0, verified.output

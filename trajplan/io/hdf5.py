@@ -15,7 +15,7 @@ import h5py
 import numpy as np
 
 from trajplan.errors import InputError, Verbatim, escaped, shorten
-from trajplan.files import open_regular
+from trajplan.files import MAX_INPUT_BYTES, open_regular
 from trajplan.io.atomic import atomic_file, reported_as_output_error
 from trajplan.io.moveit import LIMITS_FILE_MAX_BYTES
 from trajplan.io.toml_task import (
@@ -108,6 +108,8 @@ _LAYOUT: dict[str, tuple[str, int]] = {
     },
     "/files/robot": ("bytes", 1),
     "/files/limits": ("bytes", 1),
+    "/files/scene": ("bytes", 1),
+    "/files/request": ("bytes", 1),
     "/profile/ordinates": ("finite", 2),
     "/profile/path_ordinates": ("finite", 2),
     "/profile/motion_ordinates": ("finite", 1),
@@ -157,6 +159,8 @@ _MOST = {
     "/profile/motion_ordinates": MAX_REFINE_KNOTS,
     "/files/robot": MAX_URDF_BYTES,
     "/files/limits": LIMITS_FILE_MAX_BYTES,
+    "/files/scene": MAX_INPUT_BYTES,
+    "/files/request": MAX_INPUT_BYTES,
     "/optimizer/@samples": MAX_SAMPLES,
     "/optimizer/@dense_samples": _MAX_DENSE,
     "/optimizer/@population": MAX_POPULATION,
@@ -396,9 +400,11 @@ def _write(f: h5py.File, s: Solution) -> None:
     stored = f.create_group("files")
     if s.problem is not None and s.problem.robot.urdf_bytes:
         stored.create_dataset("robot", data=np.frombuffer(s.problem.robot.urdf_bytes, dtype=np.uint8))
-    limits_file = s.problem.task.limits_file if s.problem is not None else None
-    if limits_file is not None and limits_file.data:
-        stored.create_dataset("limits", data=np.frombuffer(limits_file.data, dtype=np.uint8))
+    task = s.problem.task if s.problem is not None else None
+    for name, read in (("limits", "limits_file"), ("scene", "scene"), ("request", "request")):
+        source = getattr(task, read, None)
+        if source is not None and source.data:
+            stored.create_dataset(name, data=np.frombuffer(source.data, dtype=np.uint8))
     profile = f.create_group("profile")
     if isinstance(s.profile, SplineProfile):
         profile.attrs["kind"] = "spline"
