@@ -50,10 +50,11 @@ BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
 # re-check compute them by blocks of CLEARANCE_BLOCK pair-samples; the refinement's distance rows, on a grid
 # CLEARANCE_REFINE times denser, at once, with their Jacobian per variable.
 CLEARANCE_PER_PAIR = 330
-# The broad phase (`near_distances`) before them: ~8.7 float64 per pair-sample measured with tracemalloc on the Panda
-# at a table (58 × 12 pairs, 14 individuals × 101 samples), rounded up by a third. Only the near pairs' exact
-# distances cost CLEARANCE_PER_PAIR, by chunks of at most EXACT_CHUNK.
-BROAD_PER_PAIR = 12
+# The broad phase (`near_distances`) before them: ~5.4 float64 per pair-sample measured with tracemalloc on the Panda
+# at a table (58 × 12 pairs, 14 individuals × 101 samples; 8.7 before a box's slabs were bounded only for the pairs
+# its sphere leaves near), rounded up by a third. Only the near pairs' exact distances cost CLEARANCE_PER_PAIR, by
+# chunks of at most EXACT_CHUNK.
+BROAD_PER_PAIR = 7
 # What the process holds besides the solve's arrays: the interpreter, numpy, scipy, the robot loader (yourdfpy,
 # trimesh), h5py and matplotlib. Measured: the peak resident size of `trajplan solve` of example 1 at its default
 # settings (arrays of ~5 MB) is 200 MB (`/usr/bin/time -v`).
