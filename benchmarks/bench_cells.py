@@ -32,7 +32,8 @@ if result.success:
     check = trajplan.verify(result)
     out |= {"T": result.T, "ok": check.ok, "problems": list(check.problems[:2]),
             "clearance": None if result.clearance is None else result.clearance.distance,
-            "search": result.history.search_time, "stages": len(result.history.stages)}
+            "search": result.history.search_time, "stages": len(result.history.stages),
+            "route": result.history.route_time}
 else:
     out |= {"reason": result.reason[:120]}
 print(json.dumps(out))
@@ -42,8 +43,8 @@ print(json.dumps(out))
 def main(folder: Path, selection: list[str], timeout: float) -> None:
     tasks = sorted(p for p in folder.glob("*.toml") if not selection or any(s in p.stem for s in selection))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
-    header = ("T [s]", "verify", "clear [m]", "wall [s]", "search", "RSS")
-    print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, (8, 7, 10, 9, 7, 8))))
+    header = ("T [s]", "verify", "clear [m]", "wall [s]", "search", "route", "RSS")
+    print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, (8, 7, 10, 9, 7, 6, 8))))
     for task in tasks:
         started = time.perf_counter()
         try:
@@ -63,10 +64,11 @@ def main(folder: Path, selection: list[str], timeout: float) -> None:
             clearance = "-" if r["clearance"] is None else f"{r['clearance']:.4f}"
             print(
                 f"{task.stem:34} {'solved':10} {r['T']:8.4f} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
-                f"{r['search']:7.1f} {rss:>8}"
+                f"{r['search']:7.1f} {r['route']:6.1f} {rss:>8}"
             )
         else:
-            print(f"{task.stem:34} {'infeasible':10} {'':>8} {'':>7} {'':>10} {r['wall']:9.1f} {'':>7} {rss:>8}")
+            blank = f"{'':>8} {'':>7} {'':>10}"
+            print(f"{task.stem:34} {'infeasible':10} {blank} {r['wall']:9.1f} {'':>7} {'':>6} {rss:>8}")
             print(f"    {r['reason']}")
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
 

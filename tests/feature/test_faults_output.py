@@ -526,6 +526,8 @@ ITEMS = sorted(
                 "refine",
                 "refine_knots",
                 "refine_tolerance",
+                "route_time",
+                "routes",
                 "samples",
                 "search_J",
                 "search_T",

@@ -31,6 +31,12 @@ def test_one_blas_thread_or_several_give_identical_datasets(tmp_path: Path) -> N
     with h5py.File(files[0]) as one, h5py.File(files[1]) as two:
         first, second = _items(one), _items(two)
     assert sorted(first) == sorted(second)
-    timing = {"/optimizer/@wall_time", "/optimizer/@search_time", "/optimizer/stages/seconds", "/integrity/@sha256"}
+    timing = {
+        "/optimizer/@wall_time",
+        "/optimizer/@search_time",
+        "/optimizer/@route_time",
+        "/optimizer/stages/seconds",
+        "/integrity/@sha256",
+    }
     for key in sorted(set(first) - timing):
         assert np.array_equal(np.asarray(first[key]), np.asarray(second[key])), key

@@ -170,6 +170,13 @@ def _print_summary(solution: Solution, folder: Path) -> None:
             else f"no feasible profile ({history.search_time:.2f} s): the refinement started from the least infeasible",
         ),
     ]
+    if history.routes:
+        rows.append(
+            (
+                "ways around",
+                f"{history.routes} planned in {history.route_time:.2f} s (RRT-Connect), seeds of the search",
+            )
+        )
     for k, t in enumerate(solution.via_times):
         rows.append((f"via[{k}] passed at [s]", f"{t:.6g}"))
     if solution.clearance is not None:

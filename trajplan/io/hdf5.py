@@ -55,6 +55,8 @@ _HISTORY_ATTRS = {
     "search_J": float,
     "search_time": float,
 }
+# Added in 0.3 (the ways around the obstacles): files written before lack them, and read them as none.
+_OPTIONAL_HISTORY_ATTRS = {"routes": (int, 0), "route_time": (float, 0.0)}
 
 
 INTEGRITY = "integrity"  # group of one attribute, sha256: a JSON table item → SHA-256 of its bytes
@@ -122,6 +124,10 @@ _LAYOUT: dict[str, tuple[str, int]] = {
     **{f"/solution/usage/{kind}": ("number", 1) for kind in LIMIT_KINDS},
     **{f"/optimizer/@{field.name}": (_SETTING_KIND[field.type], 0) for field in dataclasses.fields(SolveSettings)},
     **{f"/optimizer/@{name}": ("int" if read is int else "number", 0) for name, read in _HISTORY_ATTRS.items()},
+    **{
+        f"/optimizer/@{name}": ("int" if read is int else "number", 0)
+        for name, (read, _) in _OPTIONAL_HISTORY_ATTRS.items()
+    },
     **{f"/optimizer/{name}": ("number", 1) for name in ("best", "mean", "feasible")},
     **{f"/optimizer/stages/{field.name}": ("number", 1) for field in dataclasses.fields(RefinementStage)},
     "/optimizer/stages/status": ("text", 1),
@@ -438,7 +444,7 @@ def _write(f: h5py.File, s: Solution) -> None:
         usage.create_dataset(kind, data=getattr(s.usage, kind))
     optimizer = f.create_group("optimizer")
     optimizer.attrs.update(dataclasses.asdict(s.settings))
-    optimizer.attrs.update({name: getattr(s.history, name) for name in _HISTORY_ATTRS})
+    optimizer.attrs.update({name: getattr(s.history, name) for name in (*_HISTORY_ATTRS, *_OPTIONAL_HISTORY_ATTRS)})
     optimizer.create_dataset("best", data=s.history.best)
     optimizer.create_dataset("mean", data=s.history.mean)
     optimizer.create_dataset("feasible", data=s.history.feasible)
@@ -598,6 +604,10 @@ def _read(items: Mapping[str, object], bind: Bind) -> Solution:
         feasible=item("/optimizer/feasible"),
         stages=stages,
         **{name: read(item(f"/optimizer/@{name}")) for name, read in _HISTORY_ATTRS.items()},
+        **{
+            name: read(items[f"/optimizer/@{name}"]) if f"/optimizer/@{name}" in items else default
+            for name, (read, default) in _OPTIONAL_HISTORY_ATTRS.items()
+        },
     )
     settings = SolveSettings(
         **{

@@ -79,6 +79,8 @@ class History:
     search_J: float = float("nan")
     search_time: float = float("nan")  # s: the search and its dense re-check
     stages: tuple[RefinementStage, ...] = ()  # the refinement's, in order; none when it is off
+    routes: int = 0  # ways around the obstacles planned (`trajplan.plan.route`), seeds of the search
+    route_time: float = 0.0  # s: planning them, part of search_time
 
 
 @dataclass(frozen=True, eq=False)

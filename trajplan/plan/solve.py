@@ -94,10 +94,10 @@ EXPLAIN_STRETCH = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0)  # multiples of T*
 EXPLAIN_LIMITS = 3  # broken joint limits named, the worst first
 
 
-def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, no_way_around: bool) -> str:
+def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, no_way_around: float | None) -> str:
     """What the search's least infeasible profile still breaks, and by how much, at the T where it breaks least
     (README §5): the joint limits over 100 %, the obstacle it enters, with the advice that follows from them
-    (``no_way_around``: the straight path is blocked and `trajplan.plan.route` found no way around it)."""
+    (``no_way_around``: the seconds `trajplan.plan.route` spent finding no way around a blocked straight path)."""
     xi = xi_grid(n_xi)
     evaluation = evaluate_profile(problem, profile, n_xi)
     Q = Derivatives(*(d[0] for d in (evaluation.Q.value, evaluation.Q.first, evaluation.Q.second, evaluation.Q.third)))
@@ -132,8 +132,9 @@ def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, no_w
                 f"of {closest.obstacle}"
             )
             advice.append(
-                "no collision-free way around the obstacles was found (RRT-Connect through the via points)"
-                if no_way_around
+                f"no collision-free way around the obstacles was found in {no_way_around:.1f} s (RRT-Connect through "
+                "the via points)"
+                if no_way_around is not None
                 else "raise the population and generations"
             )
     if not parts:
@@ -249,6 +250,7 @@ def _solve_problem(
     # With an obstacle on the straight line, ways around it join the seeds, each with the rest-to-rest cubic motion
     # (their own stream: the GA's draws stay those of the seed alone).
     routes = routes_around(problem, np.random.default_rng([settings.seed, ROUTE_STREAM]))
+    route_time = time.perf_counter() - started
     around = np.concatenate(
         [np.zeros((0, layout.n_genes))] + [path_individuals(layout, r.segments)[:1] for r in routes or ()]
     )
@@ -312,13 +314,16 @@ def _solve_problem(
         search_J=search_J,
         search_time=search_time,
         stages=stages,
+        routes=len(routes or ()),
+        route_time=route_time,
     )
     if best is None:
         p = int(rank_order(result.population_fitness)[0])
         path, motion = decode(layout, result.population_genes[p : p + 1])
         least = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
         if failure.startswith("no profile satisfies"):  # the generic reason: say what the closest profile breaks
-            explained = explain_least_infeasible(problem, least, settings.samples, no_way_around=routes == ())
+            no_way = route_time if routes == () else None
+            explained = explain_least_infeasible(problem, least, settings.samples, no_way_around=no_way)
             failure = failure if not explained else f"no profile satisfies every limit: {explained}"
         if raise_on_failure:
             raise InfeasibleTaskError(failure)

@@ -67,3 +67,15 @@ def test_missing_fields_are_named(solution: Solution, tmp_path: Path) -> None:
         read_solution(path)
     with pytest.raises(InputError, match="expected an existing trajectory.h5"):
         read_solution(tmp_path / "none.h5")
+
+
+def test_the_ways_around_are_stored_and_a_file_without_them_reads_as_none(solution: Solution, tmp_path: Path) -> None:
+    import h5py
+
+    planned = dataclasses.replace(solution, history=dataclasses.replace(solution.history, routes=3, route_time=0.25))
+    path = write_solution(tmp_path / "t.h5", planned)
+    _assert_same(read_solution(path), planned)
+    with h5py.File(path, "r+") as f:  # as a file of 0.3 before the ways around
+        del f["optimizer"].attrs["routes"], f["optimizer"].attrs["route_time"]
+    read = read_solution(path)
+    assert (read.history.routes, read.history.route_time) == (0, 0.0)
