@@ -5,6 +5,10 @@ the wall time of the solve and the peak memory of its process.
 Run: ``python benchmarks/bench_cells.py DIR [--timeout S] [NAME_SUBSTRING ...]``. Each task runs in a fresh process
 (``python -c``), so its peak resident size is its own; the machine's load is printed before and after, since the
 times depend on it. No assertions: the tests check the numbers, this measures.
+
+With ``--robot URDF``, DIR is a folder of MoveIt problems instead (MotionBenchMaker's layout: ``<scene>/requestNNNN
+.yaml`` beside ``<scene>/sceneNNNN.yaml``, searched recursively), each solved as ``trajplan solve --request --scene
+--robot --margin M`` would (``--margin``, default 0: a grasp's goal nearly touches its object).
 """
 
 from __future__ import annotations
@@ -24,8 +28,14 @@ warnings.simplefilter("ignore")
 import trajplan
 from trajplan.plan.solve import reuse_freed_memory
 reuse_freed_memory()
+if len(sys.argv) > 2:  # a MoveIt problem: request, scene, robot, margin
+    from trajplan.io.toml_task import moveit_task, with_task_overrides
+    task = moveit_task(sys.argv[1], sys.argv[3], sys.argv[2])
+    task = with_task_overrides(task, collision={"margin": float(sys.argv[4])})
+else:
+    task = trajplan.load_task(sys.argv[1])
 started = time.perf_counter()
-result = trajplan.solve(sys.argv[1], raise_on_failure=False)
+result = trajplan.solve(task, raise_on_failure=False)
 wall = time.perf_counter() - started
 out = {"wall": wall, "success": result.success, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 if result.success:
@@ -40,36 +50,51 @@ print(json.dumps(out))
 """
 
 
-def main(folder: Path, selection: list[str], timeout: float) -> None:
-    tasks = sorted(p for p in folder.glob("*.toml") if not selection or any(s in p.stem for s in selection))
+def _problems(folder: Path, robot: Path | None, margin: float) -> list[tuple[str, list[str]]]:
+    """(name, arguments of the one-solve script) of every task file, or with ``robot`` every MoveIt problem."""
+    if robot is None:
+        return [(p.stem, [str(p)]) for p in sorted(folder.glob("*.toml"))]
+    problems = []
+    for request in sorted(folder.rglob("request*.yaml")):
+        scene = request.with_name(request.name.replace("request", "scene"))
+        name = f"{request.parent.name}-{request.stem.removeprefix('request')}"
+        problems.append((name, [str(request), str(scene), str(robot.resolve()), str(margin)]))
+    return problems
+
+
+def main(folder: Path, selection: list[str], timeout: float, robot: Path | None = None, margin: float = 0.0) -> None:
+    tasks = [(n, a) for n, a in _problems(folder, robot, margin) if not selection or any(s in n for s in selection)]
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
     header = ("T [s]", "verify", "clear [m]", "wall [s]", "search", "route", "RSS")
     print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, (8, 7, 10, 9, 7, 6, 8))))
-    for task in tasks:
+    solved = 0
+    for name, arguments in tasks:
         started = time.perf_counter()
         try:
             done = subprocess.run(
-                [sys.executable, "-c", _ONE, str(task)], capture_output=True, text=True, timeout=timeout, check=False
+                [sys.executable, "-c", _ONE, *arguments], capture_output=True, text=True, timeout=timeout, check=False
             )
         except subprocess.TimeoutExpired:
-            print(f"{task.stem:34} {'timeout':10} {'':>8} {'':>7} {'':>10} {time.perf_counter() - started:9.1f}")
+            print(f"{name:34} {'timeout':10} {'':>8} {'':>7} {'':>10} {time.perf_counter() - started:9.1f}")
             continue
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["?"])[-1]
-            print(f"{task.stem:34} {'error':10} {last[:60]}")
+            print(f"{name:34} {'error':10} {last[:60]}")
             continue
         r = json.loads(done.stdout.strip().splitlines()[-1])
         rss = f"{r['rss'] / 2**20:.0f} MB"
         if r["success"]:
+            solved += r["ok"]
             clearance = "-" if r["clearance"] is None else f"{r['clearance']:.4f}"
             print(
-                f"{task.stem:34} {'solved':10} {r['T']:8.4f} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
+                f"{name:34} {'solved':10} {r['T']:8.4f} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
                 f"{r['search']:7.1f} {r['route']:6.1f} {rss:>8}"
             )
         else:
             blank = f"{'':>8} {'':>7} {'':>10}"
-            print(f"{task.stem:34} {'infeasible':10} {blank} {r['wall']:9.1f} {'':>7} {'':>6} {rss:>8}")
+            print(f"{name:34} {'infeasible':10} {blank} {r['wall']:9.1f} {'':>7} {'':>6} {rss:>8}")
             print(f"    {r['reason']}")
+    print(f"solved and verified: {solved} of {len(tasks)}")
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
 
 
@@ -78,5 +103,7 @@ if __name__ == "__main__":
     parser.add_argument("folder", type=Path, help="a folder of task files (TOML)")
     parser.add_argument("names", nargs="*", help="only the tasks whose name contains one of these")
     parser.add_argument("--timeout", type=float, default=900.0, help="s per task (default 900)")
+    parser.add_argument("--robot", type=Path, help="the robot's URDF: DIR holds MoveIt problems, not task files")
+    parser.add_argument("--margin", type=float, default=0.0, help="m, with --robot (default 0)")
     args = parser.parse_args()
-    main(args.folder, args.names, args.timeout)
+    main(args.folder, args.names, args.timeout, args.robot, args.margin)
