@@ -91,3 +91,19 @@ def unblock_later(fifo: Path, seconds: float = 20.0) -> threading.Timer:
     timer.daemon = True
     timer.start()
     return timer
+
+
+QUICK = ["--no-refine", "--population", "8", "--generations", "2", "--quiet", "--no-plots"]  # the search, briefly
+
+
+def quick_result(folder: Path) -> Path:
+    """The result folder ``folder/res`` of ``ibm-small.toml`` solved by a brief search alone (a composite profile of
+    5 knots, 301 samples of 2 joints), through the command line."""
+    from typer.testing import CliRunner
+
+    from trajplan.cli.app import app
+
+    (folder / "t.toml").write_text(task_text("ibm-small.toml"))
+    done = CliRunner().invoke(app, ["solve", str(folder / "t.toml"), "-o", str(folder / "res"), *QUICK])
+    assert done.exit_code == 0, done.output
+    return folder / "res"

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from data import DATA, task_text, unblock_later
+from data import DATA, QUICK, quick_result, task_text, unblock_later
 from typer.testing import CliRunner
 
 from trajplan.batch.jobs import plan_jobs
@@ -26,7 +26,6 @@ from trajplan.io.result import verify_result
 
 runner = CliRunner()
 IS_ROOT = os.geteuid() == 0
-QUICK = ["--no-refine", "--population", "8", "--generations", "2", "--quiet", "--no-plots"]
 ONE_JOINT = (DATA / "one_joint.urdf").read_text()
 PROJECT = Path(__file__).resolve().parents[2]
 
@@ -34,11 +33,7 @@ PROJECT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def result(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The small task's result folder (trajectory.h5 and manifest.json), made by the search alone."""
-    folder = tmp_path_factory.mktemp("result")
-    (folder / "t.toml").write_text(task_text("ibm-small.toml"))
-    done = runner.invoke(app, ["solve", str(folder / "t.toml"), "-o", str(folder / "res"), *QUICK])
-    assert done.exit_code == 0, done.output
-    return folder / "res"
+    return quick_result(tmp_path_factory.mktemp("result"))
 
 
 def _copy(result: Path, tmp_path: Path) -> Path:

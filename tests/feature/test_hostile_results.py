@@ -16,23 +16,18 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from data import task_text, unblock_later
+from data import quick_result, unblock_later
 from typer.testing import CliRunner
 
 from trajplan.cli.app import app
 
 runner = CliRunner()
-QUICK = ["--no-refine", "--population", "8", "--generations", "2", "--quiet", "--no-plots"]
 
 
 @pytest.fixture(scope="module")
 def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The small task's result (search alone: a composite profile of 5 knots, 301 samples of 2 joints)."""
-    folder = tmp_path_factory.mktemp("result")
-    (folder / "t.toml").write_text(task_text("ibm-small.toml"))
-    done = runner.invoke(app, ["solve", str(folder / "t.toml"), "-o", str(folder / "res"), *QUICK])
-    assert done.exit_code == 0, done.output
-    return folder / "res" / "trajectory.h5"
+    return quick_result(tmp_path_factory.mktemp("result")) / "trajectory.h5"
 
 
 def _other_file(folder: Path) -> Path:
