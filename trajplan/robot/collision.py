@@ -12,10 +12,14 @@ translation that separates them). All values here are exact in that sense, none 
   convex piecewise quadratic in the segment parameter, found exactly among its breakpoints and the stationary
   points of its pieces. Overlapping, the penetration depth is the depth of the origin in the zonotope
   box ⊖ segment, whose facet normals are the box axes and the cross products of each axis with the segment.
+- sphere–cylinder: closed form, exact inside too. capsule–cylinder: apart, exact (the signed distance of a convex
+  set is convex along the segment, minimised by bisection on its slope to |b − a|·2⁻⁴³ m); overlapping, a
+  conservative penetration depth, exact in the common cases and with the exact zero crossing (`_segment_cylinder`).
 
 Arrays carry leading batch axes ``...`` that broadcast; points are shape (..., 3), radii (...), in metres, in one
 frame (the robot's base frame). A box is its center (..., 3), half edge lengths (..., 3) and the rotation (..., 3, 3)
-whose columns are the box's axes. `primitive_distances` evaluates every robot primitive against every obstacle at
+whose columns are the box's axes; a cylinder is solid and finite, the end points a, b (..., 3) of its axis (its end
+discs' centres) and its radius (...). `primitive_distances` evaluates every robot primitive against every obstacle at
 every sample, with the gradient of each distance with respect to the robot primitive's position parameters.
 """
 
@@ -36,6 +40,10 @@ PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are tr
 BROAD_SLACK = 1e-6  # m: the broad phase's bounds are widened by this, far beyond their rounding (~1e-8 m at 1 m)
 EXACT_CHUNK = 2**16  # (sample, primitive, obstacle) triples whose exact distance `near_distances` computes at once
 AXIS_ALIGNED = 1e-12  # relative, |axis × direction| / |direction| under which a zonotope facet vanishes
+# Bisection steps on the slope of a segment's signed distance to a cylinder: t to 2⁻⁴³ (the midpoint of a bracket of
+# 2⁻⁴²), so the distance (|b − a|-Lipschitz in t) to |b − a|·1.1e-13 m: 1e-13 m for a robot's capsule (≤ 1 m).
+CYLINDER_STEPS = 42
+CYLINDER_TOLERANCE = 1e-13  # m: a bisection stops once |φ'(t)|·(its bracket's width) bounds φ(t) − min φ below this
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,18 +76,30 @@ class Boxes:
 
 
 @dataclass(frozen=True, eq=False)
+class Cylinders:
+    """Solid finite cylinders: axis end points ``a``, ``b`` (the centres of the end discs) shape (n, 3) m, ``radius``
+    shape (n,) m. The layout of `Capsules`, so that a MoveIt cylinder or a capsule's axis reads the same."""
+
+    a: np.ndarray
+    b: np.ndarray
+    radius: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class Obstacles:
-    """The obstacles, fixed in the base frame; the distance matrix's columns are spheres, then boxes, then capsules."""
+    """The obstacles, fixed in the base frame; the distance matrix's columns are spheres, then boxes, then capsules,
+    then cylinders (the kind added last comes last: the columns of scenes without it do not move)."""
 
     spheres: Spheres | None = None
     boxes: Boxes | None = None
     capsules: Capsules | None = None
+    cylinders: Cylinders | None = None
 
     @property
     def n_obstacles(self) -> int:
         """The number of obstacles (columns of the distance matrix)."""
-        shapes = (self.spheres, self.boxes, self.capsules)
-        return sum(len(s.a if isinstance(s, Capsules) else s.center) for s in shapes if s is not None)
+        shapes = (self.spheres, self.boxes, self.capsules, self.cylinders)
+        return sum(len(s.a if isinstance(s, Capsules | Cylinders) else s.center) for s in shapes if s is not None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,6 +188,35 @@ def capsule_box_distance(
     return _segment_box(a, b, box_center, half_size, rotation)[0] - radius
 
 
+def sphere_cylinder_distance(
+    center: np.ndarray, radius: np.ndarray, a: np.ndarray, b: np.ndarray, cylinder_radius: np.ndarray
+) -> np.ndarray:
+    """Return the signed distance of a sphere and a solid cylinder (exact, negative = penetration depth).
+
+    center: shape (..., 3), m. radius: shape (...), m. a, b: shape (..., 3), m, the cylinder's axis ends (its end
+    discs' centres). cylinder_radius: shape (...), m. Returns shape (...), m (`_point_cylinder`).
+    """
+    return _point_cylinder(center, a, b, cylinder_radius)[0] - radius
+
+
+def capsule_cylinder_distance(
+    a: np.ndarray,
+    b: np.ndarray,
+    radius: np.ndarray,
+    cylinder_a: np.ndarray,
+    cylinder_b: np.ndarray,
+    cylinder_radius: np.ndarray,
+) -> np.ndarray:
+    """Return the signed distance of a capsule and a solid cylinder (exact apart; overlapping, at most the exact value).
+
+    Apart it is exact to |b − a|·1.1e-13 m; overlapping it is minus a penetration depth that is never smaller than
+    the true one (so the value is never above the exact signed distance), equal to it when the separating direction
+    is the cylinder's axis or normal to it, and 0 exactly where the shapes touch (`_segment_cylinder`).
+    a, b, cylinder_a, cylinder_b: shape (..., 3), m. radius, cylinder_radius: shape (...), m. Returns shape (...), m.
+    """
+    return _segment_cylinder(a, b, cylinder_a, cylinder_b, cylinder_radius)[0] - radius
+
+
 def segment_parameters(a: np.ndarray, b: np.ndarray, other_a: np.ndarray, other_b: np.ndarray) -> np.ndarray:
     """Return the parameters (s, t) ∈ [0, 1]² of the closest points a + s(b − a), a' + t(b' − a') of two segments.
 
@@ -201,7 +250,7 @@ def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacl
 
     spheres.center: shape (..., n_spheres, 3); capsules.a, capsules.b: shape (..., n_capsules, 3), posed in the
     base frame (``...`` typically n_samples); radii shape (n_spheres,), (n_capsules,). The obstacles are fixed
-    (no batch axes): their n_obstacles columns are spheres, then boxes, then capsules.
+    (no batch axes): their n_obstacles columns are spheres, then boxes, then capsules, then cylinders.
 
     The gradient is that of the distance of the closest points (envelope theorem): ∂d/∂center = n for a sphere,
     ∂d/∂a = (1 − s) n and ∂d/∂b = s n for a capsule, with n the unit vector from the obstacle's closest point to the
@@ -240,6 +289,15 @@ def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacl
         capsule_d.append(d - other_r)
         capsule_s.append(s)
         capsule_n.append(n)
+    if obstacles.cylinders is not None:
+        ca, cb, other_r = obstacles.cylinders.a, obstacles.cylinders.b, obstacles.cylinders.radius
+        d, n = _point_cylinder(center, ca, cb, other_r)
+        sphere_d.append(d)
+        sphere_n.append(n)
+        d, s, n = _segment_cylinder(a, b, ca, cb, other_r)
+        capsule_d.append(d)
+        capsule_s.append(s)
+        capsule_n.append(n)
     sphere_batch = spheres.center.shape[:-1]
     capsule_batch = np.broadcast_shapes(capsules.a.shape[:-1], capsules.b.shape[:-1])
     if n_o == 0:
@@ -263,7 +321,8 @@ def primitive_distances(spheres: Spheres, capsules: Capsules, obstacles: Obstacl
 
 def obstacle_bounds(obstacles: Obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each obstacle's bounding sphere (centre (n_o, 3), radius (n_o,)) and the radius of a ball about that centre
-    inside it (n_o,), m, in the distance matrix's column order: spheres, boxes, capsules (the broad phase's bounds)."""
+    inside it (n_o,), m, in the distance matrix's column order: spheres, boxes, capsules, cylinders (the broad phase's
+    bounds; a cylinder's ball about its centre reaches its rims, √(h² + r²), and holds the ball of radius min(h, r))."""
     centers, outer, inner = [np.zeros((0, 3))], [np.zeros(0)], [np.zeros(0)]
     if obstacles.spheres is not None:
         r = np.broadcast_to(obstacles.spheres.radius, obstacles.spheres.center.shape[:-1])
@@ -276,6 +335,11 @@ def obstacle_bounds(obstacles: Obstacles) -> tuple[np.ndarray, np.ndarray, np.nd
         a, b = obstacles.capsules.a, obstacles.capsules.b
         r = np.broadcast_to(obstacles.capsules.radius, a.shape[:-1])
         centers.append(0.5 * (a + b)), outer.append(0.5 * np.linalg.norm(b - a, axis=-1) + r), inner.append(r)
+    if obstacles.cylinders is not None:
+        a, b = obstacles.cylinders.a, obstacles.cylinders.b
+        r = np.broadcast_to(obstacles.cylinders.radius, a.shape[:-1])
+        half = 0.5 * np.linalg.norm(b - a, axis=-1)
+        centers.append(0.5 * (a + b)), outer.append(np.hypot(half, r)), inner.append(np.minimum(half, r))
     return np.concatenate(centers), np.concatenate(outer), np.concatenate(inner)
 
 
@@ -366,9 +430,15 @@ def near_distances(
 def _obstacle_columns(obstacles: Obstacles) -> dict[str, tuple[int, int]]:
     """(first column, count) of each kind of obstacle in the distance matrix."""
     columns, first = {}, 0
-    for kind, shapes in (("sphere", obstacles.spheres), ("box", obstacles.boxes), ("capsule", obstacles.capsules)):
+    kinds = (
+        ("sphere", obstacles.spheres),
+        ("box", obstacles.boxes),
+        ("capsule", obstacles.capsules),
+        ("cylinder", obstacles.cylinders),
+    )
+    for kind, shapes in kinds:
         if shapes is not None:
-            count = len(shapes.a if isinstance(shapes, Capsules) else shapes.center)
+            count = len(shapes.a if isinstance(shapes, Capsules | Cylinders) else shapes.center)
             columns[kind], first = (first, count), first + count
     return columns
 
@@ -405,6 +475,9 @@ def _pair_distances(
         elif kind == "box":
             box = obstacles.boxes
             d = _point_box(center, box.center[o], box.half_size[o], box.rotation[o])[0]
+        elif kind == "cylinder":
+            cyl = obstacles.cylinders
+            d = _point_cylinder(center, cyl.a[o], cyl.b[o], np.broadcast_to(cyl.radius, (len(cyl.a),))[o])[0]
         else:
             caps = obstacles.capsules
             d = _point_segment(center, caps.a[o], caps.b[o])[0] - np.broadcast_to(caps.radius, (len(caps.a),))[o]
@@ -421,6 +494,9 @@ def _pair_distances(
     elif kind == "box":
         box = obstacles.boxes
         d = _segment_box(a, b, box.center[o], box.half_size[o], box.rotation[o])[0]
+    elif kind == "cylinder":
+        cyl = obstacles.cylinders
+        d = _segment_cylinder(a, b, cyl.a[o], cyl.b[o], np.broadcast_to(cyl.radius, (len(cyl.a),))[o])[0]
     else:
         caps = obstacles.capsules
         d = _segment_segment(a, b, caps.a[o], caps.b[o])[0] - np.broadcast_to(caps.radius, (len(caps.a),))[o]
@@ -601,6 +677,191 @@ def _segment_box(
     return np.where(apart, distance, -depth), np.where(apart, t_out, s_in), n_world
 
 
+def _cylinder_frame(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A cylinder's centre (..., 3), unit axis u (..., 3) from a to b (e_z if a = b) and half-height (...), m."""
+    axis = b - a
+    length = np.linalg.norm(axis, axis=-1)
+    u = _unit(axis, np.broadcast_to(np.array([0.0, 0.0, 1.0]), axis.shape))
+    return 0.5 * (a + b), u, 0.5 * length
+
+
+def _point_cylinder(p: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of point p to a solid cylinder (axis a–b, radius) and the unit vector n along which it grows.
+
+    With x = p − c, z = x·u its axial and w = x − z u its radial part, ρ = |w|, the excesses over the caps and the
+    side are e_z = |z| − h and e_r = ρ − r. Outside (either > 0) the nearest point is on a cap, the side or a rim and
+    the distance is |(max(e_z, 0), max(e_r, 0))|; inside it is max(e_z, e_r) ≤ 0, minus the depth below the nearer of
+    the caps and the side, whose normal is n (exact, like `_point_box`).
+    """
+    c, u, h = _cylinder_frame(a, b)
+    x = p - c
+    z = _dot(x, u)
+    w = x - z[..., None] * u
+    rho = np.linalg.norm(w, axis=-1)
+    radial = _unit(w, _perpendicular(np.broadcast_to(u, w.shape)))  # on the axis any radial direction will do
+    sign = np.where(z < 0.0, -1.0, 1.0)[..., None]
+    e_z, e_r = np.abs(z) - h, rho - radius
+    out_z, out_r = np.maximum(e_z, 0.0), np.maximum(e_r, 0.0)
+    outside = np.hypot(out_z, out_r)
+    is_out = outside > 0.0
+    safe = np.where(is_out, outside, 1.0)[..., None]
+    n_out = (out_z[..., None] * sign * u + out_r[..., None] * radial) / safe
+    n_in = np.where((e_z >= e_r)[..., None], sign * u, radial)
+    return np.where(is_out, outside, np.maximum(e_z, e_r)), np.where(is_out[..., None], n_out, n_in)
+
+
+def _segment_cylinder(
+    a: np.ndarray, b: np.ndarray, ca: np.ndarray, cb: np.ndarray, radius: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Signed distance of segment [a, b] to a solid cylinder (axis ca–cb, radius), the parameter s of the segment's
+    point that sets it, and the unit vector n along which d grows when that point moves.
+
+    The signed distance φ(t) of x(t) = a + t (b − a) to the cylinder is convex in t (that of any convex set is a
+    convex function of the point), so its minimum over [0, 1] is where its slope φ'(t) = n(x(t))·(b − a) (a
+    subgradient at a kink) changes sign: CYLINDER_STEPS bisections on that sign, from the scalar invariants of the
+    segment in the cylinder's frame (no closed form: a line's distance to a circle, the rims, is a quartic's root),
+    then the exact point distance at the end points and at the bracket's midpoint. Apart (min φ > 0) that is the
+    distance, within |b − a|·2⁻⁴³ m, with its closest point's parameter and normal.
+
+    Overlapping, −d is the depth of the origin in M = cylinder ⊖ segment, taken as the least support value
+    h_M(n) = n·c + h|n·u| + r√(1 − (n·u)²) − min(n·a, n·b) over 9 unit normals n: ±u (M's caps); the radial
+    directions of a and b and the two n ⊥ u, b − a, which are the minimisers of h_M on the great circle n ⊥ u, M's
+    side (its least value there is the least of those four, exactly); the deepest point's radial direction and the
+    normals ±(b − a) × τ, τ the rim's tangent at the deepest point's azimuth (the swept rims' faces, n ⊥ b − a).
+    Every h_M(n) is the length of a translation along n that separates the shapes, so the value is never below the
+    penetration depth (d never above the exact signed distance): it is exact when the separating direction is u or
+    normal to it (a segment across a cap or through the side), larger by at most what the rim normal misses
+    otherwise, and it tends to 0 as the overlap vanishes, since the rim normal at the deepest point tends to the
+    contact's; the sign is exact (overlap ⇔ min φ < 0). The parameter is the minimising end (n·a < n·b: a), the
+    deepest point's where n ⊥ b − a.
+    """
+    c, u, h = _cylinder_frame(ca, cb)
+    d = b - a
+    x0 = a - c
+    z0, dz = _dot(x0, u), _dot(d, u)
+    w0, dw = x0 - z0[..., None] * u, d - dz[..., None] * u
+    w00, w0d, wdd = _dot(w0, w0), _dot(w0, dw), _dot(dw, dw)
+    z0, dz, w00, w0d, wdd, h_, r_ = np.broadcast_arrays(z0, dz, w00, w0d, wdd, h, radius)
+
+    t = _cylinder_minimiser(z0, dz, w00, w0d, wdd, h_, r_)
+    distance, n_out = _point_cylinder(a + t[..., None] * d, ca, cb, radius)
+
+    # --- overlapping (few pairs): the least support value of cylinder ⊖ segment over the candidate normals
+    t = np.broadcast_to(t, distance.shape)
+    inside = np.flatnonzero(distance.reshape(-1) < 0.0)
+    if inside.size == 0:
+        return distance, t, n_out
+    shape = (*distance.shape, 3)
+    u_in, x0_in, d_in = (np.broadcast_to(x, shape).reshape(-1, 3)[inside] for x in (u, x0, d))
+    h_in, r_in, t_in = (np.broadcast_to(x, distance.shape).reshape(-1)[inside] for x in (h, radius, t))
+    depth, s_in, n_in = _overlap_depth(u_in, x0_in, d_in, h_in, r_in, t_in)
+    distance, t, n_out = distance.copy(), t.copy(), n_out.copy()
+    distance.reshape(-1)[inside], t.reshape(-1)[inside], n_out.reshape(-1, 3)[inside] = -depth, s_in, n_in
+    return distance, t, n_out
+
+
+def _overlap_depth(
+    u: np.ndarray, x0: np.ndarray, d: np.ndarray, h: np.ndarray, radius: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The penetration depth (m, ≥ the exact one) of an overlapping segment x0 + t d, t ∈ [0, 1] (cylinder frame,
+    centre at the origin, axis u (m, 3), half-height h, radius) with its deepest point at t (m,), its parameter and
+    normal (`_segment_cylinder`'s 9 candidate normals)."""
+    fallback = _perpendicular(u)
+
+    def radial_of(x: np.ndarray) -> np.ndarray:  # the radial direction of a point, any normal to u on the axis
+        return _unit(x - _dot(x, u)[..., None] * u, fallback)
+
+    across = _unit(np.cross(u, d), fallback)
+    rim = _unit(np.cross(d, np.cross(u, radial_of(x0 + t[..., None] * d))), u)
+    normals = np.stack(
+        [u, -u, radial_of(x0), radial_of(x0 + d), across, -across, radial_of(x0 + t[..., None] * d), rim, -rim], axis=-2
+    )
+    nu = np.sum(normals * u[..., None, :], axis=-1)
+    n_a, n_d = np.sum(normals * x0[..., None, :], axis=-1), np.sum(normals * d[..., None, :], axis=-1)
+    support = h[..., None] * np.abs(nu) + radius[..., None] * np.sqrt(np.maximum(1.0 - nu * nu, 0.0))
+    support = support - np.minimum(n_a, n_a + n_d)
+    k = np.argmin(support, axis=-1)
+    depth = np.take_along_axis(support, k[..., None], axis=-1)[..., 0]
+    n_in = np.take_along_axis(normals, k[..., None, None], axis=-2)[..., 0, :]
+    nd_in = np.take_along_axis(n_d, k[..., None], axis=-1)[..., 0]
+    # n ⊥ b − a to rounding: both ends are on the support plane, and the deepest point stands for the segment
+    level = AXIS_ALIGNED * np.linalg.norm(d, axis=-1)
+    return depth, np.where(nd_in > level, 0.0, np.where(nd_in < -level, 1.0, t)), n_in
+
+
+def _cylinder_slope(
+    t: np.ndarray,
+    z0: np.ndarray,
+    dz: np.ndarray,
+    w00: np.ndarray,
+    w0d: np.ndarray,
+    wdd: np.ndarray,
+    h: np.ndarray,
+    radius: np.ndarray,
+) -> np.ndarray:
+    """φ'(t) of a segment's signed distance to a cylinder from its invariants in the cylinder's frame (all (...)):
+    z(t) = z0 + t dz, ρ² = w00 + 2 t w0d + t² wdd, ρ' = (w0d + t wdd)/ρ; a subgradient at a kink (0 on the axis)."""
+    z = z0 + t * dz
+    rho = np.sqrt(np.maximum(w00 + t * (2.0 * w0d + t * wdd), 0.0))
+    axial = np.where(z < 0.0, -dz, dz)
+    radial = (w0d + t * wdd) / np.where(rho > 0.0, rho, np.inf)
+    e_z, e_r = np.abs(z) - h, rho - radius
+    out_z, out_r = np.maximum(e_z, 0.0), np.maximum(e_r, 0.0)
+    outside = np.hypot(out_z, out_r)
+    inside = np.where(e_z >= e_r, axial, radial)
+    return np.where(outside > 0.0, (out_z * axial + out_r * radial) / np.where(outside > 0.0, outside, 1.0), inside)
+
+
+def _cylinder_minimiser(
+    z0: np.ndarray,
+    dz: np.ndarray,
+    w00: np.ndarray,
+    w0d: np.ndarray,
+    wdd: np.ndarray,
+    h: np.ndarray,
+    radius: np.ndarray,
+) -> np.ndarray:
+    """The minimiser t ∈ [0, 1], shape (...), of φ(t), a segment's convex signed distance to a cylinder.
+
+    Closed forms first: an end whose slope points into [0, 1] is the minimum; so is the minimiser of the lower bound
+    e_r(t) = ρ(t) − r (φ ≥ max(e_z, e_r) everywhere) where φ equals it there, the closest approach of the line to the
+    axis when it lies beside the side, and likewise that of e_z(t) = |z(t)| − h above a cap. The others (a rim is the
+    nearest, or the overlap is not set by the side or a cap alone) are bisected on the slope's sign, each until
+    |φ'(t)|·(width of its bracket) ≤ 1e-13 m, a bound of φ(t) − min φ by convexity, or CYLINDER_STEPS steps, when the
+    bracket is 2⁻⁴² wide (φ is |b − a|-Lipschitz).
+    """
+    invariants = (z0, dz, w00, w0d, wdd, h, radius)
+    t = np.full(z0.shape, np.nan)
+    for candidate, bound, other in (
+        (np.clip(-w0d / np.where(wdd > 0.0, wdd, 1.0), 0.0, 1.0), "radial", "axial"),  # closest to the axis
+        (np.clip(-z0 / np.where(dz != 0.0, dz, 1.0), 0.0, 1.0), "axial", "radial"),  # closest to the mid-plane
+    ):
+        rho = np.sqrt(np.maximum(w00 + candidate * (2.0 * w0d + candidate * wdd), 0.0))
+        excess = {"radial": rho - radius, "axial": np.abs(z0 + candidate * dz) - h}
+        # φ(candidate) equals the bound there, so no t does better: φ = e_bound iff e_other ≤ min(0, e_bound)
+        attained = excess[other] <= np.minimum(0.0, excess[bound])
+        t = np.where(np.isnan(t) & attained, candidate, t)
+    t = np.where(np.isnan(t) & (_cylinder_slope(np.zeros(t.shape), *invariants) >= 0.0), 0.0, t)
+    t = np.where(np.isnan(t) & (_cylinder_slope(np.ones(t.shape), *invariants) <= 0.0), 1.0, t)
+    t = t.reshape(-1)
+    active = np.flatnonzero(np.isnan(t))  # by index into t, dropped as each converges
+    left = [x.reshape(-1)[active] for x in invariants]
+    lo, hi = np.zeros(active.size), np.ones(active.size)
+    for _ in range(CYLINDER_STEPS):
+        if active.size == 0:
+            break
+        mid = 0.5 * (lo + hi)
+        g = _cylinder_slope(mid, *left)
+        converged = np.abs(g) * (hi - lo) <= CYLINDER_TOLERANCE
+        t[active[converged]] = mid[converged]
+        keep = ~converged
+        rising = g[keep] > 0.0
+        lo, hi = np.where(rising, lo[keep], mid[keep]), np.where(rising, mid[keep], hi[keep])
+        active, left = active[keep], [x[keep] for x in left]
+    t[active] = 0.5 * (lo + hi)
+    return t.reshape(z0.shape)
+
+
 # ------------------------------------------------------------------------------------------ the robot in its cell
 
 
@@ -611,7 +872,7 @@ class Scene:
     The robot is spheres and capsules (a URDF box is carried as the capsule that contains it, see
     `robot_primitives`); body 0 is the root link, body ``i`` ≥ 1 the child of actuated joint ``i``. Positions are in
     the body's frame, m. The distance matrix of `scene_distances` has the spheres' rows, then the capsules', and
-    the obstacles' columns in `Obstacles` order (spheres, boxes, capsules).
+    the obstacles' columns in `Obstacles` order (spheres, boxes, capsules, cylinders).
     """
 
     sphere_body: np.ndarray  # (n_spheres,) int
@@ -761,6 +1022,9 @@ def _sphere_pair(center: np.ndarray, obstacles: Obstacles, kind: str, k: np.ndar
     if kind == "box":
         box = obstacles.boxes
         return _point_box(center, box.center[k], box.half_size[k], box.rotation[k])
+    if kind == "cylinder":
+        cyl = obstacles.cylinders
+        return _point_cylinder(center, cyl.a[k], cyl.b[k], np.broadcast_to(cyl.radius, (len(cyl.a),))[k])
     caps = obstacles.capsules
     d, n = _point_segment(center, caps.a[k], caps.b[k])
     return d - np.broadcast_to(caps.radius, (len(caps.a),))[k], n
@@ -777,6 +1041,9 @@ def _capsule_pair(
     if kind == "box":
         box = obstacles.boxes
         return _segment_box(a, b, box.center[k], box.half_size[k], box.rotation[k])
+    if kind == "cylinder":
+        cyl = obstacles.cylinders
+        return _segment_cylinder(a, b, cyl.a[k], cyl.b[k], np.broadcast_to(cyl.radius, (len(cyl.a),))[k])
     caps = obstacles.capsules
     d, s, n = _segment_segment(a, b, caps.a[k], caps.b[k])
     return d - np.broadcast_to(caps.radius, (len(caps.a),))[k], s, n
