@@ -26,7 +26,7 @@ def test_check_reads_a_moveit_problem_without_a_task_file() -> None:
     assert "request: joints not in the chain, ignored: panda_finger_joint1, panda_finger_joint2" in result.output
     obstacles = next(line for line in result.output.splitlines() if line.startswith("obstacles: "))
     assert "bookshelf-small-scene0001.yaml:shelf_bottom (box)" in obstacles
-    assert obstacles.count("(capsule containing the cylinder)") == 3
+    assert obstacles.count("(cylinder)") == 3 and "capsule" not in obstacles
 
 
 @pytest.mark.parametrize(

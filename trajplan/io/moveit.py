@@ -228,8 +228,8 @@ def read_scene_file(doc: Mapping[str, Any], folder: Path, path: Path) -> SceneFi
 
     Each primitive of ``world.collision_objects[]`` becomes an obstacle in the robot's base frame, at the object's
     ``pose`` (where given) composed with the primitive's pose: a box stays a box (MoveIt's dimensions are full edge
-    lengths), a sphere a sphere, and a cylinder or a cone ``[height, radius]`` becomes the capsule that contains it
-    (its axis as the segment, its radius), overshooting by the two caps (docs, tasks: scene).
+    lengths), a sphere a sphere, a cylinder ``[height, radius]`` a cylinder, and a cone ``[height, radius]`` the
+    capsule that contains it (its axis as the segment, its base's radius), overshooting (docs, tasks: scene).
 
     Raises
     ------
@@ -311,13 +311,16 @@ def _collision_object(entry: object, where: str, file: Path) -> list[Obstacle]:
             obstacles.append(Obstacle(field=field_, shape="box", center=center, size=size, rotation=axes))
         elif shape == "sphere":
             obstacles.append(Obstacle(field=field_, shape="sphere", center=center, radius=dimensions[0]))
-        else:  # cylinder or cone, [height, radius] along z: the capsule on its axis contains it (a cone too)
+        else:  # [height, radius] along z: a cylinder is itself; a cone, the capsule on its axis that contains it
             height, radius = dimensions
             half = 0.5 * height * axes[:, 2]
             a, b = center - half, center + half
             for array in (a, b):
                 array.setflags(write=False)
-            obstacles.append(Obstacle(field=field_, shape="capsule", a=a, b=b, radius=radius, stands_for=shape))
+            if shape == "cylinder":
+                obstacles.append(Obstacle(field=field_, shape="cylinder", a=a, b=b, radius=radius))
+            else:
+                obstacles.append(Obstacle(field=field_, shape="capsule", a=a, b=b, radius=radius, stands_for=shape))
     return obstacles
 
 

@@ -510,17 +510,19 @@ _OBSTACLE_KEYS: dict[str, tuple[str, ...]] = {
     "sphere": ("center", "radius"),
     "box": ("center", "size", "rpy"),
     "capsule": ("a", "b", "radius"),
+    "cylinder": ("a", "b", "radius"),  # solid, its axis from a to b (the end discs' centres), like the capsule
 }
 
 
 def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
-    """``[[obstacle]]``: a sphere (center, radius), a box (center, size, rpy) or a capsule (a, b, radius), in m."""
+    """``[[obstacle]]``: a sphere (center, radius), a box (center, size, rpy), a capsule or a cylinder (a, b, radius),
+    in m."""
     obstacles = []
     for k, entry in enumerate(array_of_tables(doc, "obstacle", "obstacle", path, MAX_OBSTACLES)):
         field_ = f"obstacle[{k}]"
         shape = entry.get("shape")
         if shape not in _OBSTACLE_KEYS:
-            raise TaskError(path, f"{field_}.shape", '"sphere", "box" or "capsule"', shorten(shape))
+            raise TaskError(path, f"{field_}.shape", '"sphere", "box", "capsule" or "cylinder"', shorten(shape))
         keys = _OBSTACLE_KEYS[shape]
         check_keys(entry, ("shape", *keys), field_, path)
         for key in keys:
@@ -539,6 +541,10 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
             raise TaskError(path, f"{field_}.size", f"3 edge lengths {sizes}", shorten(list(read["size"])))
         if "radius" in keys:
             read["radius"] = number_field(entry["radius"], f"{field_}.radius", path, obstacle_size, f"a radius {sizes}")
+        # a capsule of no length is a sphere, but a cylinder of no height is a disc with no inside: a typo
+        if shape == "cylinder" and not obstacle_size(float(np.linalg.norm(read["b"] - read["a"]))):
+            expected = f"an end {MIN_OBSTACLE_SIZE:g} to {MAX_OBSTACLE_SIZE:g} m from a (the cylinder's height)"
+            raise TaskError(path, f"{field_}.b", expected, shorten(read["b"].tolist()))
         obstacles.append(Obstacle(field=field_, shape=shape, **read))
     return tuple(obstacles)
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from trajplan.errors import InfeasibleTaskError, TaskError
 from trajplan.problem.spec import Obstacle, Task
-from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres, closest_approach
+from trajplan.robot.collision import Boxes, Capsules, Cylinders, Obstacles, Scene, Spheres, closest_approach
 from trajplan.robot.model import RobotModel
 
 
@@ -39,13 +39,15 @@ def _rotation_rpy(rpy: np.ndarray) -> np.ndarray:
 
 
 def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str, ...]]:
-    """The task's obstacles as `trajplan.collision.Obstacles` (spheres, then boxes, then capsules) and their names.
+    """The task's obstacles as `trajplan.collision.Obstacles` (spheres, then boxes, then capsules, then cylinders) and
+    their names.
 
-    A name says what a capsule stands for when the file gave another shape: ``scene.yaml:Can1 (capsule containing
-    the cylinder)``.
+    A name says what a capsule stands for when the file gave another shape: ``scene.yaml:Cone1 (capsule containing
+    the cone)``.
     """
-    by_shape = {shape: [o for o in obstacles if o.shape == shape] for shape in ("sphere", "box", "capsule")}
-    spheres, boxes, capsules = (by_shape[shape] for shape in ("sphere", "box", "capsule"))
+    kinds = ("sphere", "box", "capsule", "cylinder")
+    by_shape = {shape: [o for o in obstacles if o.shape == shape] for shape in kinds}
+    spheres, boxes, capsules, cylinders = (by_shape[shape] for shape in kinds)
     return (
         Obstacles(
             spheres=Spheres(np.array([o.center for o in spheres]), np.array([o.radius for o in spheres]))
@@ -65,10 +67,17 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
             )
             if capsules
             else None,
+            cylinders=Cylinders(
+                np.array([o.a for o in cylinders]),
+                np.array([o.b for o in cylinders]),
+                np.array([o.radius for o in cylinders]),
+            )
+            if cylinders
+            else None,
         ),
         tuple(
             f"{o.field} ({o.shape}" + (f" containing the {o.stands_for}" if o.stands_for else "") + ")"
-            for o in spheres + boxes + capsules
+            for o in spheres + boxes + capsules + cylinders
         ),
     )
 

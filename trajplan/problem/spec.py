@@ -283,7 +283,7 @@ class Reference:
     J: float | None = None  # criterion value (eq. 3.14)
 
 
-ObstacleShape = Literal["sphere", "box", "capsule"]
+ObstacleShape = Literal["sphere", "box", "capsule", "cylinder"]
 
 
 DEFAULT_MARGIN = 0.01  # m: the clearance every robot body keeps from every obstacle ([collision] margin)
@@ -318,15 +318,15 @@ class Obstacle:
     field: str  # "obstacle[k]"
     shape: ObstacleShape
     center: np.ndarray | None = None  # (3,) m: sphere, box
-    radius: float | None = None  # m: sphere, capsule
+    radius: float | None = None  # m: sphere, capsule, cylinder
     size: np.ndarray | None = None  # (3,) m, edge lengths: box
     rpy: np.ndarray | None = None  # (3,) rad, roll-pitch-yaw of the box's axes (URDF's convention): box
-    a: np.ndarray | None = None  # (3,) m, the axis's ends: capsule
+    a: np.ndarray | None = None  # (3,) m, the axis's ends: capsule, cylinder (its end discs' centres)
     b: np.ndarray | None = None
     # (3, 3), the box's axes as columns, given instead of rpy: a MoveIt scene's quaternion, kept exact (rpy is
     # singular at pitch ±π/2, where a quaternion is not)
     rotation: np.ndarray | None = None
-    stands_for: str = ""  # what the file gave when the shape is not it ("cylinder"): `trajplan check` names it
+    stands_for: str = ""  # what the file gave when the shape is not it ("cone"): `trajplan check` names it
 
 
 @dataclass(frozen=True, eq=False)

@@ -47,7 +47,7 @@ def _objects(file: Path) -> dict[str, dict]:
 def test_the_box_scene_gives_its_six_boxes_and_the_can() -> None:
     scene = _scene(BOX_SCENE)
     assert [(o.field, o.shape) for o in scene.obstacles] == [
-        ("box-scene0001.yaml:Can1", "capsule"),
+        ("box-scene0001.yaml:Can1", "cylinder"),
         *((f"box-scene0001.yaml:{name}", "box") for name in ("base", "side_back", "side_cap", "side_front")),
         *((f"box-scene0001.yaml:{name}", "box") for name in ("side_left", "side_right")),
     ]
@@ -62,39 +62,22 @@ def test_the_box_scene_gives_its_six_boxes_and_the_can() -> None:
     )
 
 
-def test_a_cylinder_becomes_a_capsule_that_contains_it() -> None:
+def test_a_cylinder_is_a_cylinder() -> None:
     scene = _scene(SHELF_SCENE)
     given = _objects(SHELF_SCENE)
-    capsules = [o for o in scene.obstacles if o.shape == "capsule"]
-    assert len(capsules) == 3 and all(o.stands_for == "cylinder" for o in capsules)
-    rng = np.random.default_rng(21)
-    for capsule in capsules:
-        entry = given[capsule.field.split(":", 1)[1]]
+    cylinders = [o for o in scene.obstacles if o.shape == "cylinder"]
+    assert len(cylinders) == 3 and not any(o.shape == "capsule" for o in scene.obstacles)
+    assert all(o.stands_for == "" for o in cylinders)  # itself: `trajplan check` names it "(cylinder)"
+    for cylinder in cylinders:
+        entry = given[cylinder.field.split(":", 1)[1]]
         height, radius = entry["primitives"][0]["dimensions"]
         pose = entry["primitive_poses"][0]
         R, p = _axis_angle_matrix(*pose["orientation"]), np.array(pose["position"])
-        # Points filling the cylinder (|z| ≤ h/2, ρ ≤ r in its frame) and its rims, where it meets the capsule.
-        n = 4000
-        rho = radius * np.sqrt(rng.uniform(0, 1, n))
-        phi = rng.uniform(0, 2 * np.pi, n)
-        z = rng.uniform(-0.5 * height, 0.5 * height, n)
-        rims = np.linspace(0, 2 * np.pi, 64)
-        local = np.concatenate(
-            [
-                np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1),
-                np.stack([radius * np.cos(rims), radius * np.sin(rims), np.full(64, 0.5 * height)], axis=1),
-                np.stack([radius * np.cos(rims), radius * np.sin(rims), np.full(64, -0.5 * height)], axis=1),
-            ]
-        )
-        points = local @ R.T + p
-        a, b = capsule.a, capsule.b
-        s = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
-        distance = np.linalg.norm(points - (a + s[:, None] * (b - a)), axis=1)
-        # Brute force: every point within the capsule's radius; the rims touch it (the radius is not padded).
-        assert capsule.radius == radius
-        assert np.all(distance <= radius + 1e-12)
-        np.testing.assert_allclose(distance[-128:], radius, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(np.linalg.norm(b - a), height, rtol=0, atol=1e-12)
+        # The axis ends are the end discs' centres, ±height/2 along the primitive's z; the radius is MoveIt's.
+        # Two routes to the same point in double precision: ~1e-16 m; 1e-12 catches any convention slip.
+        np.testing.assert_allclose(cylinder.a, p - 0.5 * height * R[:, 2], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cylinder.b, p + 0.5 * height * R[:, 2], rtol=0, atol=1e-12)
+        assert cylinder.radius == radius
 
 
 def test_the_object_pose_is_composed_with_the_primitive_pose(tmp_path: Path) -> None:
