@@ -42,7 +42,7 @@ from trajplan.plots.arm import (
 )
 from trajplan.plots.figures import figures, save_figure
 from trajplan.robot.chain import InertiaWarning
-from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres, scene_distances
+from trajplan.robot.collision import Boxes, Capsules, Cylinders, Obstacles, Scene, Spheres, scene_distances
 from trajplan.robot.dynamics import link_poses, tip_pose
 from trajplan.robot.model import RobotModel
 from trajplan.robot.urdf import load_robot
@@ -519,3 +519,31 @@ def test_the_3d_view_marks_via_points_and_wires_the_bodies(puma: Solution) -> No
     assert {"obstacle-0", "body-0-0", "body-0-1", "body-1-0", "body-1-1"} <= gids
     (label,) = [text for text in ax.texts if text.get_gid() == "via-label-0"]
     assert label.get_text().strip() == f"via[0] (t = {0.5 * puma.T:.3g} s)"
+
+
+def test_a_cylinder_is_drawn_as_its_rectangle_or_its_disc(planar: Solution) -> None:
+    cylinders = Cylinders(
+        a=np.array([[0.2, -0.9, 0.04], [-1.0, -0.8, -0.3]]),  # the first parallel to the plane, 0.04 m off it
+        b=np.array([[0.7, -1.1, 0.04], [-1.0, -0.8, 0.3]]),  # the second across it, along z
+        radius=np.array([0.08, 0.1]),
+    )
+    fig = figure_arm(planar, layers=[obstacle_layer(Obstacles(cylinders=cylinders))])
+    rectangle = _vertices(_patch(fig, "obstacle-0"))
+    # the section: the rectangle of the axis' length and 2 √(r² − d²) wide (the prism's inscribed 48-gons: -0.3 %)
+    half_width = np.sqrt(0.08**2 - 0.04**2)
+    distance = _segment_distance(rectangle, np.array([0.2, -0.9]), np.array([0.7, -1.1]))
+    assert np.all(distance <= half_width + 1e-8)
+    np.testing.assert_allclose(_area(rectangle), 2 * half_width * np.hypot(0.5, 0.2), rtol=5e-3)
+    disc = _vertices(_patch(fig, "obstacle-1"))
+    radius = np.linalg.norm(disc - [-1.0, -0.8], axis=1)  # an upright cylinder cut at its middle: its disc
+    assert np.all(radius <= 0.1 + 1e-12) and np.all(radius >= 0.1 * np.cos(np.pi / SECTION_POINTS) - 1e-12)
+
+
+def test_a_cylinder_in_3d_is_a_surface_inside_the_axes(puma: Solution) -> None:
+    cylinders = Cylinders(a=np.array([[1.5, 1.5, 1.2]]), b=np.array([[1.5, 1.5, 1.8]]), radius=np.array([0.3]))
+    fig = figure_arm(puma, n_frames=3, layers=[obstacle_layer(Obstacles(cylinders=cylinders))])
+    ax = fig.axes[0]
+    (drawn,) = [c for c in ax.collections if c.get_gid() == "obstacle-0"]
+    assert isinstance(drawn, Poly3DCollection)
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    assert np.all(limits[:, 1] >= [1.8, 1.8, 1.8])  # the rims' far points and the top disc

@@ -256,6 +256,52 @@ def capsule_section(view: ArmView, a: np.ndarray, b: np.ndarray, radius: float) 
     return outline, False
 
 
+def _rims(a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
+    """A cylinder's two rims as SECTION_POINTS-gons inscribed in them: shape (2, SECTION_POINTS, 3), m."""
+    axis = b - a
+    e = axis / np.linalg.norm(axis)
+    p1 = np.cross(e, np.eye(3)[int(np.argmin(np.abs(e)))])  # the root axis least parallel to e
+    p1 /= np.linalg.norm(p1)
+    angle = np.linspace(0.0, 2 * np.pi, SECTION_POINTS, endpoint=False)
+    ring = radius * (np.cos(angle)[:, None] * p1 + np.sin(angle)[:, None] * np.cross(e, p1))
+    return np.stack([a + ring, b + ring])
+
+
+def cylinder_section(view: ArmView, a: np.ndarray, b: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
+    """A cylinder (axis a–b (3,) each, radius, m) in a planar view: a polygon (k, 2) and whether it is the section.
+
+    The cylinder is carried as the prism on its rims' inscribed SECTION_POINTS-gons (`_rims`), and cut as a box is
+    (`box_section`): the hull of the points where the plane crosses the prism's edges (the rims' sides and the
+    lines joining them) and of its corners in the plane; an ellipse, clipped by the end planes, or a rectangle when
+    the plane holds the axis. Beside the plane, the outline: the hull of the projected rims.
+    """
+    corners = _rims(a, b, radius).reshape(-1, 3)
+    n = SECTION_POINTS
+    k = np.arange(n)
+    edges = np.concatenate([np.column_stack([k, (k + 1) % n]), np.column_stack([n + k, n + (k + 1) % n]),
+                            np.column_stack([k, n + k])])  # fmt: skip
+    d = _height(view, corners)
+    i, j = edges.T
+    crossing = d[i] * d[j] < 0.0
+    w = (d[i] / np.where(crossing, d[i] - d[j], 1.0))[crossing, None]
+    points = np.vstack([corners[i[crossing]] + w * (corners[j[crossing]] - corners[i[crossing]]),
+                        corners[np.abs(d) <= PLANAR_TOLERANCE]])  # fmt: skip
+    section = _hull(project(view, points))
+    if section is not None:
+        return section, True
+    outline = _hull(project(view, corners))
+    assert outline is not None  # a cylinder of positive size always has a shadow of positive area
+    return outline, False
+
+
+def _cylinder_mesh(a: np.ndarray, b: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
+    """A coarse cylinder's closed surface: the disc at a, the side, the disc at b; shape (3, 4, SECTION_POINTS + 1)."""
+    rims = _rims(a, b, float(radius))
+    rims = np.concatenate([rims, rims[:, :1]], axis=1)  # closed round
+    centres = np.broadcast_to(np.stack([a, b])[:, None, :], rims.shape)
+    return np.moveaxis(np.stack([centres[0], rims[0], rims[1], centres[1]]), -1, 0)
+
+
 def _sphere_mesh(center: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
     """A coarse sphere's surface: x, y, z of shape (3, MESH[1], MESH[0]), m."""
     around = np.linspace(0.0, 2 * np.pi, MESH[0])
@@ -293,12 +339,12 @@ class _ShapeStyle:
     alpha: float  # of a section's fill; an outline's is a third of it, a 3-D surface's a half
     linewidth: float
     zorder: float
-    gid: str  # prefix: each shape's gid is f"{gid}-{k}", k in `Obstacles` order (spheres, boxes, capsules)
+    gid: str  # prefix: each shape's gid is f"{gid}-{k}", k in `Obstacles` order (spheres, boxes, capsules, cylinders)
 
 
 def _each_shape(shapes: Obstacles) -> list[tuple[str, tuple[np.ndarray, ...]]]:
-    """The shapes one by one in `Obstacles` order: ("sphere", (center, radius)), ("box", (corners,)) (8, 3), or
-    ("capsule", (a, b, radius))."""
+    """The shapes one by one in `Obstacles` order: ("sphere", (center, radius)), ("box", (corners,)) (8, 3),
+    ("capsule", (a, b, radius)) or ("cylinder", (a, b, radius))."""
     each: list[tuple[str, tuple[np.ndarray, ...]]] = []
     if shapes.spheres is not None:
         s = shapes.spheres
@@ -309,14 +355,19 @@ def _each_shape(shapes: Obstacles) -> list[tuple[str, tuple[np.ndarray, ...]]]:
     if shapes.capsules is not None:
         c = shapes.capsules
         each += [("capsule", triple) for triple in zip(c.a, c.b, np.broadcast_to(c.radius, len(c.a)))]
+    if shapes.cylinders is not None:
+        y = shapes.cylinders
+        each += [("cylinder", triple) for triple in zip(y.a, y.b, np.broadcast_to(y.radius, len(y.a)))]
     return each
 
 
 def _draw_shapes(ax: Axes, view: ArmView, shapes: Obstacles, style: _ShapeStyle, names: Sequence[str] = ()) -> None:
-    """Draw spheres, boxes and capsules: in a planar view their sections (solid) or outlines (dashed), else meshes.
+    """Draw spheres, boxes, capsules and cylinders: in a planar view their sections (solid) or outlines (dashed),
+    else meshes.
 
     Each artist's gid is f"{style.gid}-{k}" and its label the k-th of ``names`` when there is one. An outline style
-    (``face`` "none") draws 3-D spheres and capsules as coarse wireframes, a filled one as translucent surfaces.
+    (``face`` "none") draws 3-D spheres, capsules and cylinders as coarse wireframes, a filled one as translucent
+    surfaces.
     """
     from matplotlib.colors import to_rgba
     from matplotlib.patches import Circle, Polygon
@@ -330,7 +381,8 @@ def _draw_shapes(ax: Axes, view: ArmView, shapes: Obstacles, style: _ShapeStyle,
             if kind == "sphere":
                 middle, radius, cut = sphere_section(view, shape[0], float(shape[1]))
             else:
-                polygon, cut = box_section(view, *shape) if kind == "box" else capsule_section(view, *shape)
+                section = {"box": box_section, "capsule": capsule_section, "cylinder": cylinder_section}[kind]
+                polygon, cut = section(view, *shape)
             alpha = style.alpha if cut else style.alpha / 3  # beside the plane: fainter, dashed
             keywords = dict(facecolor=to_rgba(style.face, alpha) if filled else "none", edgecolor=style.edge,
                             linewidth=style.linewidth, linestyle="-" if cut else "--", zorder=style.zorder, gid=gid,
@@ -343,7 +395,8 @@ def _draw_shapes(ax: Axes, view: ArmView, shapes: Obstacles, style: _ShapeStyle,
                                      gid=gid)  # fmt: skip
             ax.add_collection3d(faces, autolim=False)  # the limits are figure_arm's, set before the layers draw
         else:
-            points = _sphere_mesh(*shape) if kind == "sphere" else _capsule_mesh(*shape)
+            mesh = {"sphere": _sphere_mesh, "capsule": _capsule_mesh, "cylinder": _cylinder_mesh}[kind]
+            points = mesh(*shape)
             if filled:
                 ax.plot_surface(*points, color=color, alpha=style.alpha / 2, linewidth=0.0, shade=True,
                                 zorder=style.zorder, gid=gid)  # fmt: skip
@@ -355,7 +408,8 @@ def shapes_extent(view: ArmView, shapes: Obstacles) -> np.ndarray:
     """Points in view coordinates, shape (m, 2 or 3), whose bounding box is that of the shapes' outlines in the view.
 
     A sphere's outline is a disc (ball) of radius r about its projected centre in any view, a capsule's the hull of
-    two, a box's the hull of its projected corners: exact bounding boxes, which contain the planar sections too.
+    two, a box's the hull of its projected corners, a cylinder's the hull of its two rims (a disc of normal u spans
+    ±r √(1 − (e·u)²) along a view axis e): exact bounding boxes, which contain the planar sections too.
     """
     dim = view.basis.shape[0]
     offsets = np.concatenate([np.eye(dim), -np.eye(dim)])  # (2·dim, dim): ± r along each view axis
@@ -374,6 +428,12 @@ def shapes_extent(view: ArmView, shapes: Obstacles) -> np.ndarray:
         c = shapes.capsules
         radius = np.broadcast_to(c.radius, len(c.a))[:, None, None] * offsets
         parts += [(project(view, end)[:, None] + radius).reshape(-1, dim) for end in (c.a, c.b)]
+    if shapes.cylinders is not None:
+        y = shapes.cylinders
+        u = (y.b - y.a) / np.linalg.norm(y.b - y.a, axis=-1, keepdims=True)
+        spread = np.broadcast_to(y.radius, len(y.a))[:, None] * np.sqrt(np.maximum(1.0 - (u @ view.basis.T) ** 2, 0.0))
+        reach = np.concatenate([spread, spread], axis=-1)[:, :, None] * offsets  # (n, 2·dim, dim)
+        parts += [(project(view, end)[:, None] + reach).reshape(-1, dim) for end in (y.a, y.b)]
     return np.concatenate(parts)
 
 
@@ -382,10 +442,12 @@ def obstacle_layer(obstacles: Obstacles, names: Sequence[str] = ()) -> ArmLayer:
 
     In the plane of a planar motion each obstacle is drawn where the plane cuts it, filled with a solid outline:
     a sphere as its circle (`sphere_section`), a box as its polygon (`box_section`), a capsule as its oval, a stadium
-    when the plane is parallel to its axis (`capsule_section`); an obstacle beside the plane is drawn as its outline
+    when the plane is parallel to its axis (`capsule_section`), a cylinder as its clipped ellipse or rectangle
+    (`cylinder_section`); an obstacle beside the plane is drawn as its outline
     seen along the plane's normal, dashed and fainter (the arm's links have thickness: it may still be near). In
-    3-D every obstacle is a translucent surface: a coarse sphere, the box's six faces, a coarse capsule. Artists
-    have gid ``obstacle-k`` (k in `Obstacles` order: spheres, boxes, capsules) and ``names[k]`` as their label.
+    3-D every obstacle is a translucent surface: a coarse sphere, the box's six faces, a coarse capsule or cylinder.
+    Artists have gid ``obstacle-k`` (k in `Obstacles` order: spheres, boxes, capsules, cylinders) and ``names[k]``
+    as their label.
     """
     from matplotlib.colors import to_rgba
 
