@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, list[str]]] = [
 # third-party library → the packages (or modules) that may import it (numpy and scipy: anywhere)
 RESTRICTED = {
     "yourdfpy": {"robot.urdf", "robot.chain"},
-    "lxml": {"robot.urdf"},
+    "lxml": {"robot.urdf", "io.moveit"},  # the URDF, and the SRDF beside MoveIt's other files
     "h5py": {"io.hdf5"},
     "matplotlib": {"plots", "facade"},  # the facade names Figure for its type hints only
     "typer": {"cli"},

@@ -1,5 +1,6 @@
 """MoveIt's files, read as MoveIt writes them: `joint_limits.yaml` → the limits a task reads between the robot's and
-its own `[limits]`; a planning scene → obstacles; a motion-plan request → the start and the goal."""
+its own `[limits]`; a planning scene → obstacles (and its allowed collision matrix); a motion-plan request → the
+start and the goal; an SRDF → the link pairs that self-collision leaves out."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from trajplan.errors import TaskError, escaped, shorten
 from trajplan.files import read_bounded
 from trajplan.io.fields import boolean_field, number_field, string_field
 from trajplan.problem.spec import (
+    DEFAULT_DISABLED,
     MAX_OBSTACLE_SIZE,
     MAX_OBSTACLES,
     MIN_OBSTACLE_SIZE,
@@ -24,6 +26,7 @@ from trajplan.problem.spec import (
     MotionRequest,
     Obstacle,
     SceneFile,
+    SrdfFile,
     obstacle_size,
 )
 
@@ -251,7 +254,114 @@ def read_scene_file(doc: Mapping[str, Any], folder: Path, path: Path) -> SceneFi
         obstacles += _collision_object(entry, f"world.collision_objects[{n}]", file)
         if len(obstacles) > MAX_OBSTACLES:
             raise TaskError(file, "world.collision_objects", f"at most {MAX_OBSTACLES} primitives", "more")
-    return SceneFile(path=file, obstacles=tuple(obstacles), data=data)
+    return SceneFile(path=file, obstacles=tuple(obstacles), data=data, allowed=_allowed_pairs(scene, file))
+
+
+def _allowed_pairs(scene: Mapping[str, Any], file: Path) -> tuple[tuple[str, str], ...]:
+    """The pairs of names whose ``allowed_collision_matrix`` entry is true (``moveit_msgs/AllowedCollisionMatrix``:
+    ``entry_names[]`` and the square, symmetric ``entry_values[][]``), each pair once; () without a matrix.
+
+    Its ``default_entry_names`` / ``default_entry_values`` (a name allowed to touch everything) are honoured too, as
+    the pairs of that name with every other entry name.
+
+    Raises
+    ------
+    TaskError
+        Naming the scene file and the YAML path (``allowed_collision_matrix.entry_values[3][2]``).
+    """
+    where = "allowed_collision_matrix"
+    matrix = scene.get(where)
+    if matrix is None:
+        return ()
+    if not isinstance(matrix, dict):
+        raise TaskError(file, where, "a mapping with entry_names and entry_values", shorten(matrix))
+    names = matrix.get("entry_names", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names) or len(set(names)) < len(names):
+        raise TaskError(file, f"{where}.entry_names", "a list of distinct link or object names", shorten(names))
+    values = matrix.get("entry_values", [])
+    n = len(names)
+    if not isinstance(values, list) or len(values) != n:
+        raise TaskError(file, f"{where}.entry_values", f"{n} rows (one per entry name)", shorten(values))
+    for i, row in enumerate(values):
+        if not isinstance(row, list) or len(row) != n:
+            raise TaskError(file, f"{where}.entry_values[{i}]", f"a row of {n} true/false values", shorten(row))
+        for j, value in enumerate(row):
+            if not isinstance(value, bool):
+                raise TaskError(file, f"{where}.entry_values[{i}][{j}]", "true or false", shorten(value))
+    for i in range(n):
+        for j in range(i):
+            if values[i][j] != values[j][i]:
+                expected = f"{values[j][i]} as entry_values[{j}][{i}] (the matrix is symmetric)"
+                raise TaskError(file, f"{where}.entry_values[{i}][{j}]", expected, values[i][j])
+    allowed = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if values[i][j]]
+    defaults = matrix.get("default_entry_names", [])
+    flags = matrix.get("default_entry_values", [])
+    if not isinstance(defaults, list) or not all(isinstance(d, str) and d for d in defaults):
+        raise TaskError(file, f"{where}.default_entry_names", "a list of names", shorten(defaults))
+    if not isinstance(flags, list) or len(flags) != len(defaults) or not all(isinstance(f, bool) for f in flags):
+        expected = f"a list of {len(defaults)} true/false values (one per default entry name)"
+        raise TaskError(file, f"{where}.default_entry_values", expected, shorten(flags))
+    for name, flag in zip(defaults, flags, strict=True):
+        if flag:
+            allowed += [(name, other) for other in names if other != name]
+    return tuple(dict.fromkeys(allowed))
+
+
+SRDF_MAX_BYTES = 1_000_000  # bytes: a robot's SRDF is a few kB (the UR5's 6 kB, a dual-arm robot's ~50 kB)
+
+
+def read_srdf_file(doc: Mapping[str, Any], folder: Path, path: Path) -> SrdfFile | None:
+    """Read ``srdf``: a MoveIt SRDF relative to the task file, for the link pairs self-collision leaves out.
+
+    Its ``<disable_collisions link1 link2 reason>`` pairs are kept with their reason; ``<enable_collisions>`` pairs
+    (newer SRDFs) are checked again, and a ``<disable_default_collisions link>`` leaves out every pair of that link
+    but those enabled. Group names are listed by `trajplan check`; the rest (group states, end effectors, virtual
+    and passive joints) is MoveIt's planning setup and left: trajplan plans the URDF's chain.
+
+    The XML is parsed strictly, with no recovery, no entity expansion and no network access, as the URDF is.
+
+    Raises
+    ------
+    TaskError
+        The file is missing (naming the task's ``srdf``); not XML (``line 12``), no ``<robot>`` root, or an element
+        without its link names (``disable_collisions[3] @link2 (line 52)``), naming the SRDF file.
+    """
+    file = _moveit_file(doc, "srdf", "MoveIt SRDF", folder, path)
+    if file is None:
+        return None
+    return parse_srdf(read_bounded(file, "MoveIt SRDF", TaskError, SRDF_MAX_BYTES), file)
+
+
+def parse_srdf(data: bytes, file: Path) -> SrdfFile:
+    """`read_srdf_file` of bytes already read from ``file`` (which messages name)."""
+    from lxml import etree
+
+    parser = etree.XMLParser(recover=False, remove_comments=True, resolve_entities=False, no_network=True)
+    try:
+        root = etree.fromstring(data, parser, base_url=str(file))
+    except etree.XMLSyntaxError as err:
+        raise TaskError(file, f"line {err.lineno}", "well-formed XML (an SRDF)", err.msg) from err
+    if root.tag != "robot":
+        raise TaskError(file, f"line {root.sourceline}", "a <robot> root element (an SRDF)", f"<{root.tag}>")
+
+    def names(tag: str, keys: tuple[str, ...]) -> list[tuple[str, ...]]:
+        found = []
+        for k, element in enumerate(root.iterfind(tag)):
+            values = tuple(element.get(key) for key in keys)
+            for key, value in zip(keys, values, strict=True):
+                if not value:
+                    where = f"{tag}[{k}] @{key} (line {element.sourceline})"
+                    raise TaskError(file, where, "a link name", shorten(value))
+            found.append(values)
+        return found
+
+    disabled = [(a, b, element.get("reason") or "") for (a, b), element in
+                zip(names("disable_collisions", ("link1", "link2")), root.iterfind("disable_collisions"))]  # fmt: skip
+    enabled = tuple((a, b) for a, b in names("enable_collisions", ("link1", "link2")))
+    for (link,) in names("disable_default_collisions", ("link",)):
+        disabled.append((link, DEFAULT_DISABLED, "disable_default_collisions"))
+    groups = tuple(name for (name,) in names("group", ("name",)))
+    return SrdfFile(path=file, disabled=tuple(disabled), enabled=enabled, groups=groups, data=data)
 
 
 def _moveit_file(doc: Mapping[str, Any], key: str, what: str, folder: Path, path: Path) -> Path | None:

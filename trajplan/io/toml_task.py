@@ -21,6 +21,7 @@ from trajplan.files import read_bounded
 from trajplan.io.expression import EXPRESSION
 from trajplan.io.fields import (
     array_of_tables,
+    boolean_field,
     check_keys,
     integer_field,
     joint_values_field,
@@ -31,7 +32,7 @@ from trajplan.io.fields import (
     toml_float,
     vector_field,
 )
-from trajplan.io.moveit import read_limits_file, read_request_file, read_scene_file
+from trajplan.io.moveit import read_limits_file, read_request_file, read_scene_file, read_srdf_file
 from trajplan.problem.spec import (
     DEFAULT_ALPHA,
     DEFAULT_BETA,
@@ -121,6 +122,7 @@ _TOP_KEYS = (
     "collision",
     "scene",
     "request",
+    "srdf",
 )
 
 
@@ -311,13 +313,16 @@ def parse_document(doc: Mapping[str, Any], text: str, path: Path, folder: Path) 
         collision=_collision(table_field(doc, "collision", path), path),
         scene=read_scene_file(doc, folder, path),
         request=request,
+        srdf=read_srdf_file(doc, folder, path),
     )
 
 
 COMMAND_LINE_SOURCE = Path("<command line>")  # how errors name a task made of command-line files (`moveit_task`)
 
 
-def moveit_task(request: Path | str, robot: Path | str, scene: Path | str | None = None) -> Task:
+def moveit_task(
+    request: Path | str, robot: Path | str, scene: Path | str | None = None, srdf: Path | str | None = None
+) -> Task:
     """A task made of MoveIt's files alone, with no task file: the request's start and goal, the URDF's limits, the
     scene's obstacles, every other key at its default; named after the request file (``request0001``).
 
@@ -329,8 +334,9 @@ def moveit_task(request: Path | str, robot: Path | str, scene: Path | str | None
     """
     doc: dict[str, Any] = {"name": Path(request).stem, "robot": str(Path(robot).resolve())}
     doc["request"] = str(Path(request).resolve())
-    if scene is not None:
-        doc["scene"] = str(Path(scene).resolve())
+    for key, file in (("scene", scene), ("srdf", srdf)):
+        if file is not None:
+            doc[key] = str(Path(file).resolve())
     return parse_document(doc, _as_text(doc), COMMAND_LINE_SOURCE, Path.cwd())
 
 
@@ -544,8 +550,10 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
 
 
 def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
-    """``[collision]``: ``margin`` (m, ≥ 0) and ``[[collision.link]]`` spheres (name, spheres = [[x, y, z, r], …])."""
-    check_keys(table, ("margin", "link"), "collision", path)
+    """``[collision]``: ``margin`` (m, ≥ 0), ``self`` (true/false: self-collision; default: on with an SRDF) and
+    ``[[collision.link]]`` spheres (name, spheres = [[x, y, z, r], …])."""
+    check_keys(table, ("margin", "self", "link"), "collision", path)
+    self_collision = boolean_field(table, "self", "collision.self", path) if "self" in table else None
     margin = DEFAULT_MARGIN
     if "margin" in table:
         margin = number_field(
@@ -582,7 +590,7 @@ def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
             )
         spheres.setflags(write=False)
         links.append(LinkSpheres(field=field_, name=name, spheres=spheres))
-    return CollisionSettings(margin=margin, links=tuple(links))
+    return CollisionSettings(margin=margin, links=tuple(links), self_collision=self_collision)
 
 
 def _payload(doc: Mapping[str, Any], path: Path) -> Payload | None:
@@ -743,7 +751,7 @@ def task_document(task: Task) -> dict[str, Any]:
             {"q": _joint_document(v.q)} | ({} if v.tolerance is None else {"tolerance": _joint_document(v.tolerance)})
             for v in task.via
         ]
-    for key in ("limits_file", "scene", "request"):
+    for key in ("limits_file", "scene", "request", "srdf"):
         file = getattr(task, key)
         if file is not None:
             doc[key] = str(file.path)
@@ -769,6 +777,8 @@ def task_document(task: Task) -> dict[str, Any]:
         doc["obstacle"] = [_obstacle_document(o) for o in task.obstacles]
     collision = task.collision
     doc["collision"] = {"margin": collision.margin}
+    if collision.self_collision is not None:
+        doc["collision"]["self"] = collision.self_collision
     if collision.links:
         doc["collision"]["link"] = [{"name": link.name, "spheres": link.spheres.tolist()} for link in collision.links]
     return doc

@@ -336,6 +336,25 @@ class SceneFile:
     path: Path  # absolute
     obstacles: tuple[Obstacle, ...]
     data: bytes = b""  # the file's bytes as read: a result stores them, so that it travels without the file
+    # ``allowed_collision_matrix``: the pairs of names whose entry is true (allowed to touch), each pair once, in file
+    # order. Robot link pairs leave the self-collision pairs; pairs naming a world object are not honoured (docs).
+    allowed: tuple[tuple[str, str], ...] = ()
+
+
+DEFAULT_DISABLED = "*"  # `SrdfFile.disabled`'s second link for a <disable_default_collisions>: every other link
+
+
+@dataclass(frozen=True, eq=False)
+class SrdfFile:
+    """A MoveIt SRDF (``srdf``): the robot's link pairs that are never checked against each other (self-collision)."""
+
+    path: Path  # absolute
+    # (link1, link2, reason) of every <disable_collisions>, in file order; link2 DEFAULT_DISABLED for a
+    # <disable_default_collisions link1>: every pair of link1 but those enabled
+    disabled: tuple[tuple[str, str, str], ...]
+    enabled: tuple[tuple[str, str], ...] = ()  # <enable_collisions> pairs: checked whatever is disabled
+    groups: tuple[str, ...] = ()  # the <group> names, for `trajplan check`: trajplan plans the URDF's chain
+    data: bytes = b""  # the file's bytes as read: a result stores them
 
 
 @dataclass(frozen=True, eq=False)
@@ -369,6 +388,8 @@ class CollisionSettings:
 
     margin: float = DEFAULT_MARGIN  # m, ≥ 0
     links: tuple[LinkSpheres, ...] = ()
+    # ``self``: whether the robot's bodies keep the margin from each other; None (not given): when an SRDF is given
+    self_collision: bool | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -398,6 +419,7 @@ class Task:
     collision: CollisionSettings = CollisionSettings()
     scene: SceneFile | None = None  # a MoveIt planning scene's obstacles, beside the task's own
     request: MotionRequest | None = None  # a MoveIt request: start and goal where [motion] gives none
+    srdf: SrdfFile | None = None  # a MoveIt SRDF: the link pairs self-collision leaves out
 
     @property
     def all_obstacles(self) -> tuple[Obstacle, ...]:
