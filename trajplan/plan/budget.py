@@ -246,7 +246,7 @@ class TaskCheck:
 
     problem: Problem  # the task bound to its robot: limits and where each came from, start, goal, scene
     memory: MemoryEstimate
-    notes: tuple[str, ...]  # warnings about the end conditions (`ends_notes`)
+    notes: tuple[str, ...]  # warnings: the end conditions (`ends_notes`), self-collision pairs left out
 
     @property
     def robot(self) -> RobotModel:
@@ -268,4 +268,4 @@ def check_task(task: Task, robot: RobotModel, bound: int | None = None) -> TaskC
     n_pairs = problem.scene.n_pairs if problem.scene is not None else 0
     n_near = CLEARANCE.likely_pairs(problem) if CLEARANCE.active(problem) else 0
     memory = check_memory(task, problem.robot.n_dof, bound, n_pairs, n_near)
-    return TaskCheck(problem=problem, memory=memory, notes=ends_notes(problem))
+    return TaskCheck(problem=problem, memory=memory, notes=ends_notes(problem) + problem.notes)

@@ -11,9 +11,9 @@ import numpy as np
 
 from trajplan.errors import InfeasibleTaskError, RobotError, TaskError, escaped
 from trajplan.method.admissible import JointLimits
-from trajplan.problem.scene import ViaPoints, bind_scene, check_clearance
+from trajplan.problem.scene import ViaPoints, bind_scene, bind_self_collision, check_clearance, check_self_clearance
 from trajplan.problem.spec import JointValues, LimitOverrides, Task
-from trajplan.robot.collision import Scene
+from trajplan.robot.collision import Scene, SelfCollision
 from trajplan.robot.dynamics import gravity_torques
 from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
 from trajplan.robot.urdf import load_robot
@@ -44,6 +44,9 @@ class Problem:
     scene: Scene | None = None  # the robot's primitives and the obstacles; None: no obstacle
     # (link, what stands for it) for every link of the URDF when there are obstacles: `trajplan check` lists them
     link_geometry: tuple[tuple[str, str], ...] = ()
+    # the robot's own primitive pairs that keep the margin (README §Self-collision); None: not checked
+    self_collision: SelfCollision | None = None
+    notes: tuple[str, ...] = ()  # what binding noticed and left (pairs always in contact): `check` warns of them
 
 
 def load_task_robot(task: Task) -> RobotModel:
@@ -136,6 +139,9 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
     scene, link_geometry = bind_scene(task, model)
     if scene is not None:
         check_clearance(model, scene, start, goal, via, task.path)
+    self_collision, notes = bind_self_collision(task, model, start, goal)
+    if self_collision is not None:
+        check_self_clearance(model, self_collision, start, goal, via, task.path)
     return Problem(
         task=task,
         robot=model,
@@ -152,6 +158,8 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
         via=via,
         scene=scene,
         link_geometry=link_geometry,
+        self_collision=self_collision,
+        notes=notes,
     )
 
 

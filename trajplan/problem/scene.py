@@ -1,5 +1,5 @@
 """The task's scene: obstacles from the task's keys and the robot's collision bodies (URDF primitives or the task's
-spheres), and the clearance checks at the ends and via points."""
+spheres), the robot's own pairs that self-collision checks, and the clearance checks at the ends and via points."""
 
 from __future__ import annotations
 
@@ -9,8 +9,19 @@ from pathlib import Path
 import numpy as np
 
 from trajplan.errors import InfeasibleTaskError, TaskError
-from trajplan.problem.spec import Obstacle, Task
-from trajplan.robot.collision import Boxes, Capsules, Obstacles, Scene, Spheres, closest_approach
+from trajplan.problem.spec import DEFAULT_DISABLED, Obstacle, Task
+from trajplan.robot.collision import (
+    Boxes,
+    Capsules,
+    Obstacles,
+    Scene,
+    SelfCollision,
+    Spheres,
+    closest_approach,
+    closest_self_approach,
+    scene_primitives,
+    self_distances,
+)
 from trajplan.robot.model import RobotModel
 
 
@@ -88,7 +99,6 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
         move) with no geometry or only meshes that is not a bare frame. Links fixed to the base are not checked.
     """
     geometry = model.collision
-    given = {entry.name: entry for entry in task.collision.links}
     for entry in task.collision.links:
         if entry.name not in geometry.link_names:
             raise TaskError(
@@ -97,12 +107,30 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
             )  # fmt: skip
     if not task.all_obstacles:
         return None, ()
+    obstacles, names = obstacle_set(task.all_obstacles)
+    scene, described = _robot_scene(task, model, obstacles, names, with_base=False, needed="when there are obstacles")
+    return scene, described
+
+
+def _robot_scene(
+    task: Task, model: RobotModel, obstacles: Obstacles, names: tuple[str, ...], with_base: bool, needed: str
+) -> tuple[Scene, tuple[tuple[str, str], ...]]:
+    """The robot's primitives (`bind_scene`) with these obstacles, and what stands for each link; the root body's
+    links are left out unless ``with_base`` (the obstacles cannot move relative to them; the other links can).
+
+    Raises
+    ------
+    TaskError
+        A moving link with no geometry or only meshes that is not a bare frame (``needed`` says when it is needed).
+    """
+    geometry = model.collision
+    given = {entry.name: entry for entry in task.collision.links}
     sphere_body, sphere_center, sphere_radius, sphere_link = [], [], [], []
     capsule_body, capsule_a, capsule_b, capsule_radius, capsule_link = [], [], [], [], []
     described, missing = [], []
     for n, link in enumerate(geometry.link_names):
         body = int(geometry.link_bodies[n])
-        if body == 0:  # the base does not move: no motion changes its distances (a table it stands on is no collision)
+        if body == 0 and not with_base:  # the base does not move: no motion changes its distances to the obstacles
             described.append((link, "fixed to the base: not checked"))
             continue
         if link in given:
@@ -138,8 +166,8 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
             kinds = [geometry.kind[k] for k in mine]
             counted = ", ".join(f"{kinds.count(kind)} {kind}" for kind in dict.fromkeys(kinds))
             described.append((link, f"URDF: {counted}" + (" (boxes as capsules)" if "box" in kinds else "")))
-        elif link in geometry.frame_links:
-            described.append((link, "none (a frame: no collision, visual or mass)"))
+        elif link in geometry.frame_links or body == 0:
+            described.append((link, "none (a frame: no collision, visual or mass)" if body else "none"))
         else:
             missing.append(link)
     if missing:  # every such link at once: a vendor URDF has several, and one error per run would be a chore
@@ -149,10 +177,9 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
         raise TaskError(
             task.path,
             "collision.link",
-            f"geometry for every moving link when there are obstacles: {len(missing)} link(s) lack it: {listed} "
+            f"geometry for every moving link {needed}: {len(missing)} link(s) lack it: {listed} "
             f'(give each [[collision.link]] name = "{missing[0]}", spheres = [[x, y, z, r], ...] in its frame)',
         )
-    obstacles, names = obstacle_set(task.all_obstacles)
 
     def frozen(values: list, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
         array = np.array(values, dtype=dtype).reshape(shape)
@@ -176,6 +203,16 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
     return scene, tuple(described)
 
 
+def _fixed_configurations(
+    start: np.ndarray, goal: np.ndarray, via: ViaPoints | None
+) -> list[tuple[str, np.ndarray]]:
+    """The configurations every profile passes, with their task fields: the ends and the exact via points."""
+    fixed = [("motion.start", start), ("motion.goal", goal)]
+    if via is not None:
+        fixed += [(f"motion.via[{k}]", q) for k, q in enumerate(via.q) if not np.any(via.tolerance[k])]
+    return fixed
+
+
 def check_clearance(
     model: RobotModel,
     scene: Scene,
@@ -194,14 +231,135 @@ def check_clearance(
         Naming the task file (``source``), the configuration (``motion.start``, ``motion.goal``, ``motion.via[k]``),
         the link and the obstacle.
     """
-    fixed = [("motion.start", start), ("motion.goal", goal)]
-    if via is not None:
-        fixed += [(f"motion.via[{k}]", q) for k, q in enumerate(via.q) if not np.any(via.tolerance[k])]
-    for field, q in fixed:
+    for field, q in _fixed_configurations(start, goal, via):
         closest = closest_approach(model, scene, q[None])
         if closest.distance < scene.margin:
             inside = "inside" if closest.distance < 0 else "within the margin of"
             raise InfeasibleTaskError(
                 f"{source}: {field}: link '{closest.link}' is {inside} {closest.obstacle} "
                 f"(signed distance {closest.distance:.4g} m, margin {scene.margin:.4g} m): no motion can pass there"
+            )
+
+
+# configurations, uniform within the position limits, at which a pair within the margin at the start and the goal is
+# tried too before it is called always in contact (MoveIt's setup assistant samples likewise, for its SRDF's
+# "Always" pairs); a fixed seed: the same task always keeps the same pairs
+ALWAYS_SAMPLES = 1000
+ALWAYS_SEED = 21
+
+
+def bind_self_collision(
+    task: Task, model: RobotModel, start: np.ndarray, goal: np.ndarray
+) -> tuple[SelfCollision | None, tuple[str, ...]]:
+    """The pairs of the robot's primitives that keep the margin from each other (README §Self-collision), or None
+    when the task does not check self-collision; and the notes `trajplan check` prints as warnings.
+
+    Checked when ``[collision] self = true``, or when an SRDF is given and ``self`` is not false. A pair of
+    primitives is kept unless its links are on one body (fixed joints merged) or on adjacent bodies (parent and
+    child of one joint: their primitives overlap at the joint by construction), the SRDF disables its links
+    (``<disable_collisions>``, ``<disable_default_collisions>`` but ``<enable_collisions>``), or the scene's allowed
+    collision matrix allows them to touch. Pairs within the margin at the start, at the goal and at every one of
+    ALWAYS_SAMPLES random configurations are one rigid whole in the model (overlapping spheres a spherization put
+    across a joint): they are left out, with a note naming them.
+
+    Raises
+    ------
+    TaskError
+        The SRDF or the allowed collision matrix names a pair of links of which one is no link of the URDF.
+    """
+    collision = task.collision
+    wanted = collision.self_collision if collision.self_collision is not None else task.srdf is not None
+    if not wanted:
+        return None, ()
+    geometry = model.collision
+    links = set(geometry.link_names)
+    body = dict(zip(geometry.link_names, (int(b) for b in geometry.link_bodies), strict=True))
+    disabled: set[frozenset[str]] = set()
+    every: set[str] = set()  # <disable_default_collisions>
+    enabled: set[frozenset[str]] = set()
+    if task.srdf is not None:
+        for k, (first, second, _) in enumerate(task.srdf.disabled):
+            for key, name in (("link1", first), ("link2", second)):
+                if name not in links and name != DEFAULT_DISABLED:
+                    tag = "disable_collisions" if second != DEFAULT_DISABLED else "disable_default_collisions"
+                    raise TaskError(task.srdf.path, f"{tag} @{key} ({first}, {second})",
+                                    f"a link of {model.path.name}", name)  # fmt: skip
+            if second == DEFAULT_DISABLED:
+                every.add(first)
+            else:
+                disabled.add(frozenset((first, second)))
+        enabled = {frozenset(pair) for pair in task.srdf.enabled}
+    if task.scene is not None:
+        # world objects in the matrix are not honoured: every obstacle keeps the margin from every link (README)
+        disabled |= {frozenset(pair) for pair in task.scene.allowed if set(pair) <= links}
+    scene, _ = _robot_scene(task, model, Obstacles(), (), with_base=True, needed="when self-collision is checked")
+    primitive_links = scene.primitive_links
+
+    def checked(a: str, b: str) -> bool:
+        if abs(body[a] - body[b]) <= 1:  # one body, or parent and child bodies: the chain is serial
+            return False
+        pair = frozenset((a, b))
+        return pair in enabled or not (pair in disabled or a in every or b in every)
+
+    first, second = np.triu_indices(len(primitive_links), k=1)
+    verdict: dict[tuple[str, str], bool] = {}  # per link pair: a link has many primitives
+    keep = np.zeros(first.size, bool)
+    for m, (i, j) in enumerate(zip(first, second, strict=True)):
+        key = (primitive_links[i], primitive_links[j])
+        keep[m] = verdict[key] if key in verdict else verdict.setdefault(key, checked(*key))
+    pairs = np.stack([first[keep], second[keep]], axis=-1).reshape(-1, 2)
+    candidate = SelfCollision(scene=scene, pairs=pairs, margin=collision.margin)
+    if candidate.n_pairs == 0:
+        return candidate, ()
+    # pairs within the margin everywhere: at both ends, then at random configurations (the ends first: cheap)
+    ends = np.stack([start, goal])
+    lower = np.where(np.isfinite(model.lower), model.lower, -np.pi)
+    upper = np.where(np.isfinite(model.upper), model.upper, np.pi)
+    rng = np.random.default_rng(ALWAYS_SEED)
+    q = np.concatenate([ends, rng.uniform(lower, upper, size=(ALWAYS_SAMPLES, model.n_dof))])
+    spheres, capsules = scene_primitives(model, scene, q)
+    always = np.all(self_distances(spheres, capsules, pairs) < collision.margin, axis=0)  # (m,)
+    if not always.any():
+        return candidate, ()
+    touching = tuple(dict.fromkeys(tuple(sorted(pair)) for pair, a in zip(candidate.pair_links, always) if a))
+    notes = (
+        f"self-collision: link pairs within the margin at the start, the goal and {ALWAYS_SAMPLES} random "
+        f"configurations, left out as always in contact: {', '.join(f'{a}–{b}' for a, b in touching)} "
+        "(disable them in the SRDF to silence this)",
+    )
+    # every primitive pair of a link pair always in contact goes: the link pair is one rigid whole in the model
+    gone = {frozenset(pair) for pair in touching}
+    keep = np.array([frozenset(pair) not in gone for pair in candidate.pair_links], dtype=bool)
+    return (
+        SelfCollision(scene=scene, pairs=pairs[keep], margin=collision.margin, always_in_contact=touching),
+        notes,
+    )
+
+
+def check_self_clearance(
+    model: RobotModel,
+    self_collision: SelfCollision,
+    start: np.ndarray,
+    goal: np.ndarray,
+    via: ViaPoints | None,
+    source: Path | str = "task",
+) -> None:
+    """Refuse a task whose start, goal or exact via point brings two of the robot's own bodies within the margin of
+    each other (README §Self-collision): every profile passes there, so no search can help.
+
+    Raises
+    ------
+    InfeasibleTaskError
+        Naming the task file, the configuration (``motion.start``…), both links and their signed distance.
+    """
+    if self_collision.n_pairs == 0:
+        return
+    for field, q in _fixed_configurations(start, goal, via):
+        closest = closest_self_approach(model, self_collision, q[None])
+        if closest.distance < self_collision.margin:
+            inside = "in collision with" if closest.distance < 0 else "within the margin of"
+            raise InfeasibleTaskError(
+                f"{source}: {field}: self-collision: link '{closest.link}' is {inside} link '{closest.obstacle}' "
+                f"(signed distance {closest.distance:.4g} m, margin {self_collision.margin:.4g} m): no motion can "
+                "pass there"
             )

@@ -843,3 +843,140 @@ def closest_points(model: RobotModel, scene: Scene, q: np.ndarray) -> ClosestPoi
         link=scene.primitive_links[row],
         obstacle_name=scene.obstacle_names[column],
     )
+
+
+# ------------------------------------------------------------------------------------------ the robot against itself
+
+
+@dataclass(frozen=True, eq=False)
+class SelfCollision:
+    """The pairs of the robot's own primitives that keep the margin from each other (README §Self-collision).
+
+    ``scene`` holds the primitives of every body, the root's too (a wrist can hit the base), and no obstacle; a pair
+    is two rows of its distance order (spheres first, then capsules), the first row below the second.
+    """
+
+    scene: Scene  # its obstacles are empty: the robot's primitives alone
+    pairs: np.ndarray  # (m, 2) int, rows of the scene's primitives, first < second
+    margin: float  # m: what every pair keeps (the task's collision.margin)
+    # (link, link) pairs left out because they are within the margin at the start, the goal and every sample of
+    # random configurations (`trajplan.problem.scene.bind_self_collision`): one rigid whole in the model
+    always_in_contact: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def pair_links(self) -> tuple[tuple[str, str], ...]:
+        """The two links of each pair, (m,)."""
+        links = self.scene.primitive_links
+        return tuple((links[i], links[j]) for i, j in self.pairs)
+
+
+def self_distances(spheres: Spheres, capsules: Capsules, pairs: np.ndarray) -> np.ndarray:
+    """Return the signed distance of each listed pair of the robot's own primitives, exact, m.
+
+    spheres.center: shape (..., n_spheres, 3); capsules.a, capsules.b: shape (..., n_capsules, 3), posed (as
+    `scene_primitives` gives them). ``pairs``: shape (m, 2), rows of the primitives (spheres first), first < second,
+    so that a pair is sphere–sphere, sphere–capsule or capsule–capsule. Returns shape (..., m): the same
+    values as `sphere_sphere_distance`, `sphere_capsule_distance` and `capsule_capsule_distance` of each pair.
+    """
+    return _self_pairs(spheres, capsules, pairs)[0]
+
+
+def _self_pairs(
+    spheres: Spheres, capsules: Capsules, pairs: np.ndarray
+) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, ...]]]:
+    """The signed distances (..., m) of the listed pairs, and per kind ("sphere", "mixed", "capsule") the pairs'
+    positions in ``pairs``, the unit vector n along which d grows when the first primitive moves (..., k, 3) and the
+    closest points' parameters s on the first and t on the second (..., k) (0 for a sphere's centre)."""
+    n_s = spheres.center.shape[-2]
+    batch = np.broadcast_shapes(spheres.center.shape[:-2], capsules.a.shape[:-2])
+    first, second = pairs[:, 0], pairs[:, 1]
+    d = np.empty((*batch, len(pairs)))
+    parts: dict[str, tuple[np.ndarray, ...]] = {}
+    s_radius = np.broadcast_to(spheres.radius, spheres.center.shape[:-1])
+    c_radius = np.broadcast_to(capsules.radius, capsules.a.shape[:-1])
+    both = np.flatnonzero(second < n_s)
+    if both.size:
+        i, j = first[both], second[both]
+        gap, n = _point_point(spheres.center[..., i, :], spheres.center[..., j, :])
+        d[..., both] = gap - s_radius[..., i] - s_radius[..., j]
+        zero = np.zeros(gap.shape)
+        parts["sphere"] = (both, n, zero, zero)
+    mixed = np.flatnonzero((first < n_s) & (second >= n_s))
+    if mixed.size:
+        i, k = first[mixed], second[mixed] - n_s
+        p, a, b = spheres.center[..., i, :], capsules.a[..., k, :], capsules.b[..., k, :]
+        gap, n = _point_segment(p, a, b)
+        d[..., mixed] = gap - s_radius[..., i] - c_radius[..., k]
+        parts["mixed"] = (mixed, n, np.zeros(gap.shape), _closest_on_segment(p, a, b))
+    caps = np.flatnonzero(first >= n_s)
+    if caps.size:
+        i, k = first[caps] - n_s, second[caps] - n_s
+        a, b = capsules.a[..., i, :], capsules.b[..., i, :]
+        other_a, other_b = capsules.a[..., k, :], capsules.b[..., k, :]
+        gap, s, n = _segment_segment(a, b, other_a, other_b)
+        d[..., caps] = gap - c_radius[..., i] - c_radius[..., k]
+        # the second's closest point is the one nearest to the first's: t of its projection (any minimiser's t
+        # where the closest points are not unique gives the same distance, and one subgradient)
+        t = _closest_on_segment(a + s[..., None] * (b - a), other_a, other_b)
+        parts["capsule"] = (caps, n, s, t)
+    return d, parts
+
+
+def self_distance_jacobians(
+    model: RobotModel, self_collision: SelfCollision, q: np.ndarray, pairs: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the signed distances (..., m), m, of the robot's own primitive pairs and their derivatives with
+    respect to q (..., m, n_dof), at joint positions q (..., n_dof).
+
+    Both primitives move: by the envelope theorem (`primitive_distances`), ∂d/∂q = n · (∂p₁/∂q − ∂p₂/∂q) with p₁, p₂
+    the closest points of the two cores (a sphere's centre; (1 − s) a + s b on a capsule's axis, whose Jacobian is
+    (1 − s) ∂a/∂q + s ∂b/∂q) and n the unit vector from p₂ to p₁ (`point_jacobians`, Lynch & Park §5.1).
+    ``pairs``: a subset of ``self_collision.pairs`` (m, 2); by default all of them.
+    """
+    scene = self_collision.scene
+    pairs = self_collision.pairs if pairs is None else pairs
+    frames = _body_frames(link_poses(model, q))
+    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
+    capsules = Capsules(
+        _placed(frames, scene.capsule_body, scene.capsule_a),
+        _placed(frames, scene.capsule_body, scene.capsule_b),
+        scene.capsule_radius,
+    )
+    d, parts = _self_pairs(spheres, capsules, pairs)
+    dd = np.empty((*d.shape, model.n_dof))
+    n_s = scene.sphere_body.size
+
+    def moved(row: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """∂p/∂q (..., k, 3, n_dof) of the point at parameter ``weight`` on primitives ``row`` (a sphere's centre)."""
+        sphere = row < n_s
+        J = np.empty((*weight.shape, 3, model.n_dof))
+        if sphere.any():
+            r = row[sphere]
+            J[..., sphere, :, :] = point_jacobians(model, frames, scene.sphere_body[r], spheres.center[..., r, :])
+        if (~sphere).any():
+            c = row[~sphere] - n_s
+            body = scene.capsule_body[c]
+            J_a = point_jacobians(model, frames, body, capsules.a[..., c, :])
+            J_b = point_jacobians(model, frames, body, capsules.b[..., c, :])
+            w = weight[..., ~sphere, None, None]
+            J[..., ~sphere, :, :] = (1.0 - w) * J_a + w * J_b
+        return J
+
+    for at, n, s, t in parts.values():
+        relative = moved(pairs[at, 0], s) - moved(pairs[at, 1], t)
+        dd[..., at, :] = np.einsum("...ma,...maj->...mj", n, relative)
+    return d, dd
+
+
+def closest_self_approach(model: RobotModel, self_collision: SelfCollision, q: np.ndarray) -> ClosestApproach:
+    """The smallest signed distance between the robot's own listed primitive pairs over samples q (n_t, n_dof): the
+    link, the other link (in ``obstacle``) and the sample."""
+    spheres, capsules = scene_primitives(model, self_collision.scene, np.atleast_2d(q))
+    d = self_distances(spheres, capsules, self_collision.pairs)  # (n_t, m)
+    t, m = np.unravel_index(int(np.argmin(d)), d.shape)
+    first, second = self_collision.pair_links[m]
+    return ClosestApproach(float(d[t, m]), first, second, int(t))
