@@ -561,6 +561,10 @@ CELL_ITEMS = sorted(  # a task with via points and obstacles adds these
         *(f"/clearance/@{name}" for name in ("distance", "link", "margin", "obstacle", "sample", "t")),
     ]
 )
+# what a task with self-collision adds (tests/feature/test_self_collision.py writes one)
+SELF_ITEMS = tuple(
+    f"/self_clearance/@{name}" for name in ("distance", "link", "margin", "obstacle", "pairs", "sample", "t")
+)
 CELL_TASK = """robot = "{robot}"
 [motion]
 start = [0.0, 0.3]
@@ -581,7 +585,7 @@ refine_knots = 9
 def test_the_layout_is_the_one_listed(stored: Path) -> None:
     with h5py.File(stored) as f:
         assert sorted(hdf5._items(f)) == ITEMS
-    assert set(ITEMS) | set(CELL_ITEMS) >= RECOMPUTED
+    assert set(ITEMS) | set(CELL_ITEMS) | set(SELF_ITEMS) >= RECOMPUTED
 
 
 @pytest.fixture(scope="module")

@@ -77,6 +77,14 @@ SCENE_OPTION = typer.Option(
 ROBOT_OPTION = typer.Option("--robot", help="The robot's URDF (default: the task's robot).", show_default=False)
 
 
+SRDF_OPTION = typer.Option(
+    "--srdf",
+    help="MoveIt SRDF: the robot's bodies keep the margin from each other but for its disable_collisions pairs "
+    "(default: the task's srdf, none).",
+    show_default=False,
+)
+
+
 MARGIN_OPTION = typer.Option(
     "--margin", min=0.0, help="Clearance kept from every obstacle, m (default: the task's collision.margin, 0.01).",
     show_default=False,

@@ -89,6 +89,12 @@ def verify(
                 f"closest approach: {closest.distance:.6g} m (margin {check.margin:.4g} m), link '{closest.link}' "
                 f"to {closest.obstacle} at t = {check.trajectory.t[closest.sample]:.6g} s"
             )
+        if check.self_clearance is not None:
+            closest = check.self_clearance
+            typer.echo(
+                f"closest self approach: {closest.distance:.6g} m (margin {check.margin:.4g} m), link '{closest.link}' "
+                f"to link '{closest.obstacle}' at t = {check.trajectory.t[closest.sample]:.6g} s"
+            )
         if check.via_miss.size:
             typer.echo(
                 f"via points: {check.via_miss.size}, each within its tolerance"

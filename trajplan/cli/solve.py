@@ -19,6 +19,7 @@ from trajplan.cli.app import (
     REQUEST_OPTION,
     ROBOT_OPTION,
     SCENE_OPTION,
+    SRDF_OPTION,
     TASK_DEFAULT,
     OptionalTaskArgument,
     app,
@@ -41,6 +42,7 @@ def solve(
     request: Annotated[Path | None, REQUEST_OPTION] = None,
     scene: Annotated[Path | None, SCENE_OPTION] = None,
     robot: Annotated[Path | None, ROBOT_OPTION] = None,
+    srdf: Annotated[Path | None, SRDF_OPTION] = None,
     margin: Annotated[float | None, MARGIN_OPTION] = None,
     output: Annotated[
         Path | None,
@@ -96,7 +98,7 @@ def solve(
             ).items()
             if v is not None
         }
-        task = with_overrides(_load(task_path, request, scene, robot, margin), **overrides)
+        task = with_overrides(_load(task_path, request, scene, robot, margin, srdf), **overrides)
         directory = output if output is not None else task.output.directory
         check_result_folder(directory)  # before the solve: a folder that cannot take the result wastes none
         checked = trajplan.check(task, max_memory=bound)  # before any generation: a task too large wastes no time
@@ -112,7 +114,12 @@ def solve(
 
 
 def _load(
-    task_path: Path | None, request: Path | None, scene: Path | None, robot: Path | None, margin: float | None
+    task_path: Path | None,
+    request: Path | None,
+    scene: Path | None,
+    robot: Path | None,
+    margin: float | None,
+    srdf: Path | None = None,
 ) -> Task:
     """The task file with the MoveIt options replacing its keys, or, with no task file, MoveIt's files alone."""
     from trajplan.io.toml_task import load_task, moveit_task, with_task_overrides
@@ -120,11 +127,11 @@ def _load(
     if task_path is None:
         if request is None or robot is None:
             raise typer.BadParameter("give a task file, or --request and --robot", param_hint="TASK_PATH")
-        task = moveit_task(request, robot, scene)
+        task = moveit_task(request, robot, scene, srdf)
         files = {}
     else:
         task = load_task(task_path)
-        given = (("request", request), ("scene", scene), ("robot", robot))
+        given = (("request", request), ("scene", scene), ("robot", robot), ("srdf", srdf))
         files = {key: str(file.resolve()) for key, file in given if file is not None}
     if margin is not None:
         files["collision"] = {"margin": margin}
@@ -179,15 +186,18 @@ def _print_summary(solution: Solution, folder: Path) -> None:
         )
     for k, t in enumerate(solution.via_times):
         rows.append((f"via[{k}] passed at [s]", f"{t:.6g}"))
-    if solution.clearance is not None:
-        closest = solution.clearance
-        rows.append(
-            (
-                "closest approach [m]",
-                f"{closest.distance:.4g}: link '{closest.link}' to {closest.obstacle} at "
-                f"t = {solution.trajectory.t[closest.sample]:.4g} s",
+    for label, closest, other in (
+        ("closest approach [m]", solution.clearance, "{}"),
+        ("closest self approach [m]", solution.self_clearance, "link '{}'"),  # the other link in ``obstacle``
+    ):
+        if closest is not None:
+            rows.append(
+                (
+                    label,
+                    f"{closest.distance:.4g}: link '{closest.link}' to {other.format(closest.obstacle)} at "
+                    f"t = {solution.trajectory.t[closest.sample]:.4g} s",
+                )
             )
-        )
     if history.stages:
         path = " → ".join(
             f"{stage.knots}: " + ("infeasible" if stage.status == "infeasible" else f"{stage.J:.6g}")
@@ -207,6 +217,7 @@ def check(
     request: Annotated[Path | None, REQUEST_OPTION] = None,
     scene: Annotated[Path | None, SCENE_OPTION] = None,
     robot: Annotated[Path | None, ROBOT_OPTION] = None,
+    srdf: Annotated[Path | None, SRDF_OPTION] = None,
     margin: Annotated[float | None, MARGIN_OPTION] = None,
     max_memory: Annotated[str | None, MAX_MEMORY_OPTION] = None,
 ) -> None:
@@ -218,7 +229,7 @@ def check(
 
     bound = memory_bound(max_memory)
     with reported():
-        task = _load(task_path, request, scene, robot, margin)
+        task = _load(task_path, request, scene, robot, margin, srdf)
         checked = trajplan.check(task, max_memory=bound)
         problem, memory = checked.problem, checked.memory
         model, limits = problem.robot, problem.limits
@@ -307,3 +318,33 @@ def _print_limit_sources(problem: Problem) -> None:
         typer.echo(f"obstacles: {', '.join(scene.obstacle_names)}; margin {scene.margin:.4g} m")
         for link, geometry in problem.link_geometry:
             typer.echo(f"  link {link}: {geometry}")
+    _print_self_collision(problem)
+
+
+def _print_self_collision(problem: Problem) -> None:
+    """What self-collision checks: the pairs, where they come from, and the closest pair at the start and goal."""
+    from trajplan.robot.collision import closest_self_approach
+
+    own, task = problem.self_collision, problem.task
+    if own is None:
+        off = task.collision.self_collision is False
+        why = "[collision] self = false" if off else "no srdf, [collision] self unset"
+        typer.echo(f"self-collision: not checked ({why})")
+        return
+    sources = [f"SRDF {task.srdf.path.name} ({len(task.srdf.disabled)} disabled pairs)"] if task.srdf else []
+    if task.scene is not None and task.scene.allowed:
+        sources.append(f"the scene's allowed collision matrix ({len(task.scene.allowed)} allowed pairs)")
+    links = len({frozenset(pair) for pair in own.pair_links})
+    typer.echo(
+        f"self-collision: {own.n_pairs} primitive pairs of {links} link pairs checked, margin {own.margin:.4g} m "
+        f"(adjacent bodies left out{''.join(', ' + s for s in sources) or ', no SRDF: every other pair'})"
+    )
+    if own.always_in_contact:
+        typer.echo(f"  always in contact, left out: {', '.join(f'{a}–{b}' for a, b in own.always_in_contact)}")
+    if own.n_pairs:
+        for field, q in (("start", problem.start), ("goal", problem.goal)):
+            closest = closest_self_approach(problem.robot, own, q[None])
+            typer.echo(
+                f"  closest pair at the {field}: link '{closest.link}' to link '{closest.obstacle}', "
+                f"{closest.distance:.4g} m"
+            )

@@ -46,6 +46,9 @@ _TIME_SERIES = ("q", "qd", "qdd", "qddd", "tau")
 _LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(JointLimits))
 
 
+_CLEARANCES = ("clearance", "self_clearance")  # the closest approaches stored: to the obstacles, between own bodies
+
+
 # History figures stored as attributes of /optimizer, beside the settings, with how each is read back
 _HISTORY_ATTRS = {
     "evaluations": int,
@@ -79,7 +82,7 @@ RECOMPUTED = frozenset(
         "/reference/@source",
         "/reference/@T",
         "/reference/@J",
-        *(f"/clearance/@{name}" for name in ("distance", "link", "obstacle", "sample")),
+        *(f"/{group}/@{name}" for group in _CLEARANCES for name in ("distance", "link", "obstacle", "sample")),
     }
 )
 
@@ -112,6 +115,7 @@ _LAYOUT: dict[str, tuple[str, int]] = {
     "/files/limits": ("bytes", 1),
     "/files/scene": ("bytes", 1),
     "/files/request": ("bytes", 1),
+    "/files/srdf": ("bytes", 1),
     "/profile/ordinates": ("finite", 2),
     "/profile/path_ordinates": ("finite", 2),
     "/profile/motion_ordinates": ("finite", 1),
@@ -139,9 +143,10 @@ _LAYOUT: dict[str, tuple[str, int]] = {
     "/via/xi": ("finite", 1),
     "/via/t": ("finite", 1),
     "/via/t/@unit": ("text", 0),
-    **{f"/clearance/@{name}": ("number", 0) for name in ("distance", "margin", "t")},
-    **{f"/clearance/@{name}": ("text", 0) for name in ("link", "obstacle")},
-    "/clearance/@sample": ("int", 0),
+    **{f"/{group}/@{name}": ("number", 0) for group in _CLEARANCES for name in ("distance", "margin", "t")},
+    **{f"/{group}/@{name}": ("text", 0) for group in _CLEARANCES for name in ("link", "obstacle")},
+    **{f"/{group}/@sample": ("int", 0) for group in _CLEARANCES},
+    "/self_clearance/@pairs": ("int", 0),
     f"/{INTEGRITY}/@sha256": ("text", 0),
 }
 
@@ -167,6 +172,7 @@ _MOST = {
     "/files/limits": LIMITS_FILE_MAX_BYTES,
     "/files/scene": MAX_INPUT_BYTES,
     "/files/request": MAX_INPUT_BYTES,
+    "/files/srdf": MAX_INPUT_BYTES,
     "/optimizer/@samples": MAX_SAMPLES,
     "/optimizer/@dense_samples": _MAX_DENSE,
     "/optimizer/@population": MAX_POPULATION,
@@ -407,7 +413,7 @@ def _write(f: h5py.File, s: Solution) -> None:
     if s.problem is not None and s.problem.robot.urdf_bytes:
         stored.create_dataset("robot", data=np.frombuffer(s.problem.robot.urdf_bytes, dtype=np.uint8))
     task = s.problem.task if s.problem is not None else None
-    for name, read in (("limits", "limits_file"), ("scene", "scene"), ("request", "request")):
+    for name, read in (("limits", "limits_file"), ("scene", "scene"), ("request", "request"), ("srdf", "srdf")):
         source = getattr(task, read, None)
         if source is not None and source.data:
             stored.create_dataset(name, data=np.frombuffer(source.data, dtype=np.uint8))
@@ -463,9 +469,12 @@ def _write(f: h5py.File, s: Solution) -> None:
         via.create_dataset("tolerance", data=s.problem.via.tolerance)
         via.create_dataset("xi", data=s.via_xi)
         via.create_dataset("t", data=s.via_times).attrs["unit"] = "s"
-    if s.clearance is not None:
-        closest, margin = s.clearance, s.problem.scene.margin if s.problem is not None else math.nan
-        f.create_group("clearance").attrs.update(
+    margin = s.problem.task.collision.margin if s.problem is not None else math.nan
+    for group in _CLEARANCES:  # /self_clearance: the robot's own closest pair, the other link as "obstacle"
+        closest = getattr(s, group)
+        if closest is None:
+            continue
+        f.create_group(group).attrs.update(
             {
                 "distance": closest.distance,
                 "margin": margin,
@@ -475,6 +484,9 @@ def _write(f: h5py.File, s: Solution) -> None:
                 "t": float(s.trajectory.t[closest.sample]),
             }
         )
+        own = s.problem.self_collision if s.problem is not None else None
+        if group == "self_clearance" and own is not None:
+            f[group].attrs["pairs"] = own.n_pairs
 
 
 def read_stored(path: Path, bind: Bind) -> Solution:
@@ -537,8 +549,10 @@ def _check_shapes(path: Path, solution: Solution) -> None:
             raise InputError(path, name, f"finite numbers of shape {shape}", f"{array.dtype} {array.shape}")
     if not (np.isfinite(solution.T) and solution.T > 0):
         raise InputError(path, "/solution/@T", "a positive number of seconds", solution.T)
-    if solution.clearance is not None and not solution.clearance.sample < n_t:
-        raise InputError(path, "/clearance/@sample", f"a sample of /t, below {n_t}", solution.clearance.sample)
+    for group in _CLEARANCES:
+        closest = getattr(solution, group)
+        if closest is not None and not closest.sample < n_t:
+            raise InputError(path, f"/{group}/@sample", f"a sample of /t, below {n_t}", closest.sample)
     if solution.settings.samples < 5:
         raise InputError(path, "/optimizer/@samples", "an odd count of ξ samples ≥ 5", solution.settings.samples)
 
@@ -656,16 +670,17 @@ def _read(items: Mapping[str, object], bind: Bind) -> Solution:
         settings=settings,
         reference=reference,
         via_xi=item("/via/xi") if _has(items, "via") else np.zeros(0),
-        clearance=_read_clearance(items),
+        clearance=_read_clearance(items, "clearance"),
+        self_clearance=_read_clearance(items, "self_clearance"),  # None in files written before self-collision
     )
 
 
-def _read_clearance(items: Mapping[str, object]) -> ClosestApproach | None:
-    if not _has(items, "clearance"):
+def _read_clearance(items: Mapping[str, object], group: str) -> ClosestApproach | None:
+    if not _has(items, group):
         return None
     return ClosestApproach(
-        distance=float(_item(items, "/clearance/@distance")),
-        link=_text(_item(items, "/clearance/@link")),
-        obstacle=_text(_item(items, "/clearance/@obstacle")),
-        sample=int(_item(items, "/clearance/@sample")),
+        distance=float(_item(items, f"/{group}/@distance")),
+        link=_text(_item(items, f"/{group}/@link")),
+        obstacle=_text(_item(items, f"/{group}/@obstacle")),
+        sample=int(_item(items, f"/{group}/@sample")),
     )

@@ -44,8 +44,8 @@ def bind_stored(
     ``robot`` is the model read from the URDF (`trajplan.robot.urdf.load_robot` with the task's tip link); by
     default it is loaded from the path the task names, where that file still is (`verify` then compares its SHA-256
     with the solve's), else from the bytes the result stores (``files``: "robot", "limits", and MoveIt's "scene",
-    "request" and "srdf"), so that a result travels without the files it was solved from. ``robot_file``: another copy of the
-    URDF to bind to instead (its SHA-256 is then compared with the solve's by `verify` and `export`).
+    "request" and "srdf"), so that a result travels without the files it was solved from. ``robot_file``: another
+    copy of the URDF to bind to instead (its SHA-256 is then compared with the solve's by `verify` and `export`).
 
     Raises
     ------

@@ -33,7 +33,7 @@ from trajplan.method.profile import (
     xi_grid,
 )
 from trajplan.plan.limits import (
-    CLEARANCE,
+    CLEARANCES,
     EFFORT,
     JOINT_LIMITS,
     POSITION,
@@ -164,8 +164,9 @@ def _evaluate_samples(
         t_star=t_star,
         position_violation=POSITION.violation(problem, samples),
     )
-    if CLEARANCE.active(problem):
-        admissible = with_violation(admissible, CLEARANCE.violation(problem, samples))
+    for clearance in CLEARANCES:  # the obstacles, the robot's own pairs
+        if clearance.active(problem):
+            admissible = with_violation(admissible, clearance.violation(problem, samples))
     band = TorqueBand(*(x[:, :n_xi] for x in (band.h_bar, band.k_bar, band.g_bar)))  # J integrates the grid only
     # Power is normalised by the velocity limits; without them W is undefined (and β < 1 was refused).
     Q1_bar = Q.first / limits.velocity if np.all(np.isfinite(limits.velocity)) else None

@@ -8,10 +8,11 @@
 - The refinement face: its rows g(x) ≥ 0 and their Jacobian in a stage's NLP (`rows`).
 - The verification face: its largest use along a trajectory (`usage`; 1 = on the limit), which `verify` checks.
 
-`LIMITS` is the registry that the search, the refinement and `verify` iterate over: a new constraint (self-collision,
-a Cartesian speed limit) is one class here and one entry there. The obstacles' margin has one policy, `Clearance`'s:
-the search keeps SEARCH_PAD more than the margin (with a bound between its coarse samples), the refinement
-CLEARANCE_PAD more (on a grid CLEARANCE_REFINE times denser), and `verify` allows VERIFY_TOLERANCE less (rounding).
+`LIMITS` is the registry that the search, the refinement and `verify` iterate over: a new constraint (a Cartesian
+speed limit) is one class here and one entry there. The margin has one policy, `Clearance`'s, which `SelfClearance`
+(the robot's own pairs) inherits: the search keeps SEARCH_PAD more than the margin (with a bound between its coarse
+samples), the refinement CLEARANCE_PAD more (on a grid CLEARANCE_REFINE times denser), and `verify` allows
+VERIFY_TOLERANCE less (rounding).
 """
 
 from __future__ import annotations
@@ -35,12 +36,18 @@ from trajplan.method.admissible import (
 from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
 from trajplan.plan.stage import JointJacobian, StageGrid, StageState
 from trajplan.robot.collision import (
+    Capsules,
     ClosestApproach,
+    Scene,
+    Spheres,
     closest_approach,
+    closest_self_approach,
     near_distances,
     pair_distance_jacobians,
     scene_distance_jacobians,
     scene_primitives,
+    self_distance_jacobians,
+    self_distances,
 )
 
 if TYPE_CHECKING:
@@ -215,10 +222,41 @@ class Clearance(Limit):
         if samples.search:  # the grid with the bound between its samples, and the extra samples alone
             grid, extra = samples.q[:, : samples.n_grid], samples.q[:, samples.n_grid :]
             return np.maximum(
-                clearance_deficit(problem, grid, SEARCH_PAD, between=True),
-                clearance_deficit(problem, extra, SEARCH_PAD),
+                clearance_deficit(problem, grid, SEARCH_PAD, between=True, limit=self),
+                clearance_deficit(problem, extra, SEARCH_PAD, limit=self),
             )
-        return clearance_deficit(problem, samples.q)
+        return clearance_deficit(problem, samples.q, limit=self)
+
+    # What the faces share with `SelfClearance`: the primitives posed, the margin, the distances and how far a pair's
+    # distance can change when its primitives move.
+
+    def scene(self, problem: Problem) -> Scene:
+        """The robot's primitives that this family poses."""
+        return problem.scene
+
+    def margin(self, problem: Problem) -> float:
+        """The clearance kept, m."""
+        return problem.scene.margin
+
+    def n_pairs(self, problem: Problem) -> int:
+        """The distances at one sample: primitives × obstacles."""
+        return problem.scene.n_pairs
+
+    def distances(
+        self,
+        problem: Problem,
+        spheres: Spheres,
+        capsules: Capsules,
+        reach: float | np.ndarray | None = None,
+        neighbours: bool = False,
+    ) -> np.ndarray:
+        """The signed distances (..., n_p, n_o), m: exact where they may be below ``reach`` (`near_distances`)."""
+        return near_distances(spheres, capsules, problem.scene.obstacles, reach, neighbours=neighbours)
+
+    def pair_steps(self, problem: Problem, step: np.ndarray) -> np.ndarray:
+        """How far each distance can change when each primitive moves by ``step`` (..., n_p), m, broadcast against
+        `distances`: a primitive's own displacement, the obstacles being fixed."""
+        return step[..., None]
 
     def rows(self, state: StageState) -> Rows:
         """Signed distance ≥ margin + CLEARANCE_PAD at every sample of a grid CLEARANCE_REFINE times denser than
@@ -234,9 +272,7 @@ class Clearance(Limit):
             d, dd = d.reshape(d.shape[0], -1), dd.reshape(dd.shape[0], -1, dd.shape[-1])
         else:  # the pairs that came near at the stage's start: the others cannot reach the margin within it
             d, dd = pair_distance_jacobians(state.problem.robot, scene, B0 @ state.C, state.grid.pairs)  # (s, m)
-        g = (d.T - scene.margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (m, s): one block per pair
-        dC = np.einsum("smj,sk->mskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
-        return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
+        return _distance_rows(d, dd, B0, scene.margin)
 
     def stage_pairs(
         self, problem: Problem, grid: StageGrid, C: np.ndarray, influence: float = STAGE_INFLUENCE
@@ -247,24 +283,25 @@ class Clearance(Limit):
         A pair farther than that at the start would have to move STAGE_INFLUENCE within one stage to break the
         margin; if one does, the dense re-check after the refinement catches it and refines again, from there.
         """
-        scene = problem.scene
-        spheres, capsules = scene_primitives(problem.robot, scene, grid.clearance @ C)
-        reach = scene.margin + CLEARANCE_PAD + influence
-        near = near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach  # (p, o)
+        spheres, capsules = scene_primitives(problem.robot, self.scene(problem), grid.clearance @ C)
+        reach = self.margin(problem) + CLEARANCE_PAD + influence
+        return self.listed(problem, self.distances(problem, spheres, capsules, reach).min(axis=0) < reach)
+
+    def listed(self, problem: Problem, near: np.ndarray) -> np.ndarray:
+        """The pairs (m, 2) where ``near`` (one entry per distance at a sample: (n_p, n_o)) is true."""
         return np.argwhere(near)
 
     def likely_pairs(self, problem: Problem) -> int:
         """How many pairs a refinement stage is likely to keep rows for (`stage_pairs`), for the memory estimate
         made before the solve: those within 3 STAGE_INFLUENCE of the margin along the straight joint path through
         the via points (the search's first seed), 101 samples a segment."""
-        scene = problem.scene
         via = np.zeros((0, problem.start.size)) if problem.via is None else problem.via.q
         passed = np.concatenate([problem.start[None], via, problem.goal[None]])
         lam = np.linspace(0.0, 1.0, 101)[:, None, None]
         q = (passed[:-1] + lam * (passed[1:] - passed[:-1])).reshape(-1, problem.start.size)
-        spheres, capsules = scene_primitives(problem.robot, scene, q)
-        reach = scene.margin + CLEARANCE_PAD + 3 * STAGE_INFLUENCE
-        return int(np.count_nonzero(near_distances(spheres, capsules, scene.obstacles, reach).min(axis=0) < reach))
+        spheres, capsules = scene_primitives(problem.robot, self.scene(problem), q)
+        reach = self.margin(problem) + CLEARANCE_PAD + 3 * STAGE_INFLUENCE
+        return int(np.count_nonzero(self.distances(problem, spheres, capsules, reach).min(axis=0) < reach))
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""
@@ -275,7 +312,7 @@ class Clearance(Limit):
         samples ξ (`between`): what `verify` checks, so that a result that passes is collision-free throughout."""
         if not self.active(problem):
             return True
-        return self.between(problem, profile, xi).distance >= problem.scene.margin - VERIFY_TOLERANCE
+        return self.between(problem, profile, xi).distance >= self.margin(problem) - VERIFY_TOLERANCE
 
     def between(self, problem: Problem, profile: Profile, xi: np.ndarray) -> Between:
         """Verification face between samples: the least distance any body can come to any obstacle anywhere on the
@@ -288,20 +325,21 @@ class Clearance(Limit):
         BETWEEN_STEP across it (the chord is then the arc to ~1e-12 m, and the bound is the distance). Only the
         intervals that come close are refined: a few dozen more profile samples in all.
         """
-        margin = problem.scene.margin - VERIFY_TOLERANCE
+        margin = self.margin(problem) - VERIFY_TOLERANCE
         xi = np.asarray(xi, float)
         lo, hi = xi[:-1], xi[1:]
         # Every sample posed once; its distances need the broad phase's reach first: a pair farther apart than the
         # margin plus the widest interval's δ at both ends of an interval clears it there, and halving only narrows δ.
         q = sample_profile(profile, xi).value
-        spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
+        spheres, capsules = scene_primitives(problem.robot, self.scene(problem), q)
         poses = (spheres.center, np.stack([capsules.a, capsules.b], axis=-2), q)
-        reach = margin + float(_interval_steps(*(x[:-1] for x in poses), *(x[1:] for x in poses)).max(initial=0.0))
-        ends = (near_distances(spheres, capsules, problem.scene.obstacles, reach), *poses)
+        steps = _interval_steps(*(x[:-1] for x in poses), *(x[1:] for x in poses))
+        reach = margin + float(self.pair_steps(problem, steps).max(initial=0.0))
+        ends = (self.distances(problem, spheres, capsules, reach), *poses)
         ends_lo, ends_hi = tuple(x[:-1] for x in ends), tuple(x[1:] for x in ends)
         lowest, at = math.inf, math.nan
         for level in range(BETWEEN_LEVELS + 1):
-            bound, step = _interval_bound(ends_lo, ends_hi)
+            bound, step = self._interval_bound(problem, ends_lo, ends_hi)
             refine = (bound < margin) & (step > BETWEEN_STEP) & (level < BETWEEN_LEVELS)
             done = np.flatnonzero(~refine)
             if done.size:
@@ -319,14 +357,24 @@ class Clearance(Limit):
             ends_hi = tuple(np.concatenate(pair) for pair in zip(at_mid, ends_hi))
         return Between(distance=lowest, xi=at)
 
-    @staticmethod
-    def _poses(problem: Problem, profile: Profile, xi: np.ndarray, reach: float) -> tuple[np.ndarray, ...]:
-        """At ξ (n,): every primitive's distance to every obstacle (n, n_p, n_o), spheres first as the distances
-        order them; the spheres' centres (n, n_s, 3); the capsules' axis ends (n, n_c, 2, 3); q (n, n_dof)."""
+    def _poses(self, problem: Problem, profile: Profile, xi: np.ndarray, reach: float) -> tuple[np.ndarray, ...]:
+        """At ξ (n,): the distances (`distances`: (n, n_p, n_o) to the obstacles, spheres first); the spheres'
+        centres (n, n_s, 3); the capsules' axis ends (n, n_c, 2, 3); q (n, n_dof)."""
         q = sample_profile(profile, xi).value
-        spheres, capsules = scene_primitives(problem.robot, problem.scene, q)
-        d = near_distances(spheres, capsules, problem.scene.obstacles, reach)
+        spheres, capsules = scene_primitives(problem.robot, self.scene(problem), q)
+        d = self.distances(problem, spheres, capsules, reach)
         return d, spheres.center, np.stack([capsules.a, capsules.b], axis=-2), q
+
+    def _interval_bound(
+        self, problem: Problem, ends_lo: tuple[np.ndarray, ...], ends_hi: tuple[np.ndarray, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(d₁ + d₂ − δ)/2 per interval, least over the pairs, and the largest displacement δ of a pair, m
+        (`_interval_steps`, `pair_steps`)."""
+        (d_lo, *pose_lo), (d_hi, *pose_hi) = ends_lo, ends_hi
+        step = self.pair_steps(problem, _interval_steps(*pose_lo, *pose_hi))
+        bound = 0.5 * (d_lo + d_hi - step)
+        axes = tuple(range(1, bound.ndim))
+        return bound.min(axis=axes, initial=np.inf), step.max(axis=axes, initial=0.0)
 
     def broken(self, problem: Problem, closest: ClosestApproach, trajectory: Trajectory) -> list[str]:
         """What `verify` reports: the margin broken by more than VERIFY_TOLERANCE m, or nothing."""
@@ -336,6 +384,75 @@ class Clearance(Limit):
         return [
             f"obstacles: link '{closest.link}' comes within {closest.distance:.6g} m of {closest.obstacle} at "
             f"t = {trajectory.t[closest.sample]:.6g} s (margin {margin:.6g} m)"
+        ]
+
+
+class SelfClearance(Clearance):
+    """Every pair of the robot's own bodies that self-collision checks keeps the margin (README §Self-collision), m.
+
+    The obstacles' policy throughout (SEARCH_PAD and the bound between the search's samples, CLEARANCE_PAD on the
+    refinement's denser grid with rows for the pairs near at a stage's start, `verify`'s halving between the dense
+    samples): only the pairs and their distances differ. Both primitives of a pair move, so a pair's distance
+    changes at most by the sum of their displacements (`pair_steps`).
+    """
+
+    kind = "self_clearance"
+
+    def active(self, problem: Problem) -> bool:
+        return problem.self_collision is not None and problem.self_collision.n_pairs > 0
+
+    def scene(self, problem: Problem) -> Scene:
+        return problem.self_collision.scene
+
+    def margin(self, problem: Problem) -> float:
+        return problem.self_collision.margin
+
+    def n_pairs(self, problem: Problem) -> int:
+        return problem.self_collision.n_pairs
+
+    def distances(
+        self,
+        problem: Problem,
+        spheres: Spheres,
+        capsules: Capsules,
+        reach: float | np.ndarray | None = None,
+        neighbours: bool = False,
+    ) -> np.ndarray:
+        """The signed distances of the listed pairs (..., m), m, all exact: a pair list is short (a Panda with its
+        SRDF: 690 sphere pairs), and a sphere pair's exact distance costs what a broad phase's bound would."""
+        return self_distances(spheres, capsules, problem.self_collision.pairs)
+
+    def pair_steps(self, problem: Problem, step: np.ndarray) -> np.ndarray:
+        """δ₁ + δ₂ per pair (..., m): by the triangle inequality, the distance of two moving shapes changes by at
+        most the sum of their displacements (the sum of both levers)."""
+        pairs = problem.self_collision.pairs
+        return step[..., pairs[:, 0]] + step[..., pairs[:, 1]]
+
+    def listed(self, problem: Problem, near: np.ndarray) -> np.ndarray:
+        return problem.self_collision.pairs[near]
+
+    def rows(self, state: StageState) -> Rows:
+        """Signed distance ≥ margin + CLEARANCE_PAD for each pair at every sample of the distances' grid, exact
+        with their derivatives (`self_distance_jacobians`); one block per pair, as `Clearance.rows`."""
+        problem = state.problem
+        if not self.active(problem):
+            return np.zeros(0), np.zeros((0, state.C[1:-1].size + 1)), 1
+        B0 = state.grid.clearance
+        d, dd = self_distance_jacobians(problem.robot, problem.self_collision, B0 @ state.C, state.grid.self_pairs)
+        return _distance_rows(d, dd, B0, self.margin(problem))
+
+    def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
+        """Verification face: the closest approach of two of the robot's bodies on the trajectory's samples (the
+        other link in ``obstacle``)."""
+        return closest_self_approach(problem.robot, problem.self_collision, trajectory.q)
+
+    def broken(self, problem: Problem, closest: ClosestApproach, trajectory: Trajectory) -> list[str]:
+        margin = self.margin(problem)
+        if closest.distance >= margin - VERIFY_TOLERANCE:
+            return []
+        return [
+            f"self-collision: link '{closest.link}' comes within {closest.distance:.6g} m of link '{closest.obstacle}'"
+            f" at t = {trajectory.t[closest.sample]:.6g} s (margin {margin:.6g} m)"
         ]
 
 
@@ -400,10 +517,12 @@ ACCELERATION = RateLimit("acceleration", 2)
 JERK = RateLimit("jerk", 3)
 EFFORT = EffortLimit()
 CLEARANCE = Clearance()
+SELF_CLEARANCE = SelfClearance()
+CLEARANCES: tuple[Clearance, ...] = (CLEARANCE, SELF_CLEARANCE)  # the distance families: obstacles, the robot itself
 VIA = ViaPoints()
 RATE_LIMITS: tuple[RateLimit, ...] = (VELOCITY, ACCELERATION, JERK)
 JOINT_LIMITS: tuple[JointLimit, ...] = (POSITION, VELOCITY, ACCELERATION, JERK, EFFORT)  # `LimitUsage`'s order
-LIMITS: tuple[Limit, ...] = (*JOINT_LIMITS, CLEARANCE, VIA)  # the registry: every constraint of a trajectory
+LIMITS: tuple[Limit, ...] = (*JOINT_LIMITS, *CLEARANCES, VIA)  # the registry: every constraint of a trajectory
 
 
 def _both_sides(X: np.ndarray, dX: np.ndarray, joints: np.ndarray) -> Rows:
@@ -435,16 +554,18 @@ def _interval_steps(
     return chord * (1.0 + np.abs(q_hi - q_lo).sum(axis=-1))[:, None]
 
 
-def _interval_bound(ends_lo: tuple[np.ndarray, ...], ends_hi: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(d₁ + d₂ − δ)/2 per interval, least over primitives and obstacles, and the largest displacement δ, m
-    (`_interval_steps`)."""
-    (d_lo, *pose_lo), (d_hi, *pose_hi) = ends_lo, ends_hi
-    step = _interval_steps(*pose_lo, *pose_hi)
-    bound = 0.5 * (d_lo + d_hi - step[..., None])
-    return bound.min(axis=(-2, -1)), step.max(axis=-1, initial=0.0)
+def _distance_rows(d: np.ndarray, dd: np.ndarray, B0: np.ndarray, margin: float) -> Rows:
+    """Rows (d − margin − CLEARANCE_PAD)/CLEARANCE_SCALE ≥ 0 of distances d (s, m) with derivatives dd (s, m, n_dof)
+    at the samples Q = B0 C of the distances' grid (B0: (s, n_knots)), one block of s rows per pair; ∂/∂T = 0."""
+    n_ordinates = (B0.shape[1] - 2) * dd.shape[-1]
+    g = (d.T - margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (m, s): one block per pair
+    dC = np.einsum("smj,sk->mskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
+    return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
 
 
-def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False) -> np.ndarray:
+def clearance_deficit(
+    problem: Problem, q: np.ndarray, pad: float = 0.0, between: bool = False, limit: Clearance | None = None
+) -> np.ndarray:
     """How far each profile comes inside the margin of an obstacle, m: max(0, margin + pad - d) over its samples.
 
     q: shape (n_pop, n_samples, n_dof). Returns shape (n_pop,); 0 where every primitive keeps the margin (and the
@@ -461,15 +582,18 @@ def clearance_deficit(problem: Problem, q: np.ndarray, pad: float = 0.0, between
     spheres come near (`near_distances`): the exact distances' temporaries take up to ~320 float64 per pair and sample
     (a capsule against a box), 2.1 GB at once for the UR5's dense re-check before the broad phase.
     """
-    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * problem.scene.n_pairs))
-    blocks = [_clearance_deficit(problem, q[p : p + per_block], pad, between) for p in range(0, q.shape[0], per_block)]
+    limit = CLEARANCE if limit is None else limit  # `SelfClearance` for the robot's own pairs
+    per_block = max(1, CLEARANCE_BLOCK // max(1, q.shape[-2] * limit.n_pairs(problem)))
+    blocks = [
+        _clearance_deficit(problem, q[p : p + per_block], pad, between, limit) for p in range(0, q.shape[0], per_block)
+    ]
     return np.concatenate(blocks) if blocks else np.zeros(0)
 
 
-def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool) -> np.ndarray:
-    scene, model = problem.scene, problem.robot
-    spheres, capsules = scene_primitives(model, scene, q)
-    reach = scene.margin + pad  # what the deficit asks: only pairs that may come within it need exact distances
+def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: bool, limit: Clearance) -> np.ndarray:
+    margin = limit.margin(problem)
+    spheres, capsules = scene_primitives(problem.robot, limit.scene(problem), q)
+    reach = margin + pad  # what the deficit asks: only pairs that may come within it need exact distances
     if between and q.shape[-2] > 1:
         step = np.concatenate(
             [
@@ -484,13 +608,15 @@ def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: boo
         # A pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too: each sample's
         # reach, per primitive, takes the larger δ of its two intervals.
         widest = np.maximum(np.pad(step, ((0, 0), (1, 0), (0, 0))), np.pad(step, ((0, 0), (0, 1), (0, 0))))
-        distance = near_distances(spheres, capsules, scene.obstacles, reach + 0.5 * widest[..., None], neighbours=True)
-        bound = 0.5 * (distance[..., 1:, :, :] + distance[..., :-1, :, :] - step[..., None])
-        low = np.minimum(distance.min(axis=(-3, -2, -1), initial=np.inf), bound.min(axis=(-3, -2, -1), initial=np.inf))
+        widest, step = limit.pair_steps(problem, widest), limit.pair_steps(problem, step)  # per pair now
+        distance = limit.distances(problem, spheres, capsules, reach + 0.5 * widest, neighbours=True)
+        bound = 0.5 * (distance[:, 1:] + distance[:, :-1] - step)
+        axes = tuple(range(1, distance.ndim))
+        low = np.minimum(distance.min(axis=axes, initial=np.inf), bound.min(axis=axes, initial=np.inf))
     else:
-        distance = near_distances(spheres, capsules, scene.obstacles, reach)  # (n_pop, n_samples, n_p, n_o)
-        low = distance.min(axis=(-3, -2, -1), initial=np.inf)
-    return np.maximum(scene.margin + pad - low, 0.0)
+        distance = limit.distances(problem, spheres, capsules, reach)  # (n_pop, n_samples, n_p, n_o) or (…, m)
+        low = distance.min(axis=tuple(range(1, distance.ndim)), initial=np.inf)
+    return np.maximum(margin + pad - low, 0.0)
 
 
 def with_violation(admissible: AdmissibleSet, violation: np.ndarray) -> AdmissibleSet:

@@ -53,7 +53,7 @@ from trajplan.method.profile import (
     rest_spline,
     xi_grid,
 )
-from trajplan.plan.limits import CLEARANCE, LIMITS, VIA, VIA_GAP
+from trajplan.plan.limits import CLEARANCE, LIMITS, SELF_CLEARANCE, VIA, VIA_GAP
 from trajplan.plan.solution import RefinementStage
 from trajplan.plan.stage import StageGrid, StageState, stage_grid, stage_state
 from trajplan.problem.bind import STILL, Problem
@@ -188,23 +188,29 @@ def optimise_stage(
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T], via_xi])
     lower = np.concatenate([np.tile(limits.lower, n_knots - 2), [1e-6 * T], np.full(n_via, VIA_GAP)])
     upper = np.concatenate([np.tile(limits.upper, n_knots - 2), [np.inf], np.full(n_via, 1.0 - VIA_GAP)])
-    pairs = CLEARANCE.stage_pairs(problem, grid, ordinates) if CLEARANCE.active(problem) else None
+    # the obstacles' pairs and the robot's own that get rows (`StageGrid.pairs`, `.self_pairs`)
+    families = [(limit, field) for limit, field in ((CLEARANCE, "pairs"), (SELF_CLEARANCE, "self_pairs"))
+                if limit.active(problem)]  # fmt: skip
+    chosen = {field: limit.stage_pairs(problem, grid, ordinates) for limit, field in families}
     for _ in range(PAIR_ROUNDS):
-        grid = dataclasses.replace(grid, pairs=pairs)
+        grid = dataclasses.replace(grid, **chosen)
         # J relative to its start value: SLSQP's ftol is then relative.
         scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
         model = stage_model(problem, grid, start, goal, scale, n_via)
-        result = _stage_optimum(model, x0, lower, upper, max_iterations, problem.scene is not None or n_via > 0)
-        if pairs is None:
-            break
+        result = _stage_optimum(model, x0, lower, upper, max_iterations, bool(families) or n_via > 0)
         # A pair left out because it was far at the start may have broken the margin on the way (a seed that goes
         # round an obstacle, and an optimum that cuts through it): then again from the seed, with the pairs near
         # where it ended in too.
         reached = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
-        broken = CLEARANCE.stage_pairs(problem, grid, reached, influence=0.0)
-        if np.unique(np.concatenate([pairs, broken]), axis=0).shape[0] == pairs.shape[0]:
+        grown = False
+        for limit, field in families:
+            pairs = chosen[field]
+            broken = limit.stage_pairs(problem, grid, reached, influence=0.0)
+            if np.unique(np.concatenate([pairs, broken]), axis=0).shape[0] > pairs.shape[0]:
+                chosen[field] = np.unique(np.concatenate([pairs, limit.stage_pairs(problem, grid, reached)]), axis=0)
+                grown = True
+        if not grown:
             break
-        pairs = np.unique(np.concatenate([pairs, CLEARANCE.stage_pairs(problem, grid, reached)]), axis=0)
     C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
     via_xi = result.x[n_ordinates + 1 :]
     C = meet_via_points(problem, C, via_xi, problem.ends)

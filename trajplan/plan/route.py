@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trajplan.problem.bind import Problem
-from trajplan.robot.collision import near_distances, scene_primitives
+from trajplan.robot.collision import Scene, near_distances, scene_primitives, self_distances
 
 ROUTE_PAD = 0.01  # m: the path keeps this beyond the margin, so that a spline fitted to it still clears
 COARSE = 0.05  # m: an edge's states are first checked this far apart (bodies' largest displacement)
@@ -45,9 +45,10 @@ def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTE
     when no way is found within MAX_NODES per tree.
 
     Each segment is planned on its own (start → via 1 → … → goal), keeping ``margin + ROUTE_PAD`` from every
-    obstacle, or the margin alone where the pad closes the way.
+    obstacle, and between the robot's own bodies that self-collision checks, or the margin alone where the pad
+    closes the way.
     """
-    scene = problem.scene
+    scene = _moving(problem)
     if scene is None:
         return None
     passed = [problem.start, *([] if problem.via is None else problem.via.q), problem.goal]
@@ -77,6 +78,14 @@ def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTE
     return tuple(routes)
 
 
+def _moving(problem: Problem) -> Scene | None:
+    """The robot's primitives that a route keeps clear: the obstacles' scene, else self-collision's; None: neither."""
+    if problem.scene is not None and problem.scene.n_pairs > 0:
+        return problem.scene
+    own = problem.self_collision
+    return own.scene if own is not None and own.n_pairs > 0 else None
+
+
 def _joint_box(problem: Problem, passed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     limits = problem.limits
     lower = np.where(np.isfinite(limits.lower), limits.lower, passed.min(axis=0) - TURN)
@@ -92,7 +101,7 @@ def _levers(problem: Problem, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
     the fixed lengths between the joints' origins (plus a prismatic joint's reach) and the body's own extent bound;
     a prismatic joint moves every point beyond it by its own displacement.
     """
-    model, scene = problem.robot, problem.scene
+    model, scene = problem.robot, _moving(problem)
     n = model.n_dof
     extent = np.zeros(n + 1)  # body b's primitives lie within this of its origin
     for body, points, radius in (
@@ -113,17 +122,27 @@ def _levers(problem: Problem, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
 
 
 class _Checker:
-    """Whether configurations keep ``clearance`` from every obstacle, and straight edges between them throughout."""
+    """Whether configurations keep ``clearance`` from every obstacle and between the robot's own checked pairs, and
+    straight edges between them throughout."""
 
     def __init__(self, problem: Problem, clearance: float, levers: np.ndarray) -> None:
         self.problem, self.clearance, self.levers = problem, clearance, levers
 
     def slack(self, q: np.ndarray) -> np.ndarray:
-        """q (n, n_dof) → (n,) m: a lower bound of how far beyond the clearance the robot is from every obstacle."""
-        scene = self.problem.scene
-        spheres, capsules = scene_primitives(self.problem.robot, scene, q)
-        d = near_distances(spheres, capsules, scene.obstacles, reach=self.clearance + COARSE)
-        return d.min(axis=(-2, -1), initial=np.inf) - self.clearance
+        """q (n, n_dof) → (n,) m: a lower bound of how far beyond the clearance the robot is from every obstacle,
+        and half of that of its own closest pair: both of a pair's bodies move, so its distance changes by up to
+        twice the largest displacement that `edge` certifies an interval with."""
+        problem, slack = self.problem, np.full(len(q), np.inf)
+        scene, own = problem.scene, problem.self_collision
+        if scene is not None and scene.n_pairs > 0:
+            spheres, capsules = scene_primitives(problem.robot, scene, q)
+            d = near_distances(spheres, capsules, scene.obstacles, reach=self.clearance + COARSE)
+            slack = d.min(axis=(-2, -1), initial=np.inf) - self.clearance
+        if own is not None and own.n_pairs > 0:
+            spheres, capsules = scene_primitives(problem.robot, own.scene, q)
+            d = self_distances(spheres, capsules, own.pairs)
+            slack = np.minimum(slack, 0.5 * (d.min(axis=-1, initial=np.inf) - self.clearance))
+        return slack
 
     def edge(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight edge from a to b keeps the clearance at every instant.

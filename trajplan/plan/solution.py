@@ -139,6 +139,9 @@ class Solution:
     reference: Reference | None = None  # a published result for the same task
     via_xi: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_via,): ξ at which each via point is passed
     clearance: ClosestApproach | None = None  # the closest approach to the obstacles on the dense grid; None: none
+    # the closest approach of two of the robot's own bodies on the dense grid (the other link in ``obstacle``);
+    # None: self-collision not checked (and in results written before it was)
+    self_clearance: ClosestApproach | None = None
 
     @property
     def success(self) -> bool:

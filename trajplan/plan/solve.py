@@ -44,7 +44,7 @@ from trajplan.plan.evaluate import (
     sample_trajectory,
     trajectory_usage,
 )
-from trajplan.plan.limits import CLEARANCE, VIA
+from trajplan.plan.limits import CLEARANCE, CLEARANCES, SELF_CLEARANCE, VIA
 from trajplan.plan.refine import refine_profile, spline_seeds
 from trajplan.plan.route import routes_around
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
@@ -62,6 +62,11 @@ MMAP_THRESHOLD = 32 * 2**20  # bytes: arrays below this come from the heap (glib
 Progress = Callable[[int, float, float, float], None]
 
 
+def free_of_collision(problem: Problem) -> Problem:
+    """The problem without its obstacles and self-collision: what T a profile would have if they were not there."""
+    return dataclasses.replace(problem, scene=None, self_collision=None)
+
+
 def diagnose_infeasibility(problem: Problem, violation: float) -> str:
     """Explain why no profile was found: the limit that binds wherever it can be named for certain."""
     # Gravity beyond an effort limit at either end is refused before the search (`problem.check_rest_torques`).
@@ -73,7 +78,7 @@ def diagnose_infeasibility(problem: Problem, violation: float) -> str:
             f"Coulomb friction of joint '{names[i]}' ({model.coulomb[i]:.4g}) reaches its effort limit "
             f"({effort[i]:.4g})"
         )
-    constrained = problem.via is not None or problem.scene is not None
+    constrained = problem.via is not None or any(limit.active(problem) for limit in CLEARANCES)
     if problem.via is not None:  # a via point every profile must pass: name the one the robot cannot hold there
         G = gravity_torques(model, problem.via.q, gravity=problem.gravity)
         over = np.abs(G) > effort
@@ -136,6 +141,13 @@ def explain_least_infeasible(problem: Problem, profile: Profile, n_xi: int, no_w
                 "the via points)"
                 if no_way_around is not None
                 else "raise the population and generations"
+            )
+    if SELF_CLEARANCE.active(problem):
+        closest = SELF_CLEARANCE.usage(problem, trajectory)
+        if closest.distance < SELF_CLEARANCE.margin(problem):
+            parts.append(
+                f"link '{closest.link}' {1000 * (SELF_CLEARANCE.margin(problem) - closest.distance):.3g} mm inside the "
+                f"margin of link '{closest.obstacle}' (self-collision)"
             )
     if not parts:
         return ""
@@ -286,17 +298,21 @@ def _solve_problem(
             path, motion = decode(layout, genes)
             profile = CompositeProfile(path_ordinates=path[0], motion_ordinates=motion[0], ends=problem.ends)
             via_xi = motion_times(motion[0], layout.via_lam, problem.ends)
-            if CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
+            if all(limit.holds_between(problem, profile, xi_grid(n_dense)) for limit in CLEARANCES):
                 best = (profile, evaluate_profiles(problem, path, motion, n_dense), via_xi)
             else:
-                failure = "every feasible profile found comes inside an obstacle's margin between the dense samples"
+                failure = (
+                    "every feasible profile found comes inside the margin (an obstacle's or the robot's own) between "
+                    "the dense samples"
+                )
     search_T = float(best[1].duration[0]) if best is not None else math.nan
     search_J = float(best[1].value[0]) if best is not None else math.nan
     search_time = time.perf_counter() - started
     stages: tuple[RefinementStage, ...] = ()
     # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
     # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
-    if settings.refine and (best is not None or problem.scene is not None or problem.via is not None):
+    constrained = problem.via is not None or any(limit.active(problem) for limit in CLEARANCES)
+    if settings.refine and (best is not None or constrained):
         # The ways around are in the search's population; as starts of their own only when it found nothing feasible.
         refined, stages = refine_search(
             problem, layout, result.population_genes, result.population_fitness, around if best is None else around[:0]
@@ -351,7 +367,7 @@ def refine_search(
     """
     settings = problem.task.optimizer
     order = rank_order(fitness)
-    constrained = problem.scene is not None or problem.via is not None
+    constrained = problem.via is not None or any(limit.active(problem) for limit in CLEARANCES)
     if not constrained:
         order = order[fitness.violation[order] == 0]
     # The search's best, then the thesis's seed (the straight line, rest-to-rest cubic: a population converges to
@@ -362,7 +378,7 @@ def refine_search(
     if constrained and not np.isfinite(T).any():
         # No feasible profile: the least infeasible ones go on, with the best T they would have without the
         # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
-        T = evaluate_profiles(dataclasses.replace(problem, scene=None), path, motion, settings.samples).duration
+        T = evaluate_profiles(free_of_collision(problem), path, motion, settings.samples).duration
     feasible = np.isfinite(T)
     n_starts = REFINE_STARTS + len(around)
     seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], n_starts, problem.ends, layout.via_lam)
@@ -400,7 +416,9 @@ def refine_search(
 def _holds(problem: Problem, dense: Evaluation, profile: Profile, via_xi: np.ndarray, n_dense: int) -> bool:
     """Whether a refined profile passes what `verify` will check: every limit on the dense grid, the clearance at
     every instant, and every via point within its tolerance."""
-    if dense.admissible.violation[0] > 0 or not CLEARANCE.holds_between(problem, profile, xi_grid(n_dense)):
+    if dense.admissible.violation[0] > 0:
+        return False
+    if not all(limit.holds_between(problem, profile, xi_grid(n_dense)) for limit in CLEARANCES):
         return False
     return not VIA.active(problem) or float(VIA.usage(problem, profile, via_xi).max()) <= 0.0
 
@@ -458,6 +476,7 @@ def _solution(
         problem=problem,
         via_xi=np.asarray(via_xi, dtype=float),
         clearance=None if problem.scene is None else closest_approach(robot, problem.scene, trajectory.q),
+        self_clearance=SELF_CLEARANCE.usage(problem, trajectory) if SELF_CLEARANCE.active(problem) else None,
     )
 
 

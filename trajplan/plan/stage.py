@@ -44,6 +44,9 @@ class StageGrid:
     # (m, 2) int: the (robot primitive, obstacle) pairs that get distance rows in this stage, those that come near at
     # its start (`trajplan.plan.limits.Clearance.stage_pairs`); None: every pair
     pairs: np.ndarray | None = None
+    # (m, 2) int: the robot's own primitive pairs that get rows (`trajplan.plan.limits.SelfClearance.stage_pairs`);
+    # None: every pair self-collision checks
+    self_pairs: np.ndarray | None = None
 
 
 def stage_grid(n_knots: int, min_samples: int, ends: Ends) -> StageGrid:

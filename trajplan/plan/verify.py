@@ -19,7 +19,7 @@ from trajplan.plan.evaluate import (
     trajectory_criterion,
     trajectory_usage,
 )
-from trajplan.plan.limits import CLEARANCE, VERIFY_TOLERANCE, VIA
+from trajplan.plan.limits import CLEARANCE, SELF_CLEARANCE, VERIFY_TOLERANCE, VIA, Clearance
 from trajplan.plan.solution import Solution, Trajectory
 from trajplan.problem.bind import Problem
 from trajplan.robot.collision import ClosestApproach
@@ -53,6 +53,8 @@ class Verification:
     manifest: bool = False  # the result folder's files were checked against its manifest.json
     clearance: ClosestApproach | None = None  # the closest approach to the obstacles on the dense grid, recomputed
     margin: float = 0.0  # m, the task's [collision] margin
+    # the closest approach of two of the robot's own bodies on the dense grid, recomputed; None: not checked
+    self_clearance: ClosestApproach | None = None
     via_miss: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))  # (n_via,) beyond tolerance, ≤ 0
 
     @property
@@ -159,9 +161,10 @@ def verify_solution(solution: Solution, problem: Problem | None = None) -> Verif
         problems += _close(f"/solution/usage/{kind}", getattr(solution.usage, kind), getattr(usage, kind))
     problems += _reference_problems(solution, problem)
     problems += _end_problems(solution, problem)
-    clearance, clearance_problems = _clearance_problems(solution, problem, trajectory, xi)
+    clearance, clearance_problems = _clearance_problems(solution, problem, trajectory, xi, CLEARANCE)
+    self_clearance, self_problems = _clearance_problems(solution, problem, trajectory, xi, SELF_CLEARANCE)
     via_miss, via_problems = _via_problems(solution, problem)
-    problems += clearance_problems + via_problems
+    problems += clearance_problems + self_problems + via_problems
     return Verification(
         trajectory=trajectory,
         usage=usage,
@@ -171,36 +174,46 @@ def verify_solution(solution: Solution, problem: Problem | None = None) -> Verif
         broken=broken,
         problems=tuple(dict.fromkeys(problems)),
         clearance=clearance,
-        margin=problem.scene.margin if problem.scene is not None else 0.0,
+        margin=problem.task.collision.margin if clearance is not None or self_clearance is not None else 0.0,
+        self_clearance=self_clearance,
         via_miss=via_miss,
     )
 
 
+# per distance family: the stored item, what the task has when it applies, and what comes near between two samples
+_CLEARANCE_ITEMS = {
+    "clearance": ("/clearance", "obstacles", "a body comes within {d} m of an obstacle"),
+    "self_clearance": ("/self_clearance", "self-collision checked", "two of the robot's bodies come within {d} m"),
+}
+
+
 def _clearance_problems(
-    solution: Solution, problem: Problem, trajectory: Trajectory, xi: np.ndarray
+    solution: Solution, problem: Problem, trajectory: Trajectory, xi: np.ndarray, limit: Clearance
 ) -> tuple[ClosestApproach | None, list[str]]:
-    """The obstacles (README §Via points and obstacles), by the clearance limit's own verification faces
-    (`trajplan.plan.limits.Clearance`): the margin at the rebuilt dense grid's samples and between them; the stored
-    closest approach is the recomputed one."""
-    if not CLEARANCE.active(problem):
-        return None, ([] if solution.clearance is None else ["/clearance: stored, but the task has no obstacle"])
-    closest = CLEARANCE.usage(problem, trajectory)
-    problems = CLEARANCE.broken(problem, closest, trajectory)
+    """The obstacles (README §Via points and obstacles) or the robot's own pairs (§Self-collision), by the limit's
+    own verification faces (`trajplan.plan.limits.Clearance`, `SelfClearance`): the margin at the rebuilt dense
+    grid's samples and between them; the stored closest approach is the recomputed one."""
+    item, has, near = _CLEARANCE_ITEMS[limit.kind]
+    stored = getattr(solution, limit.kind)
+    if not limit.active(problem):
+        return None, ([] if stored is None else [f"{item}: stored, but the task has no {has.split()[0]}"])
+    closest = limit.usage(problem, trajectory)
+    problems = limit.broken(problem, closest, trajectory)
+    margin = limit.margin(problem)
     if not problems:
-        between = CLEARANCE.between(problem, solution.profile, xi)
-        if between.distance < problem.scene.margin - VERIFY_TOLERANCE:
+        between = limit.between(problem, solution.profile, xi)
+        if between.distance < margin - VERIFY_TOLERANCE:
             problems.append(
-                f"obstacles: a body comes within {between.distance:.6g} m of an obstacle between two samples, near "
-                f"t = {between.xi * solution.T:.6g} s (margin {problem.scene.margin:.6g} m)"
+                f"{has.split()[0]}: {near.format(d=f'{between.distance:.6g}')} between two samples, near "
+                f"t = {between.xi * solution.T:.6g} s (margin {margin:.6g} m)"
             )
-    stored = solution.clearance
     if stored is None:
-        problems.append("/clearance: missing, but the task has obstacles")
+        problems.append(f"{item}: missing, but the task has {has}")
     else:
-        problems += _close("/clearance/@distance", stored.distance, closest.distance)
-        problems += _equal("/clearance/@link", stored.link, closest.link)
-        problems += _equal("/clearance/@obstacle", stored.obstacle, closest.obstacle)
-        problems += _equal("/clearance/@sample", stored.sample, closest.sample)
+        problems += _close(f"{item}/@distance", stored.distance, closest.distance)
+        problems += _equal(f"{item}/@link", stored.link, closest.link)
+        problems += _equal(f"{item}/@obstacle", stored.obstacle, closest.obstacle)
+        problems += _equal(f"{item}/@sample", stored.sample, closest.sample)
     return closest, problems
 
 

@@ -203,9 +203,7 @@ def _robot_scene(
     return scene, tuple(described)
 
 
-def _fixed_configurations(
-    start: np.ndarray, goal: np.ndarray, via: ViaPoints | None
-) -> list[tuple[str, np.ndarray]]:
+def _fixed_configurations(start: np.ndarray, goal: np.ndarray, via: ViaPoints | None) -> list[tuple[str, np.ndarray]]:
     """The configurations every profile passes, with their task fields: the ends and the exact via points."""
     fixed = [("motion.start", start), ("motion.goal", goal)]
     if via is not None:
@@ -278,7 +276,7 @@ def bind_self_collision(
     every: set[str] = set()  # <disable_default_collisions>
     enabled: set[frozenset[str]] = set()
     if task.srdf is not None:
-        for k, (first, second, _) in enumerate(task.srdf.disabled):
+        for first, second, _ in task.srdf.disabled:
             for key, name in (("link1", first), ("link2", second)):
                 if name not in links and name != DEFAULT_DISABLED:
                     tag = "disable_collisions" if second != DEFAULT_DISABLED else "disable_default_collisions"

@@ -651,7 +651,11 @@ def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndar
 
 def scene_primitives(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[Spheres, Capsules]:
     """Pose the robot's primitives at joint positions q (..., n_dof): spheres and capsules in the base frame."""
-    frames = _body_frames(link_poses(model, q))
+    return _posed(scene, _body_frames(link_poses(model, q)))
+
+
+def _posed(scene: Scene, frames: np.ndarray) -> tuple[Spheres, Capsules]:
+    """The scene's primitives on body poses ``frames`` (..., n_dof + 1, 4, 4) (`_body_frames`)."""
     spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
     capsules = Capsules(
         _placed(frames, scene.capsule_body, scene.capsule_a),
@@ -882,6 +886,13 @@ def self_distances(spheres: Spheres, capsules: Capsules, pairs: np.ndarray) -> n
     so that a pair is sphere–sphere, sphere–capsule or capsule–capsule. Returns shape (..., m): the same
     values as `sphere_sphere_distance`, `sphere_capsule_distance` and `capsule_capsule_distance` of each pair.
     """
+    n_s = spheres.center.shape[-2]
+    first, second = pairs[:, 0], pairs[:, 1]
+    both = np.flatnonzero(second < n_s)
+    if both.size == len(pairs):  # every pair sphere–sphere (a spherized robot): no normal needed, the search's case
+        diff = spheres.center[..., first, :] - spheres.center[..., second, :]
+        radius = np.broadcast_to(spheres.radius, spheres.center.shape[:-1])
+        return np.sqrt(_dot(diff, diff)) - radius[..., first] - radius[..., second]
     return _self_pairs(spheres, capsules, pairs)[0]
 
 
@@ -940,12 +951,7 @@ def self_distance_jacobians(
     scene = self_collision.scene
     pairs = self_collision.pairs if pairs is None else pairs
     frames = _body_frames(link_poses(model, q))
-    spheres = Spheres(_placed(frames, scene.sphere_body, scene.sphere_center), scene.sphere_radius)
-    capsules = Capsules(
-        _placed(frames, scene.capsule_body, scene.capsule_a),
-        _placed(frames, scene.capsule_body, scene.capsule_b),
-        scene.capsule_radius,
-    )
+    spheres, capsules = _posed(scene, frames)
     d, parts = _self_pairs(spheres, capsules, pairs)
     dd = np.empty((*d.shape, model.n_dof))
     n_s = scene.sphere_body.size

@@ -64,8 +64,11 @@ def _write_and_read(folder: Path, text: str):
         ("<robot>\n<disable_collisions link1='a'/></robot>", "disable_collisions[0] @link2 (line 2)"),
         ("<robot><disable_collisions link1='' link2='b'/></robot>", "disable_collisions[0] @link1 (line 1)"),
         ("<robot><disable_default_collisions/></robot>", "disable_default_collisions[0] @link (line 1)"),
-        ("<!DOCTYPE r [<!ENTITY e SYSTEM 'file:///etc/passwd'>]><robot><disable_collisions link1='&e;' link2='b'/>"
-         "</robot>", "line 1"),  # fmt: skip  an external entity is refused, never read
+        (
+            "<!DOCTYPE r [<!ENTITY e SYSTEM 'file:///etc/passwd'>]><robot><disable_collisions link1='&e;' link2='b'/>"
+            "</robot>",
+            "line 1",
+        ),  # fmt: skip  an external entity is refused, never read
     ],
 )
 def test_a_malformed_srdf_is_one_line_naming_the_file_and_the_element(tmp_path: Path, text: str, field: str) -> None:
@@ -96,9 +99,14 @@ def test_the_allowed_collision_matrix_gives_its_true_pairs_once() -> None:
     [
         ("{entry_names: [a, b], entry_values: [[false, true]]}", "allowed_collision_matrix.entry_values"),
         ("{entry_names: [a, b], entry_values: [[false, true], [false]]}", "allowed_collision_matrix.entry_values[1]"),
-        ("{entry_names: [a, b], entry_values: [[false, 1], [1, false]]}", "allowed_collision_matrix.entry_values[0][1]"),
-        ("{entry_names: [a, b], entry_values: [[false, true], [false, false]]}",
-         "allowed_collision_matrix.entry_values[1][0]"),  # fmt: skip  not symmetric
+        (
+            "{entry_names: [a, b], entry_values: [[false, 1], [1, false]]}",
+            "allowed_collision_matrix.entry_values[0][1]",
+        ),  # fmt: skip
+        (
+            "{entry_names: [a, b], entry_values: [[false, true], [false, false]]}",
+            "allowed_collision_matrix.entry_values[1][0]",
+        ),  # fmt: skip  not symmetric
         ("{entry_names: [a, a], entry_values: [[false, true], [true, false]]}", "allowed_collision_matrix.entry_names"),
     ],
 )

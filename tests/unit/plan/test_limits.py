@@ -80,7 +80,7 @@ def _samples(problem, profile: SplineProfile, search: bool = False) -> SearchSam
 
 def test_the_registry_holds_every_family_once() -> None:
     assert [limit.kind for limit in LIMITS] == [
-        "position", "velocity", "acceleration", "jerk", "effort", "clearance", "via"
+        "position", "velocity", "acceleration", "jerk", "effort", "clearance", "self_clearance", "via"
     ]  # fmt: skip
     assert [limit.kind for limit in JOINT_LIMITS] == list(trajplan.terms.LIMIT_KINDS)
 
