@@ -29,6 +29,7 @@ from trajplan.io.toml_task import (
 from trajplan.method.admissible import JointLimits, LimitUsage
 from trajplan.method.profile import CompositeProfile, Profile, SplineProfile
 from trajplan.plan.evaluate import dense_samples
+from trajplan.plan.refine import SWITCH_PIECES
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings, Trajectory, series_unit
 from trajplan.problem.bind import Problem
 from trajplan.problem.spec import Reference
@@ -165,7 +166,9 @@ _MOST = {
     "/t": _MAX_DENSE,
     **{f"/{kind}": _MAX_DENSE for kind in _TIME_SERIES},
     "/profile/xi": _MAX_DENSE,
-    "/profile/ordinates": MAX_REFINE_KNOTS,
+    # with knots inserted where the optimum switches, up to `trajplan.plan.refine.SWITCH_PIECES` times the pieces
+    "/profile/ordinates": SWITCH_PIECES * (MAX_REFINE_KNOTS - 1) + 1,
+    "/profile/knots": SWITCH_PIECES * (MAX_REFINE_KNOTS - 1) + 1,
     "/profile/path_ordinates": MAX_REFINE_KNOTS,
     "/profile/motion_ordinates": MAX_REFINE_KNOTS,
     "/files/robot": MAX_URDF_BYTES,
@@ -421,7 +424,11 @@ def _write(f: h5py.File, s: Solution) -> None:
     if isinstance(s.profile, SplineProfile):
         profile.attrs["kind"] = "spline"
         profile.create_dataset("ordinates", data=s.profile.ordinates)
-        profile.attrs["spline"] = "Q(xi): clamped cubic per joint, knots at xi_k = k/(n_knots-1)"
+        if s.profile.knots is None:
+            profile.attrs["spline"] = "Q(xi): clamped cubic per joint, knots at xi_k = k/(n_knots-1)"
+        else:  # knots inserted where the optimum switches (README §Refinement)
+            profile.create_dataset("knots", data=np.asarray(s.profile.knots))
+            profile.attrs["spline"] = "Q(xi): clamped cubic per joint, knots at the xi of /profile/knots"
     else:
         profile.attrs["kind"] = "composite"
         profile.create_dataset("path_ordinates", data=s.profile.path_ordinates)
@@ -538,6 +545,20 @@ def _check_shapes(path: Path, solution: Solution) -> None:
     profile = solution.profile
     if isinstance(profile, SplineProfile):
         arrays = {"/profile/ordinates": (profile.ordinates, 2)}
+        if profile.knots is not None:
+            knots = np.asarray(profile.knots)
+            if not (
+                knots.shape == (profile.ordinates.shape[0],)
+                and knots[0] == 0.0
+                and knots[-1] == 1.0
+                and np.all(np.diff(knots) > 0)
+            ):
+                raise InputError(
+                    path,
+                    "/profile/knots",
+                    f"increasing ξ from 0 to 1, one per row of /profile/ordinates ({profile.ordinates.shape[0]})",
+                    shorten(knots.tolist()),
+                )
     else:
         arrays = {
             "/profile/path_ordinates": (profile.path_ordinates, 2),
@@ -579,7 +600,12 @@ def _read_profile(items: Mapping[str, object]) -> Profile:
     if ends not in ENDS:
         raise KeyError("/profile/@ends")
     if kind == "spline":
-        return SplineProfile(ordinates=_item(items, "/profile/ordinates"), ends=ends)
+        knots = items.get("/profile/knots")  # files without it have uniform knots
+        return SplineProfile(
+            ordinates=_item(items, "/profile/ordinates"),
+            ends=ends,
+            knots=None if knots is None else tuple(float(x) for x in np.atleast_1d(knots)),
+        )
     if kind != "composite":
         raise KeyError("/profile/@kind")
     return CompositeProfile(

@@ -17,6 +17,7 @@ and it runs again from there until no excluded row is broken.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -38,23 +39,45 @@ class StackedRows:
     those are picked from their blocks (`dense_rows`).
     """
 
-    def __init__(self, blocks: list, width: int) -> None:
-        self.blocks = blocks
+    def __init__(self, blocks: list, width: int, columns: np.ndarray | None = None) -> None:
+        self.blocks, self.width, self.columns = blocks, width, columns
         self.starts = np.cumsum([0] + [b.shape[0] for b in blocks])
-        self.shape = (int(self.starts[-1]), width)
+        self.shape = (int(self.starts[-1]), width if columns is None else columns.size)
 
     def rows(self, selected: np.ndarray) -> np.ndarray:
-        """The selected rows (sorted indices) as an array, shape (selected.size, n)."""
-        out = np.zeros((selected.size, self.shape[1]))
+        """The selected rows (sorted indices) as an array, shape (selected.size, n): of the kept columns only."""
+        out = np.zeros((selected.size, self.width))
         cuts = np.searchsorted(selected, self.starts)
         for block, start, first, last in zip(self.blocks, self.starts, cuts[:-1], cuts[1:]):
             if last > first:
                 picked = block[selected[first:last] - start]
                 out[first:last, : block.shape[1]] = picked.toarray() if sp.issparse(picked) else picked
-        return out
+        return out if self.columns is None else out[:, self.columns]
 
     def toarray(self) -> np.ndarray:
         return self.rows(np.arange(self.shape[0]))
+
+
+class Deferred:
+    """A block of `StackedRows` computed the first time one of its rows is asked for: an array or a sparse matrix.
+
+    A family whose rows screening leaves out (torques far below their limits) then costs its values alone.
+    """
+
+    def __init__(self, shape: tuple[int, int], compute: Callable[[], np.ndarray | sp.spmatrix]) -> None:
+        self.shape, self._compute, self._value = shape, compute, None
+
+    @property
+    def value(self) -> np.ndarray | sp.spmatrix:
+        if self._value is None:
+            self._value = self._compute()
+        return self._value
+
+    def __getitem__(self, index: object) -> np.ndarray | sp.spmatrix:
+        return self.value[index]
+
+    def toarray(self) -> np.ndarray:
+        return self.value.toarray() if sp.issparse(self.value) else np.asarray(self.value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +111,32 @@ class LocalResult:
     rounds: int  # screening rounds
     status: Status
     message: str  # SLSQP's own last message
+
+
+def restricted(model: Model, x: np.ndarray, free: np.ndarray) -> Model:
+    """The model over the variables ``free`` (indices into x) alone, the others held at their values in ``x``.
+
+    The values are the full model's; the derivatives keep the free variables' columns.
+    """
+    held = np.array(x, dtype=float)
+
+    def reduced(z: np.ndarray) -> ModelValues:
+        full = held.copy()
+        full[free] = z
+        values = model(full)
+        jacobian = values.inequality_jacobian
+        if isinstance(jacobian, StackedRows):
+            jacobian = StackedRows(jacobian.blocks, jacobian.width, free)
+        else:
+            jacobian = jacobian[:, free]
+        return dataclasses.replace(
+            values,
+            gradient=values.gradient[free],
+            inequality_jacobian=jacobian,
+            equality_jacobian=values.equality_jacobian[:, free],
+        )
+
+    return reduced
 
 
 def minimize_constrained(

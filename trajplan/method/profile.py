@@ -41,12 +41,18 @@ class CompositeProfile:
     ends: Ends  # the motion's end conditions (`rest_spline`): λ' = 0, and λ'' = 0 for "acceleration"
 
 
+# The knots of a refinement spline: an int n stands for n uniform knots ξ_k = k/(n - 1); a tuple gives their ξ, 0 and
+# 1 included, increasing (the refinement inserts knots where the optimum switches: README §Refinement).
+Knots = int | tuple[float, ...]
+
+
 @dataclass(frozen=True, eq=False)
 class SplineProfile:
     """The refinement's profile (README §Refinement): Q(ξ) itself, one clamped cubic spline per joint."""
 
-    ordinates: np.ndarray  # (n_knots, n_dof): control points at ξ_k = k/(n_knots - 1), ends included
+    ordinates: np.ndarray  # (n_knots, n_dof): control points at the knots, ends included
     ends: Ends  # end conditions (`rest_spline`): Q' = 0, and Q'' = 0 for "acceleration"
+    knots: tuple[float, ...] | None = None  # the knots' ξ (`Knots`); None: uniform, ξ_k = k/(n_knots - 1)
 
 
 Profile = CompositeProfile | SplineProfile
@@ -55,7 +61,7 @@ Profile = CompositeProfile | SplineProfile
 def sample_profile(profile: Profile, xi: np.ndarray) -> Derivatives:
     """Evaluate Q and its three ξ-derivatives of one profile of either kind at ``xi`` (n_xi,); each (n_xi, n_dof)."""
     if isinstance(profile, SplineProfile):
-        Q = spline_profile_derivatives(profile.ordinates[None], xi, profile.ends)
+        Q = spline_profile_derivatives(profile.ordinates[None], xi, profile.ends, profile.knots)
     else:
         Q, _ = profile_derivatives(profile.path_ordinates[None], profile.motion_ordinates[None], xi, profile.ends)
     return Derivatives(*(np.ascontiguousarray(d[0]) for d in (Q.value, Q.first, Q.second, Q.third)))
@@ -482,7 +488,7 @@ def motion_slope_minimum(ordinates: np.ndarray, ends: Ends) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class SplineFamily:
-    """A cardinal basis of C² cubic splines on [0, 1] through uniform knots, at rest at both ends (README §2).
+    """A cardinal basis of C² cubic splines on [0, 1] through given knots, at rest at both ends (README §2).
 
     A spline of the family is ``coefficients @ ordinates`` piece by piece: on piece g, with s = ξ - breaks[g],
     S(ξ) = Σ_f (coefficients[f, g] @ ordinates) s^(3-f). Arrays are read-only.
@@ -497,9 +503,14 @@ class SplineFamily:
         return np.diff(self.breaks)
 
 
-@lru_cache(maxsize=32)
-def rest_spline(n_knots: int, ends: Ends) -> SplineFamily:
-    """The splines through ``n_knots`` uniform knots ξ_k = k/(n_knots - 1), at rest at ξ = 0 and ξ = 1 (README §2).
+def knot_positions(knots: Knots) -> np.ndarray:
+    """The knots' ξ, shape (n_knots,): uniform for an int (`Knots`)."""
+    return np.linspace(0.0, 1.0, knots) if isinstance(knots, int | np.integer) else np.array(knots, dtype=float)
+
+
+@lru_cache(maxsize=64)
+def rest_spline(knots: Knots, ends: Ends) -> SplineFamily:
+    """The splines through the knots (n uniform ones ξ_k = k/(n - 1), or their ξ), at rest at ξ = 0 and 1 (README §2).
 
     ``"velocity"``: the clamped spline, S'(0) = S'(1) = 0 (Bendali 2012, eq. 3.3d); its breakpoints are the
     knots. ``"acceleration"``: S'' = 0 at both ends as well, so that a motion starts and stops with zero
@@ -509,13 +520,16 @@ def rest_spline(n_knots: int, ends: Ends) -> SplineFamily:
     still C² and cubic per piece, still linear in its ordinates (the "virtual points" of Biagiotti and
     Melchiorri, Trajectory Planning for Automatic Machines and Robots, 2008, §4.4).
     """
-    knots = np.linspace(0.0, 1.0, n_knots)
+    uniform = isinstance(knots, int | np.integer)
+    knots = knot_positions(knots)
+    n_knots = knots.size
     if ends == "velocity":
         spline = CubicSpline(knots, np.eye(n_knots), bc_type="clamped")
         breaks, coefficients = np.array(spline.x), np.array(spline.c)
     else:
-        h = knots[1]
-        extra = (h / 3, 1 - h / 3) if n_knots == 2 else (h / 2, 1 - h / 2)
+        first = knots[1]
+        last = first if uniform else 1.0 - knots[-2]  # uniform: the very floats of before (the thesis's results)
+        extra = (first / 3, 1 - first / 3) if n_knots == 2 else (first / 2, 1 - last / 2)
         breaks = np.sort(np.concatenate([knots, extra]))
         real = np.flatnonzero(np.isin(breaks, knots))
         virtual = np.flatnonzero(~np.isin(breaks, knots))
@@ -570,13 +584,13 @@ def _natural_basis(n_knots: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=16)
-def _clamped_basis(n_knots: int, ends: Ends, xi_bytes: bytes) -> np.ndarray:
+def _clamped_basis(knots: Knots, ends: Ends, xi_bytes: bytes) -> np.ndarray:
     """The cardinal basis of `rest_spline` and its derivatives on a ξ grid, shape (4, n_xi, n_knots), read-only.
 
     Keyed on the grid's bytes so that the same grid, every generation, reuses one evaluation.
     """
     xi = np.frombuffer(xi_bytes, dtype=float)
-    basis = family_basis(rest_spline(n_knots, ends), xi)
+    basis = family_basis(rest_spline(knots, ends), xi)
     # The end slopes (and accelerations) are zero by construction; evaluating the last cubic at ξ = 1 leaves
     # ~1e-16 of rounding, which would give sign(Q') (Coulomb friction at rest) a random sign there.
     at_end = (xi == 0.0) | (xi == 1.0)
@@ -588,19 +602,19 @@ def _clamped_basis(n_knots: int, ends: Ends, xi_bytes: bytes) -> np.ndarray:
 
 
 # The refinement's representation (README §Refinement): Q(ξ) itself, one spline of `rest_spline` per joint
-# through uniform knots, ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0, and Q''(0) = Q''(1) = 0
+# through its knots (uniform, or with knots inserted where the optimum switches), ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0, and Q''(0) = Q''(1) = 0
 # for "acceleration" ends). It is linear in its ordinates, so every sampled quantity is a fixed matrix times them;
 # Q'' is piecewise linear (its extremes are at the breakpoints) and Q''' piecewise constant (its values are the
 # pieces' constants).
 
 
-def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends) -> np.ndarray:
+def spline_basis(knots: Knots, xi: np.ndarray, ends: Ends) -> np.ndarray:
     """Return the cardinal basis of Q(ξ) and its three ξ-derivatives on a grid (README §Refinement).
 
     Parameters
     ----------
-    n_knots : int
-        Control points of each joint's spline, ends included, at ξ_k = k/(n_knots - 1).
+    knots : int or tuple of float
+        The knots of each joint's spline, ends included (`Knots`): n uniform ones ξ_k = k/(n - 1), or their ξ.
     xi : array, shape (n_xi,)
         Normalised times in [0, 1].
     ends : "velocity" or "acceleration"
@@ -611,49 +625,55 @@ def spline_basis(n_knots: int, xi: np.ndarray, ends: Ends) -> np.ndarray:
     array, shape (4, n_xi, n_knots), read-only
         ``basis[d] @ ordinates`` is the d-th ξ-derivative at ``xi`` of the spline through ``ordinates``.
     """
-    return _clamped_basis(n_knots, ends, np.ascontiguousarray(xi, dtype=float).tobytes())
+    return _clamped_basis(knots, ends, np.ascontiguousarray(xi, dtype=float).tobytes())
 
 
-def spline_jerk_basis(n_knots: int, ends: Ends) -> np.ndarray:
+def spline_jerk_basis(knots: Knots, ends: Ends) -> np.ndarray:
     """Return the matrix, shape (n_pieces, n_knots), of each piece's constant Q''' from the ordinates.
 
     Q''' of a cubic piece is 6 c₃: its left and right values at a breakpoint are the two neighbouring
     pieces' constants, so these are all the one-sided jerks of the profile.
     """
-    return 6.0 * rest_spline(n_knots, ends).coefficients[0]
+    return 6.0 * rest_spline(knots, ends).coefficients[0]
 
 
-def spline_profile_derivatives(ordinates: np.ndarray, xi: np.ndarray, ends: Ends) -> Derivatives:
+def spline_profile_derivatives(
+    ordinates: np.ndarray, xi: np.ndarray, ends: Ends, knots: tuple[float, ...] | None = None
+) -> Derivatives:
     """Sample Q, Q', Q'', Q''' of a population of spline profiles (README §Refinement).
 
     Parameters
     ----------
     ordinates : array, shape (n_pop, n_knots, n_dof)
-        Control ordinates at ξ_k = k/(n_knots - 1), ends (q_start, q_goal) included; rad or m.
+        Control ordinates at the knots, ends (q_start, q_goal) included; rad or m.
     xi : array, shape (n_xi,)
     ends : "velocity" or "acceleration"
+    knots : tuple of float, optional
+        The knots' ξ; by default uniform, ξ_k = k/(n_knots - 1).
 
     Returns
     -------
     Derivatives
         Each of shape (n_pop, n_xi, n_dof).
     """
-    basis = spline_basis(ordinates.shape[1], xi, ends)
+    basis = spline_basis(ordinates.shape[1] if knots is None else knots, xi, ends)
     return Derivatives(*(np.matmul(basis[d], ordinates) for d in range(4)))
 
 
-def spline_breakpoint_jerk(ordinates: np.ndarray, ends: Ends) -> np.ndarray:
+def spline_breakpoint_jerk(ordinates: np.ndarray, ends: Ends, knots: tuple[float, ...] | None = None) -> np.ndarray:
     """Return Q''' of every piece of a population of spline profiles, shape (n_pop, n_pieces, n_dof)."""
-    return np.matmul(spline_jerk_basis(ordinates.shape[1], ends), ordinates)
+    return np.matmul(spline_jerk_basis(ordinates.shape[1] if knots is None else knots, ends), ordinates)
 
 
-def spline_range(ordinates: np.ndarray, ends: Ends) -> tuple[np.ndarray, np.ndarray]:
+def spline_range(
+    ordinates: np.ndarray, ends: Ends, knots: tuple[float, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Return the exact smallest and largest value of each joint's spline Q(ξ) over [0, 1], each (n_pop, n_dof).
 
     As :func:`path_range`, for the spline of the refinement: per piece, a cubic's extremes are at its ends or
     at the roots of its derivative.
     """
-    family = rest_spline(ordinates.shape[1], ends)
+    family = rest_spline(ordinates.shape[1] if knots is None else knots, ends)
     c = np.einsum("fgk,pkd->fgpd", family.coefficients, ordinates)  # (4 powers, n_pieces, n_pop, n_dof)
     low, high = _cubic_extrema(c, family.widths[:, None, None], derivative=False)
     return low.min(axis=0), high.max(axis=0)
@@ -681,13 +701,15 @@ def fit_spline(values: np.ndarray, xi: np.ndarray, n_knots: int, ends: Ends) -> 
     return np.concatenate([end_values[:1], interior, end_values[1:]])
 
 
-def resample_spline(ordinates: np.ndarray, n_knots: int, ends: Ends) -> np.ndarray:
+def resample_spline(
+    ordinates: np.ndarray, knots: Knots, ends: Ends, coarse: tuple[float, ...] | None = None
+) -> np.ndarray:
     """Return the ordinates (n_knots, n_dof) of the same profile on more knots (exact when nested).
 
-    With (n_knots - 1) a multiple of the coarse spline's pieces between knots, every breakpoint of the coarse
-    spline is a knot of the finer one, so the coarse spline belongs to the finer family: interpolating its
-    values at the finer knots gives it back exactly (for "acceleration" ends too: the coarse spline's extra
-    breakpoints, mid-way into its end intervals, are knots of the doubled spline).
+    When every breakpoint of the coarse spline (knots ``coarse``, uniform by default) is a knot or a breakpoint of
+    the finer one, the coarse spline belongs to the finer family: interpolating its values at the finer knots gives
+    it back exactly. So it is for doubled uniform knots (for "acceleration" ends too: the coarse spline's extra
+    breakpoints, mid-way into its end intervals, are knots of the doubled spline) and for knots inserted into the
+    coarse ones (an end interval halved makes its old extra breakpoint a knot; one left whole keeps it).
     """
-    knots = np.linspace(0.0, 1.0, n_knots)
-    return spline_basis(ordinates.shape[0], knots, ends)[0] @ ordinates
+    return spline_basis(ordinates.shape[0] if coarse is None else coarse, knot_positions(knots), ends)[0] @ ordinates

@@ -96,7 +96,9 @@ def evaluate_profiles(
     )
 
 
-def evaluate_splines(problem: Problem, ordinates: np.ndarray, n_xi: int) -> Evaluation:
+def evaluate_splines(
+    problem: Problem, ordinates: np.ndarray, n_xi: int, knots: tuple[float, ...] | None = None
+) -> Evaluation:
     """Evaluate spline profiles Q(ξ) on an ``n_xi``-sample grid: admissible set of T, exact best T (README §Refinement).
 
     The same exact machinery as for the thesis's profiles (README §3, §4), with the spline's own extra samples:
@@ -104,15 +106,17 @@ def evaluate_splines(problem: Problem, ordinates: np.ndarray, n_xi: int) -> Eval
     each piece, and those constants are every one-sided jerk; the position range is exact per cubic piece. λ(ξ) = ξ:
     the motion is monotone by construction.
 
-    ordinates: shape (n_pop, n_knots, n_dof), ends included.
+    ordinates: shape (n_pop, n_knots, n_dof), ends included; knots: their ξ, uniform by default.
     """
     n_pop, n_knots, _ = ordinates.shape
     ends = problem.ends
-    Q = spline_profile_derivatives(ordinates, xi_grid(n_xi), ends)
-    X = _with_samples(Q, spline_profile_derivatives(ordinates, rest_spline(n_knots, ends).breaks, ends))
+    breaks = rest_spline(n_knots if knots is None else knots, ends).breaks
+    Q = spline_profile_derivatives(ordinates, xi_grid(n_xi), ends, knots)
+    X = _with_samples(Q, spline_profile_derivatives(ordinates, breaks, ends, knots))
     ones = np.ones((n_pop, n_xi))
-    jerk_samples = spline_breakpoint_jerk(ordinates, ends)
-    return _evaluate_samples(problem, Q, X, jerk_samples, ones, spline_range(ordinates, ends), ones[:, 0])
+    jerk_samples = spline_breakpoint_jerk(ordinates, ends, knots)
+    span = spline_range(ordinates, ends, knots)
+    return _evaluate_samples(problem, Q, X, jerk_samples, ones, span, ones[:, 0])
 
 
 def _evaluate_samples(
@@ -235,7 +239,7 @@ def dense_samples(samples: int) -> int:
 def evaluate_profile(problem: Problem, profile: Profile, n_xi: int) -> Evaluation:
     """Evaluate one profile of either kind on an ``n_xi``-sample grid (`evaluate_profiles`, `evaluate_splines`)."""
     if isinstance(profile, SplineProfile):
-        return evaluate_splines(problem, profile.ordinates[None], n_xi)
+        return evaluate_splines(problem, profile.ordinates[None], n_xi, profile.knots)
     return evaluate_profiles(problem, profile.path_ordinates[None], profile.motion_ordinates[None], n_xi)
 
 

@@ -34,6 +34,7 @@ from trajplan.method.admissible import (
     torque_band,
 )
 from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
+from trajplan.method.local import Deferred
 from trajplan.plan.stage import JointJacobian, StageGrid, StageState
 from trajplan.robot.collision import (
     Capsules,
@@ -202,8 +203,12 @@ class EffortLimit(JointLimit):
         return torque_band(Q1, terms.h, terms.G, effort=effort, coulomb=model.coulomb, viscous=model.viscous)
 
     def rows(self, state: StageState) -> Rows:
-        """|τ̄| ≤ 1 at every sample of the stage's grid."""
-        return _both_sides(state.tau_bar, state.dtau_bar, np.ones(state.C.shape[1], bool))
+        """|τ̄| ≤ 1 at every sample of the stage's grid; the Jacobian is computed when screening first needs a row."""
+        joints = np.ones(state.C.shape[1], bool)
+        X = state.tau_bar.T  # (joint, sample) order
+        n_var = (state.C.shape[0] - 2) * state.C.shape[1] + 1
+        jacobian = Deferred((2 * X.size, n_var), lambda: _both_sides(state.tau_bar, state.dtau_bar, joints)[1])
+        return np.concatenate([(1.0 - X).ravel(), (1.0 + X).ravel()]), jacobian, X.shape[1]
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> np.ndarray:
         return rate_usage(trajectory.tau, problem.limits.effort)
@@ -470,7 +475,7 @@ class ViaPoints(Limit):
         """Q(ξ_k) - q_k of every via point (n_via, n_dof), rad or m, and its derivative (n_via, n_dof, n_var)."""
         n_knots, n_dof = state.C.shape
         n_via = state.via_xi.size
-        basis = family_basis(rest_spline(n_knots, state.grid.ends), state.via_xi)  # (4, n_via, n_knots)
+        basis = family_basis(rest_spline(state.grid.knots, state.grid.ends), state.via_xi)  # (4, n_via, n_knots)
         residual = basis[0] @ state.C - state.problem.via.q
         dC = np.einsum("vk,ij->vikj", basis[0][:, 1:-1], np.eye(n_dof)).reshape(n_via, n_dof, -1)
         dxi = np.einsum("vi,vw->viw", basis[1] @ state.C, np.eye(n_via))  # ∂/∂ξ_k: Q'(ξ_k), on its own row only

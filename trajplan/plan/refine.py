@@ -43,17 +43,20 @@ from trajplan.method.local import (
     StackedRows,
     constraint_violation,
     minimize_constrained,
+    restricted,
 )
 from trajplan.method.profile import (
+    Knots,
     family_basis,
     fit_spline,
+    knot_positions,
     motion_times,
     profile_derivatives,
     resample_spline,
     rest_spline,
     xi_grid,
 )
-from trajplan.plan.limits import CLEARANCE, LIMITS, SELF_CLEARANCE, VIA, VIA_GAP
+from trajplan.plan.limits import CLEARANCE, CLEARANCES, LIMITS, SELF_CLEARANCE, VIA, VIA_GAP
 from trajplan.plan.solution import RefinementStage
 from trajplan.plan.stage import StageGrid, StageState, stage_grid, stage_state
 from trajplan.problem.bind import STILL, Problem
@@ -69,6 +72,17 @@ FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 VIA_PASSES = 4  # corrections at most, each from the residual the last one left
 PAIR_ROUNDS = 3  # runs of a stage at most: the first, then again with the clearance pairs its optimum broke
+SWITCH_ROUNDS = 5  # knot insertions at most after the uniform stages, each halving the pieces where the optimum switches
+SWITCH_PIECES = 4  # the inserted knots make at most this many times the finest uniform stage's pieces
+# A round of insertions gains about half of what the one before it gained (the Panda: 2.3, 0.8, 0.5, 0.2 %; the
+# closed-form trapezoid: 60, 40, 45 %): rounds stop once the next one is expected to gain less than the tolerance.
+EXPECTED_GAIN = 0.5
+# An insertion round starts from T (1 + RESTART): its spline is the coarse optimum, where every row of a velocity
+# plateau is active at once, and SLSQP started there stalled in one iteration (the Panda: 3 of 10 tasks stopped at
+# 0.3-0.6 % above Ruckig's T; from a little slack, at 0.03-0.18 %).
+RESTART = 1e-3
+FREE_USE = 0.9  # normalised use: at α = 1, a joint below this on every limit is held in the knot insertions
+ACTIVE = 1e-4  # normalised use: a limit this close to 1 is active (SLSQP meets its rows to SQP_TOLERANCE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,9 +94,12 @@ class Refinement:
     J: float
     stages: tuple[RefinementStage, ...]
     via_xi: np.ndarray  # (n_via,): ξ at which each via point is passed
+    knots: tuple[float, ...] | None = None  # the knots' ξ where knots were inserted; None: uniform
 
 
-def meet_via_points(problem: Problem, C: np.ndarray, via_xi: np.ndarray, ends: Ends) -> np.ndarray:
+def meet_via_points(
+    problem: Problem, C: np.ndarray, via_xi: np.ndarray, ends: Ends, knots: Knots | None = None
+) -> np.ndarray:
     """Move the interior ordinates by the least amount that puts every via point within its tolerance.
 
     SLSQP meets its equalities to ~1e-6; the correction, ΔC = Bᵀ(BBᵀ)⁻¹ e per joint with B the basis at the via
@@ -90,7 +107,7 @@ def meet_via_points(problem: Problem, C: np.ndarray, via_xi: np.ndarray, ends: E
     """
     if via_xi.size == 0:
         return C
-    basis = family_basis(rest_spline(C.shape[0], ends), via_xi)[0]  # (n_via, n_knots)
+    basis = family_basis(rest_spline(C.shape[0] if knots is None else knots, ends), via_xi)[0]  # (n_via, n_knots)
     inverse = np.linalg.pinv(basis[:, 1:-1])  # the least-norm correction, B⁺ = Bᵀ(BBᵀ)⁻¹
     # Aimed inside the tolerance (`ViaPoints.aimed`), and applied until it holds: with many via points close together
     # B is ill-conditioned and one correction leaves ~1e-8 (64 via points, tolerance 0.01: `verify` refused 4).
@@ -109,9 +126,11 @@ def stage_criterion(state: StageState) -> tuple[float, np.ndarray]:
     """Return J and dJ/dx at a stage's point (Bendali 2012, eq. 3.14, with the grid's quadrature)."""
     problem = state.problem
     alpha, beta = problem.alpha, problem.beta
-    tau, dtau = state.tau_bar, state.dtau_bar
+    tau = state.tau_bar
     integrand = np.zeros(tau.shape[0])
-    d_integrand = np.zeros((tau.shape[0], dtau.shape[-1]))
+    d_integrand = np.zeros((tau.shape[0], state.C[1:-1].size + 1))
+    if alpha < 1:  # J = αT otherwise: no torque derivative needed
+        dtau = state.dtau_bar
     if alpha < 1 and beta > 0:
         integrand += beta * np.sum(tau * tau, axis=1)
         d_integrand += 2.0 * beta * np.einsum("si,siv->sv", tau, dtau)
@@ -173,16 +192,20 @@ def optimise_stage(
     min_samples: int,
     max_iterations: int = 150,
     via_xi: np.ndarray | None = None,
-) -> tuple[np.ndarray, float, float, LocalResult, int, np.ndarray]:
+    knots: Knots | None = None,
+    free: np.ndarray | None = None,
+) -> tuple[np.ndarray, float, float, LocalResult, StageGrid, np.ndarray]:
     """Optimise the interior ordinates (n_knots, n_dof), T and the via points' ξ of one spline profile together.
 
-    Returns the ordinates, T, J, the optimiser's result, the grid's number of samples and the via points' ξ
-    (README §Refinement, §Via points and obstacles).
+    ``knots``: the spline's (`trajplan.method.profile.Knots`), by default n_knots uniform ones. ``free``: (n_dof,)
+    bool, the joints whose ordinates are optimised (`setting_joints`), the others held; by default all. Returns the ordinates,
+    T, J, the optimiser's result, the stage's grid and the via points' ξ (README §Refinement, §Via points and
+    obstacles).
     """
     n_knots, n_dof = ordinates.shape
     via_xi = np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float)
     n_via, n_ordinates = via_xi.size, (n_knots - 2) * n_dof
-    grid = stage_grid(n_knots, min_samples, problem.ends)
+    grid = stage_grid(n_knots if knots is None else knots, min_samples, problem.ends)
     start, goal = ordinates[0], ordinates[-1]
     limits = problem.limits
     x0 = np.concatenate([ordinates[1:-1].ravel(), [T], via_xi])
@@ -197,7 +220,17 @@ def optimise_stage(
         # J relative to its start value: SLSQP's ftol is then relative.
         scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
         model = stage_model(problem, grid, start, goal, scale, n_via)
-        result = _stage_optimum(model, x0, lower, upper, max_iterations, bool(families) or n_via > 0)
+        restore = bool(families) or n_via > 0
+        if free is None:
+            result = _stage_optimum(model, x0, lower, upper, max_iterations, restore)
+        else:
+            kept = np.concatenate(
+                [(np.arange(n_knots - 2)[:, None] * n_dof + np.flatnonzero(free)).ravel(), n_ordinates + np.arange(1 + n_via)]
+            )
+            part = _stage_optimum(restricted(model, x0, kept), x0[kept], lower[kept], upper[kept], max_iterations, restore)
+            x = x0.copy()
+            x[kept] = part.x
+            result = dataclasses.replace(part, x=x)
         # A pair left out because it was far at the start may have broken the margin on the way (a seed that goes
         # round an obstacle, and an optimum that cuts through it): then again from the seed, with the pairs near
         # where it ended in too.
@@ -213,8 +246,8 @@ def optimise_stage(
             break
     C = np.concatenate([start[None], result.x[:n_ordinates].reshape(n_knots - 2, n_dof), goal[None]])
     via_xi = result.x[n_ordinates + 1 :]
-    C = meet_via_points(problem, C, via_xi, problem.ends)
-    return C, float(result.x[n_ordinates]), float(result.value * scale), result, grid.xi.size, via_xi
+    C = meet_via_points(problem, C, via_xi, problem.ends, grid.knots)
+    return C, float(result.x[n_ordinates]), float(result.value * scale), result, grid, via_xi
 
 
 def _stage_optimum(
@@ -262,6 +295,8 @@ def refine_profile(
     max_knots: int,
     tolerance: float,
     min_samples: int,
+    knots: tuple[float, ...] | None = None,
+    switch_rounds: int = SWITCH_ROUNDS,
 ) -> Refinement | None:
     """Refine spline profiles from the genetic search's best ones over finer and finer knots (README §Refinement).
 
@@ -272,11 +307,15 @@ def refine_profile(
         Starting profiles, e.g. the search's best distinct individuals fitted to splines
         (`trajplan.profile.fit_spline`), with their best T and the ξ at which they pass the via points.
     max_knots : int
-        The finest spline, in knots per joint, ends included.
+        The finest uniform spline, in knots per joint, ends included.
     tolerance : float
-        Stop doubling the knots when J improves by less than this, relative.
+        Stop doubling the knots, or inserting them, when J improves by less than this, relative.
     min_samples : int
         Each stage's grid has at least this many ξ samples.
+    knots : tuple of float, optional
+        The seeds' knots (their ξ), by default uniform.
+    switch_rounds : int
+        Knot insertions at most (`switching_knots`) after the uniform stages, while J still gains ``tolerance``.
 
     Returns
     -------
@@ -287,17 +326,21 @@ def refine_profile(
     """
     stages: list[RefinementStage] = []
 
-    def run(ordinates: np.ndarray, T: float, via_xi: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray] | None:
+    def run(
+        ordinates: np.ndarray, T: float, via_xi: np.ndarray, knots: Knots | None, free: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float, float, np.ndarray, StageState] | None:
         started = time.perf_counter()
-        C, T_opt, J, result, n_xi, via_xi = optimise_stage(problem, ordinates, T, min_samples, via_xi=via_xi)
+        C, T_opt, J, result, grid, via_xi = optimise_stage(
+            problem, ordinates, T, min_samples, via_xi=via_xi, knots=knots, free=free
+        )
         stages.append(
-            RefinementStage(C.shape[0], n_xi, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
+            RefinementStage(C.shape[0], grid.xi.size, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
         )
         if result.status == "infeasible":
             return None
-        return C, T_opt, J, via_xi
+        return C, T_opt, J, via_xi, stage_state(problem, grid, C, T_opt, via_xi)
 
-    first = sorted((r for r in (run(*seed) for seed in seeds) if r is not None), key=lambda r: r[2])
+    first = sorted((r for r in (run(*seed, knots) for seed in seeds) if r is not None), key=lambda r: r[2])
     if not first:
         return None
     # A basin's ranking can change with the knots (example 4: the straight line's is 1 % worse at 9 knots and 4 %
@@ -312,19 +355,104 @@ def refine_profile(
         if all(np.max(np.abs(r[0] - q[0])) > DISTINCT and r[2] > (1 + TIE) * q[2] for q in carried[:k])
     ]
     finals = []
-    for C, T, J, via_xi in carried:
-        while 2 * C.shape[0] - 1 <= max_knots:
-            finer = run(resample_spline(C, 2 * C.shape[0] - 1, problem.ends), T, via_xi)
+    for reached in carried:
+        C, T, J, via_xi, state = reached
+        converged = knots is not None  # a given set of knots is refined by insertion only
+        gain = np.inf
+        while not converged and 2 * C.shape[0] - 1 <= max_knots:
+            finer = run(resample_spline(C, 2 * C.shape[0] - 1, problem.ends), T, via_xi, None)
+            if finer is None or finer[2] >= J:
+                converged = True
+                break
+            gain = (J - finer[2]) / J
+            converged = gain < tolerance
+            C, T, J, via_xi, state = finer
+        # Past the uniform stages, knots go where the optimum switches (README §Refinement): a minimum-time motion
+        # under jerk limits is bang-bang in the jerk, and a uniform spline can switch only at its knots (the Panda's
+        # T was 3.5 % above Ruckig's at 17 uniform knots and 0.6 % at 65; inserting knots into the switching pieces
+        # alone reaches 65 knots' T with 37 of them).
+        for _ in range(0 if converged else switch_rounds):
+            if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
+                break
+            inserted = switching_knots(state)
+            if inserted is None or len(inserted) > SWITCH_PIECES * (max_knots - 1) + 1:
+                break
+            coarse = None if isinstance(state.grid.knots, int) else state.grid.knots
+            ordinates = resample_spline(C, inserted, problem.ends, coarse)
+            finer = run(ordinates, T * (1 + RESTART), via_xi, inserted, setting_joints(state))
             if finer is None or finer[2] >= J:
                 break
             gain = (J - finer[2]) / J
-            C, T, J, via_xi = finer
-            if gain < tolerance:
-                break
-        finals.append((C, T, J, via_xi))
-    C, T, J, via_xi = min(finals, key=lambda r: r[2])
-    C, T, J = rest_idle_joints(problem, C, T, J, min_samples, via_xi)
-    return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages), via_xi=via_xi)
+            C, T, J, via_xi, state = finer
+        finals.append((C, T, J, via_xi, state.grid.knots))
+    C, T, J, via_xi, final_knots = min(finals, key=lambda r: r[2])
+    final_knots = None if isinstance(final_knots, int) else final_knots
+    C, T, J = rest_idle_joints(problem, C, T, J, min_samples, via_xi, final_knots)
+    return Refinement(ordinates=C, T=T, J=J, stages=tuple(stages), via_xi=via_xi, knots=final_knots)
+
+
+def setting_joints(state: StageState) -> np.ndarray | None:
+    """The joints that can set a minimum-time motion's T, (n_dof,) bool: those with a limit used above FREE_USE; None
+    (every joint) unless α = 1 with kinematic limits alone near binding (no obstacle, no via point, every torque below
+    FREE_USE of its limit).
+
+    With J = T, a joint whose limits all keep their distance does not change the optimum, and holding it (the finer
+    spline represents its profile exactly) leaves the SQP a fraction of the variables: on the Panda, one to three of
+    seven. Its rows stay, so that T cannot shrink past where it would reach a limit.
+    """
+    problem = state.problem
+    if problem.alpha < 1 or problem.via is not None or any(limit.active(problem) for limit in CLEARANCES):
+        return None
+    if np.abs(state.tau_bar).max() >= FREE_USE:
+        return None
+    grid, limits, u = state.grid, problem.limits, 1.0 / state.T
+    used = np.max(
+        [
+            np.abs(grid.basis[1] @ state.C).max(axis=0) * u / limits.velocity,
+            np.abs(grid.knot_acceleration @ state.C).max(axis=0) * u * u / limits.acceleration,
+            np.abs(grid.jerk @ state.C).max(axis=0) * u**3 / limits.jerk,
+        ],
+        axis=0,
+    )
+    free = used >= FREE_USE
+    return free if np.any(free) and not np.all(free) else None
+
+
+def switching_knots(state: StageState) -> tuple[float, ...] | None:
+    """The stage's knots with one more in the middle of every piece where the optimum switches; None when none does.
+
+    A piece switches where a limit of a joint passes from active (use within ACTIVE of 1) to inactive along it: the
+    velocity, acceleration, effort and position uses at the grid's samples, or, for a joint whose jerk limit is active
+    somewhere, a jerk that is neither at its limit nor zero (the spline's compromise between two bang-bang values that
+    the optimum would switch between inside the piece). README §Refinement.
+    """
+    problem, grid = state.problem, state.grid
+    edges = knot_positions(grid.knots)
+    limits, u = problem.limits, 1.0 / state.T
+    span = limits.upper - limits.lower
+    with np.errstate(invalid="ignore"):  # a joint without position limits: -inf + inf
+        centre = np.where(np.isfinite(span), limits.lower + 0.5 * span, 0.0)
+    used = [
+        np.abs(grid.basis[1] @ state.C) * u / limits.velocity,
+        np.abs(grid.basis[2] @ state.C) * u * u / limits.acceleration,
+        np.abs(state.tau_bar),
+        np.abs(grid.basis[0] @ state.C - centre) / np.where(np.isfinite(span), 0.5 * span, np.inf),
+    ]
+    marked = np.zeros(edges.size - 1, bool)
+    middle = 0.5 * (grid.xi[1:] + grid.xi[:-1])
+    for use in used:  # (n_xi, n_dof) each
+        active = use >= 1.0 - ACTIVE
+        change = np.any(active[1:] != active[:-1], axis=1)
+        marked[np.searchsorted(edges, middle[change], side="right") - 1] = True
+    family = rest_spline(grid.knots, grid.ends)
+    jerk = np.abs(grid.jerk @ state.C) * u**3 / limits.jerk  # (n_pieces, n_dof), inf limits give 0
+    partial = (jerk > ACTIVE) & (jerk < 1.0 - ACTIVE) & np.any(jerk >= 1.0 - ACTIVE, axis=0)
+    pieces = np.flatnonzero(np.any(partial, axis=1))
+    marked[np.searchsorted(edges, 0.5 * (family.breaks[pieces] + family.breaks[pieces + 1]), side="right") - 1] = True
+    if not np.any(marked):
+        return None
+    inserted = 0.5 * (edges[:-1][marked] + edges[1:][marked])
+    return tuple(float(x) for x in np.sort(np.concatenate([edges, inserted])))
 
 
 def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
@@ -341,7 +469,13 @@ def hold_still(problem: Problem, ordinates: np.ndarray) -> np.ndarray:
 
 
 def rest_idle_joints(
-    problem: Problem, C: np.ndarray, T: float, J: float, min_samples: int, via_xi: np.ndarray | None = None
+    problem: Problem,
+    C: np.ndarray,
+    T: float,
+    J: float,
+    min_samples: int,
+    via_xi: np.ndarray | None = None,
+    knots: tuple[float, ...] | None = None,
 ) -> tuple[np.ndarray, float, float]:
     """Put the joints that need not move back at rest when every limit still holds and J grows by at most IDLE_COST.
 
@@ -353,7 +487,7 @@ def rest_idle_joints(
     held = hold_still(problem, C)
     if np.array_equal(held, C):
         return C, T, J
-    grid = stage_grid(C.shape[0], min_samples, problem.ends)
+    grid = stage_grid(C.shape[0] if knots is None else knots, min_samples, problem.ends)
     for duration in (T, T * (1 + IDLE_COST)):
         state = stage_state(problem, grid, held, duration, via_xi)
         rows = np.concatenate([limit.rows(state)[0] for limit in LIMITS])

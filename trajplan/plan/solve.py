@@ -392,9 +392,9 @@ def refine_search(
     if refinement is None:
         return None, ()
     n_dense = dense_samples(settings.samples)
-    stages, ordinates, via_xi = refinement.stages, refinement.ordinates, refinement.via_xi
-    dense = evaluate_splines(problem, ordinates[None], n_dense)
-    profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
+    stages, ordinates, via_xi, knots = refinement.stages, refinement.ordinates, refinement.via_xi, refinement.knots
+    dense = evaluate_splines(problem, ordinates[None], n_dense, knots)
+    profile = SplineProfile(ordinates=ordinates, ends=problem.ends, knots=knots)
     if not _holds(problem, dense, profile, via_xi, n_dense):
         tightened = refine_profile(
             problem,
@@ -402,12 +402,14 @@ def refine_search(
             max_knots=ordinates.shape[0],
             tolerance=0.0,
             min_samples=n_dense,
+            knots=knots,
+            switch_rounds=0,
         )
         if tightened is None:
             return None, stages
         stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
-        dense = evaluate_splines(problem, ordinates[None], n_dense)
-        profile = SplineProfile(ordinates=ordinates, ends=problem.ends)
+        dense = evaluate_splines(problem, ordinates[None], n_dense, knots)
+        profile = SplineProfile(ordinates=ordinates, ends=problem.ends, knots=knots)
         if not _holds(problem, dense, profile, via_xi, n_dense):
             return None, stages
     return (profile, dense, via_xi), stages

@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 
 from trajplan.method.profile import (
+    Knots,
+    knot_positions,
     quadrature_weights,
     rest_spline,
     spline_basis,
@@ -35,6 +38,7 @@ class StageGrid:
     """The fixed matrices of one stage: the spline basis on its ξ grid, at its breakpoints and per piece."""
 
     ends: Ends
+    knots: Knots  # the spline's knots (`trajplan.method.profile.Knots`): their number when uniform, else their ξ
     xi: np.ndarray  # (n_xi,)
     basis: np.ndarray  # (3, n_xi, n_knots): Q, Q', Q'' on the grid
     knot_acceleration: np.ndarray  # (n_breaks, n_knots): Q'' at the breakpoints (its extremes: it is piecewise linear)
@@ -49,8 +53,11 @@ class StageGrid:
     self_pairs: np.ndarray | None = None
 
 
-def stage_grid(n_knots: int, min_samples: int, ends: Ends) -> StageGrid:
-    """The grid of a stage: uniform, with the knots on it and at least ``min_samples`` samples."""
+def stage_grid(knots: Knots, min_samples: int, ends: Ends) -> StageGrid:
+    """The grid of a stage: the knots on it and at least ``min_samples`` samples; uniform for uniform knots."""
+    if not isinstance(knots, int | np.integer):
+        return _nonuniform_grid(knots, min_samples, ends)
+    n_knots = int(knots)
     pieces = n_knots - 1
     per_piece = max(SAMPLES_PER_PIECE, math.ceil((min_samples - 1) / pieces))
     # An even number of intervals, for Simpson's rule; with "acceleration" ends, an even number per piece, so that
@@ -58,14 +65,44 @@ def stage_grid(n_knots: int, min_samples: int, ends: Ends) -> StageGrid:
     # torque's peak (on the planar 3R, a 5 % overshoot between two samples before this rule).
     per_piece += (pieces * per_piece) % 2 if ends == "velocity" else per_piece % 2
     xi = xi_grid(pieces * per_piece + 1)
+    return _grid(n_knots, ends, xi, quadrature_weights(xi.size), xi_grid(CLEARANCE_REFINE * (xi.size - 1) + 1))
+
+
+def _nonuniform_grid(knots: tuple[float, ...], min_samples: int, ends: Ends) -> StageGrid:
+    """Knots inserted where the optimum switches (README §Refinement): each piece is sampled uniformly, at least
+    SAMPLES_PER_PIECE times and as densely as ``min_samples`` over [0, 1] would be, an even number (Simpson's rule
+    piece by piece, and the extra breakpoints mid-way into the end pieces on the grid)."""
+    edges = knot_positions(knots)
+    widths = np.diff(edges)
+    counts = np.maximum(SAMPLES_PER_PIECE, np.ceil((min_samples - 1) * widths - 1e-9).astype(int))
+    counts += counts % 2
+
+    def pieces(factor: int) -> np.ndarray:
+        inner = [np.linspace(a, b, factor * n + 1)[:-1] for a, b, n in zip(edges[:-1], edges[1:], counts)]
+        return np.concatenate([*inner, [1.0]])
+
+    xi = pieces(1)
+    weights = np.zeros(xi.size)
+    first = 0
+    for width, n in zip(widths, counts):  # composite Simpson on each piece, its ends shared with its neighbours
+        simpson = np.full(n + 1, 2.0)
+        simpson[1::2] = 4.0
+        simpson[0] = simpson[-1] = 1.0
+        weights[first : first + n + 1] += simpson * width / (3.0 * n)
+        first += n
+    return _grid(knots, ends, xi, weights, pieces(CLEARANCE_REFINE))
+
+
+def _grid(knots: Knots, ends: Ends, xi: np.ndarray, weights: np.ndarray, clearance_xi: np.ndarray) -> StageGrid:
     return StageGrid(
         ends=ends,
+        knots=knots,
         xi=xi,
-        basis=spline_basis(n_knots, xi, ends)[:3],
-        knot_acceleration=spline_basis(n_knots, rest_spline(n_knots, ends).breaks, ends)[2],
-        jerk=spline_jerk_basis(n_knots, ends),
-        weights=quadrature_weights(xi.size),
-        clearance=spline_basis(n_knots, xi_grid(CLEARANCE_REFINE * (xi.size - 1) + 1), ends)[0],
+        basis=spline_basis(knots, xi, ends)[:3],
+        knot_acceleration=spline_basis(knots, rest_spline(knots, ends).breaks, ends)[2],
+        jerk=spline_jerk_basis(knots, ends),
+        weights=weights,
+        clearance=spline_basis(knots, clearance_xi, ends)[0],
     )
 
 
@@ -114,9 +151,14 @@ def torque_jacobians(
     dQ = joint_last(u2 * (h[plusq] - h[minusq]) + (G[plusq] - G[minusq])) / (2 * STATE_STEP)
     dQ1 = joint_last(u2 * 0.5 * (h[plus1] - h[minus1])) + u * np.diag(model.viscous)
     dQ2 = joint_last(u2 * h[mass])
-    tau = h[0] * u2 + model.viscous * Q1 * u + G[0] + model.coulomb * np.sign(Q1)
     du = 2.0 * u * h[0] + model.viscous * Q1
-    return tau, dQ, dQ1, dQ2, du
+    return _torque(problem, h[0], G[0], Q1, u), dQ, dQ1, dQ2, du
+
+
+def _torque(problem: Problem, h: np.ndarray, G: np.ndarray, Q1: np.ndarray, u: float) -> np.ndarray:
+    """τ = h u² + Fv∘Q' u + G + Fs∘sign(Q') (eq. 3.21), shape (n_xi, n_dof)."""
+    model = problem.robot
+    return h * (u * u) + model.viscous * Q1 * u + G + model.coulomb * np.sign(Q1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,8 +205,27 @@ class StageState:
     C: np.ndarray  # (n_knots, n_dof) all ordinates, ends included
     T: float  # s
     tau_bar: np.ndarray  # (n_xi, n_dof) τ/τmax
-    dtau_bar: np.ndarray  # (n_xi, n_dof, n_var)
     via_xi: np.ndarray  # (n_via,): the via points' ξ, variables after T
+
+    @cached_property
+    def dtau_bar(self) -> np.ndarray:
+        """d(τ/τmax)/dx, shape (n_xi, n_dof, n_var), computed when first asked for.
+
+        It costs 5 n_dof more RNEA passes than τ itself, and a minimum-time motion under kinematic limits never
+        asks for it: J = T, and no torque row comes near its limit (the Panda: 1.7 of a solve's 4.8 s before).
+        """
+        B0, B1, B2 = self.grid.basis
+        u = 1.0 / self.T
+        _, dQ, dQ1, dQ2, du = torque_jacobians(self.problem, B0 @ self.C, B1 @ self.C, B2 @ self.C, u)
+        effort = self.problem.limits.effort
+        # ∂τ_si/∂C_kj = Σ_d ∂τ_si/∂Q⁽ᵈ⁾_sj B_d[s, k] over the interior knots; ∂τ/∂T = -u² ∂τ/∂u.
+        # (broadcast products, summed in place: a third faster than einsum's, the same numbers)
+        dC = dQ[:, :, None, :] * B0[:, None, 1:-1, None]
+        for D, B in ((dQ1, B1), (dQ2, B2)):
+            dC += D[:, :, None, :] * B[:, None, 1:-1, None]
+        dC = dC.reshape(*self.tau_bar.shape, -1) / effort[:, None]
+        dT = -(u * u) * du / effort
+        return np.concatenate([dC, dT[..., None]], axis=-1)
 
     def linear(self, K: np.ndarray, power: int, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return X = (K @ C) u^power / scale, shape (m, n_dof), and dX/dx, for a matrix K (m, n_knots).
@@ -188,7 +249,7 @@ class StageState:
     def _extreme_basis(self, derivative: int) -> np.ndarray:
         """The basis K (m, n_dof, n_knots) of Q⁽ᵈ⁾ at `extremes`' candidates: X_mi = K_mi · C_i u^d / scale."""
         n_knots, n_dof = self.C.shape
-        family = rest_spline(n_knots, self.grid.ends)
+        family = rest_spline(self.grid.knots, self.grid.ends)
         coefficients = family.coefficients  # (4, g, k)
         c = np.einsum("fgk,kd->fgd", coefficients, self.C)
         width = family.widths[:, None, None]  # (g, 1, 1)
@@ -244,24 +305,16 @@ class StageState:
 def stage_state(
     problem: Problem, grid: StageGrid, C: np.ndarray, T: float, via_xi: np.ndarray | None = None
 ) -> StageState:
-    """Evaluate the profile of ordinates C (n_knots, n_dof) run in T on a stage's grid, with its derivatives."""
+    """Evaluate the profile of ordinates C (n_knots, n_dof) run in T on a stage's grid: its torques (one RNEA pass;
+    their derivatives when asked for, `StageState.dtau_bar`)."""
     B0, B1, B2 = grid.basis
-    u = 1.0 / T
-    tau, dQ, dQ1, dQ2, du = torque_jacobians(problem, B0 @ C, B1 @ C, B2 @ C, u)
-    effort = problem.limits.effort
-    # ∂τ_si/∂C_kj = Σ_d ∂τ_si/∂Q⁽ᵈ⁾_sj B_d[s, k] over the interior knots; ∂τ/∂T = -u² ∂τ/∂u.
-    # (broadcast products, summed in place: a third faster than einsum's, the same numbers)
-    dC = dQ[:, :, None, :] * B0[:, None, 1:-1, None]
-    for D, B in ((dQ1, B1), (dQ2, B2)):
-        dC += D[:, :, None, :] * B[:, None, 1:-1, None]
-    dC = dC.reshape(*tau.shape, -1) / effort[:, None]
-    dT = -(u * u) * du / effort
+    Q, Q1, Q2 = B0 @ C, B1 @ C, B2 @ C
+    terms = torque_terms(problem.robot, Q, Q1, Q2, gravity=problem.gravity)
     return StageState(
         problem=problem,
         grid=grid,
         C=C,
         T=T,
-        tau_bar=tau / effort,
-        dtau_bar=np.concatenate([dC, dT[..., None]], axis=-1),
+        tau_bar=_torque(problem, terms.h, terms.G, Q1, 1.0 / T) / problem.limits.effort,
         via_xi=np.zeros(0) if via_xi is None else np.asarray(via_xi, dtype=float),
     )

@@ -79,3 +79,26 @@ def test_the_ways_around_are_stored_and_a_file_without_them_reads_as_none(soluti
         del f["optimizer"].attrs["routes"], f["optimizer"].attrs["route_time"]
     read = read_solution(path)
     assert (read.history.routes, read.history.route_time) == (0, 0.0)
+
+
+def test_a_profile_on_inserted_knots_keeps_them_and_uneven_knots_are_refused(solution: Solution, tmp_path: Path) -> None:
+    import h5py
+
+    from trajplan.method.profile import SplineProfile, knot_positions, resample_spline
+
+    assert isinstance(solution.profile, SplineProfile)
+    n_knots = solution.profile.ordinates.shape[0]
+    uniform = knot_positions(solution.profile.knot_set if hasattr(solution.profile, "knot_set") else n_knots)
+    knots = tuple(np.sort(np.concatenate([uniform, [0.5 * (uniform[0] + uniform[1])]])))
+    ordinates = resample_spline(solution.profile.ordinates, knots, solution.profile.ends, solution.profile.knots)
+    inserted = dataclasses.replace(solution, profile=SplineProfile(ordinates=ordinates, ends=solution.profile.ends, knots=knots))
+    path = write_solution(tmp_path / "t.h5", inserted)
+    read = read_solution(path)
+    _assert_same(read, inserted)
+    assert read.profile.knots == knots
+    with h5py.File(path, "r+") as f:  # two knots swapped: not a spline trajplan wrote
+        stored = f["profile/knots"][...]
+        stored[[1, 2]] = stored[[2, 1]]
+        f["profile/knots"][...] = stored
+    with pytest.raises(InputError, match=r"/profile/knots: expected increasing ξ from 0 to 1"):
+        read_solution(path)

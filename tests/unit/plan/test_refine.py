@@ -75,8 +75,8 @@ def test_model_derivatives_match_central_differences(tmp_path: Path, alpha: floa
 
 
 # One joint, τ = I q̈ (I = 0.5 kg·m²), Δq = 1.2 rad, the thesis's ends (q̈ free at t = 0, T); each optimum is
-# bang-bang, which the spline approaches as its knots double (the bound: 0.5 %; measured 0.20-0.26 % at
-# 17 knots, 0.07-0.15 % at 33).
+# bang-bang, which the spline approaches as its knots double (0.20-0.26 % above at 17 uniform knots, 0.07-0.15 % at
+# 33), and then as knots go into the pieces where it switches: 1.0e-5 to 1.5e-5 above with 25 to 33 knots.
 CLOSED_FORMS = [
     ("acceleration = [3.0]\neffort = [1000.0]", 2 * np.sqrt(1.2 / 3.0)),  # T = 2√(Δq/a)
     ("velocity = [1.0]\nacceleration = [3.0]\neffort = [1000.0]", 1.2 / 1.0 + 1.0 / 3.0),  # trapezoid Δq/v + v/a
@@ -91,9 +91,11 @@ def test_refinement_reaches_the_closed_form_minimum_time(tmp_path: Path, limits:
         problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41
     )
     assert expected <= result.T * (1 + 1e-6)  # nothing beats the closed form (up to the SQP's feasibility)
-    assert expected * 1.005 >= result.T
-    assert [s.knots for s in result.stages] == [9, 17]
-    assert result.stages[-1].J <= result.stages[0].J
+    assert expected * (1 + 5e-5) >= result.T
+    knots = [s.knots for s in result.stages]
+    assert knots[:2] == [9, 17] and len(knots) > 2 and knots == sorted(knots)  # the uniform stages, then insertions
+    assert result.knots is not None and len(result.knots) == knots[-1] == result.ordinates.shape[0]
+    assert np.all(np.diff([s.J for s in result.stages]) < 0)
 
 
 def test_seeds_are_distinct_basins() -> None:
@@ -114,7 +116,12 @@ def test_seeds_that_reach_one_optimum_are_refined_once(tmp_path: Path) -> None:
     bent = smooth.copy()
     bent[1:-1] += 0.3 * np.sin(np.linspace(0.0, np.pi, 9))[1:-1, None]
     result = refine_profile(
-        problem, [(smooth, 2.0, NO_VIA), (bent, 1.5, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41
+        problem,
+        [(smooth, 2.0, NO_VIA), (bent, 1.5, NO_VIA)],
+        max_knots=17,
+        tolerance=1e-4,
+        min_samples=41,
+        switch_rounds=0,
     )
     assert [s.knots for s in result.stages] == [9, 9, 17]
     assert abs(result.stages[0].J - result.stages[1].J) <= 1e-6 * result.stages[0].J
@@ -149,3 +156,82 @@ def test_64_via_points_are_met_inside_their_tolerance_as_verify_checks(tmp_path:
         met = meet_via_points(problem, C, xi, "velocity")
         excess = VIA.usage(problem, SplineProfile(ordinates=met, ends="velocity"), xi)
         assert excess.max() <= -0.5 * VIA_SPARE < END_TOLERANCE  # inside, by the spare (less rounding)
+
+
+@pytest.mark.parametrize("ends", ["velocity", "acceleration"])
+def test_a_stage_grid_on_uneven_knots_samples_every_breakpoint_and_integrates_cubics_exactly(ends: str) -> None:
+    from trajplan.method.profile import rest_spline
+
+    knots = (0.0, 0.0625, 0.125, 0.25, 0.5, 0.53125, 0.5625, 1.0)
+    grid = stage_grid(knots, 41, ends)
+    assert np.all(np.isin(rest_spline(knots, ends).breaks, grid.xi))  # Q'' kinks there: the torque may peak there
+    assert np.all(np.diff(grid.xi) > 0) and grid.xi[0] == 0.0 and grid.xi[-1] == 1.0
+    assert np.all(np.diff(grid.xi) <= 1 / 40 + 1e-12)  # at least as dense as 41 uniform samples
+    for power in range(4):  # Simpson piece by piece: exact for cubics
+        assert grid.weights @ grid.xi**power == pytest.approx(1.0 / (power + 1), rel=1e-13)
+    # and the uniform grid is the one of before
+    uniform = stage_grid(9, 41, ends)
+    np.testing.assert_array_equal(uniform.xi, xi_grid(uniform.xi.size))
+
+
+def test_knots_go_only_where_a_limit_switches(tmp_path: Path) -> None:
+    from trajplan.method.profile import knot_positions
+    from trajplan.plan.refine import switching_knots
+    from trajplan.plan.stage import stage_state
+
+    # The trapezoid of CLOSED_FORMS[1] at its 17-knot optimum: acceleration at its limit, then the velocity, then the
+    # deceleration. Knots go into the pieces where one gives way to the next; far slower, no limit is active: none.
+    problem = one_joint_problem(tmp_path, CLOSED_FORMS[1][0])
+    result = refine_profile(
+        problem, [(_smooth_seed(problem), 2.0, NO_VIA)], max_knots=17, tolerance=1e-4, min_samples=41, switch_rounds=0
+    )
+    grid = stage_grid(17, 41, problem.ends)
+    state = stage_state(problem, grid, result.ordinates, result.T)
+    inserted = np.setdiff1d(switching_knots(state), knot_positions(17))
+    assert 2 <= inserted.size <= 8  # two or three switches each side, a piece or two each: not all 16 pieces
+    B1, B2 = grid.basis[1], grid.basis[2]
+    velocity = np.abs(B1 @ result.ordinates)[:, 0] / result.T / 1.0
+    acceleration = np.abs(B2 @ result.ordinates)[:, 0] / result.T**2 / 3.0
+    for x in inserted:  # each in a piece along which the velocity or the acceleration leaves or reaches its limit
+        piece = (grid.xi >= x - 1 / 32 - 1e-12) & (grid.xi <= x + 1 / 32 + 1e-12)
+        active = [use[piece] >= 1 - 1e-4 for use in (velocity, acceleration)]
+        assert any(np.any(a) and not np.all(a) for a in active), x
+    assert switching_knots(stage_state(problem, grid, result.ordinates, 3 * result.T)) is None
+
+
+def test_a_minimum_time_stage_computes_no_torque_derivative(tmp_path: Path) -> None:
+    from trajplan.plan.refine import stage_criterion
+    from trajplan.plan.stage import stage_state
+
+    # α = 1 and torques far from their limits: J = T, and screening passes no effort row (`StageState.dtau_bar`)
+    problem = one_joint_problem(tmp_path, CLOSED_FORMS[0][0])
+    grid = stage_grid(9, 41, problem.ends)
+    seed = _smooth_seed(problem)
+    model = stage_model(problem, grid, seed[0], seed[-1], 1.0)
+    x = np.concatenate([seed[1:-1].ravel(), [2.0]])
+    values = model(x)
+    state = stage_state(problem, grid, seed, 2.0)
+    assert stage_criterion(state)[0] == 2.0 and "dtau_bar" not in vars(state)
+    effort = values.inequality_jacobian.blocks[-4]  # position, velocity, acceleration, jerk, effort, 2 clearances, via
+    assert effort._value is None  # not computed until a row of it is asked for
+    rows = np.arange(values.inequality.size)
+    np.testing.assert_array_equal(values.inequality_jacobian.rows(rows)[:, : x.size], values.inequality_jacobian.toarray())
+
+
+def test_a_model_restricted_to_some_variables_is_the_model_with_the_others_held(tmp_path: Path) -> None:
+    from trajplan.method.local import restricted
+
+    problem = one_joint_problem(tmp_path, "velocity = [2.0]\nacceleration = [5.0]\neffort = [3.0]", 0.4)
+    seed = _smooth_seed(problem)
+    model = stage_model(problem, stage_grid(9, 41, problem.ends), seed[0], seed[-1], 1.0)
+    x = np.concatenate([seed[1:-1].ravel(), [1.7]])
+    free = np.array([1, 4, 7])  # two ordinates and T
+    reduced = restricted(model, x, free)
+    z = x[free] + 0.01
+    full = x.copy()
+    full[free] = z
+    a, b = reduced(z), model(full)
+    assert a.value == b.value
+    np.testing.assert_array_equal(a.inequality, b.inequality)
+    np.testing.assert_array_equal(a.gradient, b.gradient[free])
+    np.testing.assert_array_equal(a.inequality_jacobian.toarray(), b.inequality_jacobian.toarray()[:, free])
