@@ -338,11 +338,11 @@ def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path) -> None:
 
 
 # J* of each thesis task: an independent optimum of the same models (tests/data/j_star.json names its source). The
-# default solve (search, then refinement) must come within 1 % of it: measured 0.0-0.8 % on seed 0 (README,
-# Results). Example 4 is the known exception (10.6 % on every seed: a basin the search does not reach), bounded at
-# its measured value plus 1 %.
+# default solve (search, then refinement) must come within 0.3 % of it: measured 0.0-0.1 % on seed 0 with knots where
+# the optimum switches (0.0-0.8 % before them; docs/results.md). Example 4 is the known exception (10.6 % on every
+# seed: a basin the search does not reach), bounded at its measured value plus 1 %.
 J_STAR = json.loads((Path(__file__).resolve().parents[1] / "data" / "j_star.json").read_text())["J_star"]
-J_STAR_BOUND = {"ex4-puma560-4dof": 1.117}  # others: 1.01
+J_STAR_BOUND = {"ex4-puma560-4dof": 1.117}  # others: 1.003
 
 
 @pytest.mark.slow
@@ -358,4 +358,4 @@ def test_thesis_batch(tasks_dir: Path, tmp_path: Path) -> None:
     for key, star in J_STAR.items():
         J = float(rows[key]["J"])
         # J* rounds to 4 digits: a result may sit a hair below it, never 0.1 % below an optimum
-        assert 0.999 * star <= J <= J_STAR_BOUND.get(key, 1.01) * star, (key, J, star)
+        assert 0.999 * star <= J <= J_STAR_BOUND.get(key, 1.003) * star, (key, J, star)
