@@ -19,7 +19,8 @@ dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1
 
 The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
 spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
-reached. A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
+reached; from there, knots are inserted only in the pieces where the optimum switches (`switching_knots`: a limit
+turning active or inactive, a jerk between its bang-bang values), round after round while J still gains. A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
 joint sets T): a final check puts it back at rest (`hold_still`) when that keeps every limit and costs at most IDLE_COST
 of J. Where its motion does lower J (example 2: moving joint 1 makes the arm faster), it keeps it.
 
