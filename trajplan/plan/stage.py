@@ -77,11 +77,11 @@ def _nonuniform_grid(knots: tuple[float, ...], min_samples: int, ends: Ends) -> 
     counts = np.maximum(SAMPLES_PER_PIECE, np.ceil((min_samples - 1) * widths - 1e-9).astype(int))
     counts += counts % 2
 
-    def pieces(factor: int) -> np.ndarray:
-        inner = [np.linspace(a, b, factor * n + 1)[:-1] for a, b, n in zip(edges[:-1], edges[1:], counts)]
+    def pieces(counts: np.ndarray) -> np.ndarray:
+        inner = [np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(edges[:-1], edges[1:], counts)]
         return np.concatenate([*inner, [1.0]])
 
-    xi = pieces(1)
+    xi = pieces(counts)
     weights = np.zeros(xi.size)
     first = 0
     for width, n in zip(widths, counts):  # composite Simpson on each piece, its ends shared with its neighbours
@@ -90,7 +90,11 @@ def _nonuniform_grid(knots: tuple[float, ...], min_samples: int, ends: Ends) -> 
         simpson[0] = simpson[-1] = 1.0
         weights[first : first + n + 1] += simpson * width / (3.0 * n)
         first += n
-    return _grid(knots, ends, xi, weights, pieces(CLEARANCE_REFINE))
+    # The distances dip between samples by their curvature times the squared step in ξ, whatever the pieces: their
+    # grid keeps the density of the uniform stages' (CLEARANCE_REFINE times `min_samples`) and the knots, not four
+    # samples more per inserted piece (the Panda at a table: 1000 distance samples at 59 knots instead of 520).
+    dense = np.maximum(1, np.ceil(CLEARANCE_REFINE * (min_samples - 1) * widths - 1e-9).astype(int))
+    return _grid(knots, ends, xi, weights, pieces(dense))
 
 
 def _grid(knots: Knots, ends: Ends, xi: np.ndarray, weights: np.ndarray, clearance_xi: np.ndarray) -> StageGrid:
