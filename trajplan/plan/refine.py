@@ -372,7 +372,9 @@ def refine_profile(
         # under jerk limits is bang-bang in the jerk, and a uniform spline can switch only at its knots (the Panda's
         # T was 3.5 % above Ruckig's at 17 uniform knots and 0.6 % at 65; inserting knots into the switching pieces
         # alone reaches 65 knots' T with 37 of them).
-        for _ in range(0 if converged else switch_rounds):
+        # Only for minimum time: with α < 1 the integral of τ² smooths the optimum, and the rounds cost more than they
+        # gain (the Panda at α = 0.5: 1.6 % lower J for 40 s more, its stages at the iteration limit).
+        for _ in range(0 if converged or problem.alpha < 1 else switch_rounds):
             if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
                 break
             inserted = switching_knots(state)
