@@ -514,6 +514,7 @@ ITEMS = sorted(
         *(
             f"/optimizer/@{name}"
             for name in (
+                "basins",
                 "crossover",
                 "dense_samples",
                 "elitism",

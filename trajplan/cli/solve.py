@@ -177,6 +177,8 @@ def _print_summary(solution: Solution, folder: Path) -> None:
             else f"no feasible profile ({history.search_time:.2f} s): the refinement started from the least infeasible",
         ),
     ]
+    if history.basins:
+        rows.append(("basins refined", f"{history.basins} distinct starts"))
     if history.routes:
         rows.append(
             (

@@ -60,7 +60,7 @@ _HISTORY_ATTRS = {
     "search_time": float,
 }
 # Added in 0.3 (the ways around the obstacles): files written before lack them, and read them as none.
-_OPTIONAL_HISTORY_ATTRS = {"routes": (int, 0), "route_time": (float, 0.0)}
+_OPTIONAL_HISTORY_ATTRS = {"routes": (int, 0), "route_time": (float, 0.0), "basins": (int, 0)}
 
 
 INTEGRITY = "integrity"  # group of one attribute, sha256: a JSON table item → SHA-256 of its bytes

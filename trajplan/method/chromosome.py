@@ -30,6 +30,13 @@ import numpy as np
 # can still move out of the way), and at least MIN_MARGIN (so that a task where nothing moves still has
 # a non-empty gene range).
 MIN_MARGIN = 0.1  # rad or m
+# Before a refinement (README §Refinement), a joint with no position limit is searched over its whole turn: within
+# TURN of its start on a side with no limit (and never less than the margin above), since an optimum may fold the arm
+# far from the straight line (example 4: joints 2-4 travel up to 3 rad so that gravity's moment stays small).
+TURN = np.pi  # rad
+# Folded seeds: each joint without limits held on the plateau of its path this far off the straight line, either way.
+FOLD = 0.5 * np.pi  # rad
+MAX_FOLDS = 80  # folded seeds at most: every sign pattern of up to 4 free joints, else those folding at most 2 of them
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,6 +87,7 @@ def chromosome_layout(
     path_knots: int,
     motion_knots: int,
     via: np.ndarray | None = None,
+    whole_turn: bool = False,
 ) -> ChromosomeLayout:
     """Lay out the genes of a task's profiles and bound them (Bendali 2012, §3.3.3; README §5).
 
@@ -94,14 +102,17 @@ def chromosome_layout(
         segment between them (module docstring).
     via : array, shape (n_via, n_dof), optional
         Via points, rad or m, in the order passed: held fixed at knots of the path.
+    whole_turn : bool
+        Also let a side with no limit reach ``s_i ∓ TURN`` (the joint's whole turn about its start): the box of a
+        search that a refinement follows (README §5).
 
     Returns
     -------
     ChromosomeLayout
         Path genes of joint ``i`` lie in ``[lower_i, upper_i]`` where that limit is finite and, on a
         side with no limit, within ``m_i = max(|g_i − s_i|, ½·max_j |g_j − s_j|, MIN_MARGIN)`` of the
-        start..goal range: ``min(s_i, g_i) − m_i`` below, ``max(s_i, g_i) + m_i`` above. Motion genes
-        lie in ``[0, 1]``.
+        start..goal range: ``min(s_i, g_i) − m_i`` below, ``max(s_i, g_i) + m_i`` above (with ``whole_turn``, at
+        least ``s_i − TURN`` below and ``s_i + TURN`` above). Motion genes lie in ``[0, 1]``.
     """
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
@@ -116,8 +127,9 @@ def chromosome_layout(
     low, high = passed.min(axis=0), passed.max(axis=0)
     travel = high - low
     margin = np.maximum(np.maximum(travel, 0.5 * travel.max(initial=0.0)), MIN_MARGIN)
-    joint_lower = np.where(np.isfinite(lower), lower, low - margin)
-    joint_upper = np.where(np.isfinite(upper), upper, high + margin)
+    turn = TURN if whole_turn else 0.0
+    joint_lower = np.where(np.isfinite(lower), lower, np.minimum(low - margin, start - turn))
+    joint_upper = np.where(np.isfinite(upper), upper, np.maximum(high + margin, start + turn))
     n_interior = path_knots - 2 - fixed.shape[0]
     n_motion = motion_knots - 2
     # Knot-major gene order: tiling the per-joint bounds repeats them once per interior knot.
@@ -240,3 +252,30 @@ def path_individuals(layout: ChromosomeLayout, segments: tuple[np.ndarray, ...])
     # With at most one motion gene (at ξ = ½, where both motions give ½) the two seeds coincide.
     _, first = np.unique(genes, axis=0, return_index=True)
     return genes[np.sort(first)]
+
+
+def folded_individuals(layout: ChromosomeLayout, free: np.ndarray) -> np.ndarray:
+    """Seeds that fold the arm: the straight-line path with the joints ``free`` (n_dof,) bool (those without position
+    limits) held FOLD off it at every free interior knot, each either way or not at all, with the rest-to-rest cubic
+    motion (README §5). Every sign pattern of the free joints but all zeros, or, past MAX_FOLDS of them, the patterns
+    folding at most two joints; clipped to the gene bounds.
+
+    Returns
+    -------
+    array, shape (n_folds, n_genes)
+        Row order: the patterns in lexicographic order of their signs (−1, 0, +1), joint by joint.
+    """
+    joints = np.flatnonzero(free)
+    if joints.size == 0 or layout.n_path_genes == 0:
+        return np.zeros((0, layout.n_genes))
+    patterns = np.array(np.meshgrid(*([[-1.0, 0.0, 1.0]] * joints.size), indexing="ij")).reshape(joints.size, -1).T
+    patterns = patterns[np.any(patterns != 0, axis=1)]
+    if len(patterns) > MAX_FOLDS:
+        patterns = patterns[np.sum(patterns != 0, axis=1) <= 2][:MAX_FOLDS]
+    line = seed_individuals(layout)[:1]
+    offsets = np.zeros((len(patterns), layout.n_dof))
+    offsets[:, joints] = FOLD * patterns
+    n_interior = layout.n_path_genes // layout.n_dof
+    genes = np.repeat(line, len(patterns), axis=0)
+    genes[:, : layout.n_path_genes] += np.tile(offsets, n_interior)  # knot-major: the same offset at every knot
+    return np.clip(genes, layout.gene_lower, layout.gene_upper)

@@ -83,6 +83,12 @@ EXPECTED_GAIN = 0.5
 RESTART = 1e-3
 FREE_USE = 0.9  # normalised use: at α = 1, a joint below this on every limit is held in the knot insertions
 ACTIVE = 1e-4  # normalised use: a limit this close to 1 is active (SLSQP meets its rows to SQP_TOLERANCE)
+# The screen of the basins (`screen_seeds`): one cheap stage per seed, so that the refinement's full stages go to the
+# basins whose bottom is low, not to those whose seed is (example 4: the folded seed that leads to J* ranks 9th of 80 by
+# its own J, 1st after this stage).
+SCREEN_KNOTS = 5  # knots per joint spline, ends included (3 knots and 4 ranked J*'s basin 52nd and 54th)
+SCREEN_SAMPLES = 17  # the screen's grid, samples at least
+SCREEN_ITERATIONS = 40  # SLSQP's iterations at most (10 or 15 stopped too early to rank the basins)
 
 
 @dataclass(frozen=True, eq=False)
@@ -497,6 +503,23 @@ def rest_idle_joints(
     return C, T, J
 
 
+def screen_seeds(problem: Problem, seeds: list[tuple[np.ndarray, float, np.ndarray]]) -> np.ndarray:
+    """Rank seeds by a cheap first stage: J after one stage of at most SCREEN_ITERATIONS on SCREEN_SAMPLES samples
+    (README §Refinement).
+
+    ``seeds``: as `refine_profile` takes them, on SCREEN_KNOTS knots (`spline_seeds`). Returns the J each reached,
+    shape (n_seeds,), inf where the stage found nothing feasible.
+    """
+    reached = np.full(len(seeds), np.inf)
+    for k, (ordinates, T, via_xi) in enumerate(seeds):
+        _, _, J, result, _, _ = optimise_stage(
+            problem, ordinates, T, SCREEN_SAMPLES, max_iterations=SCREEN_ITERATIONS, via_xi=via_xi
+        )
+        if result.status != "infeasible":
+            reached[k] = J
+    return reached
+
+
 def spline_seeds(
     path_ordinates: np.ndarray,
     motion_ordinates: np.ndarray,
@@ -504,6 +527,8 @@ def spline_seeds(
     n_starts: int,
     ends: Ends,
     via_lam: np.ndarray | None = None,
+    n_knots: int = FIRST_KNOTS,
+    distinct: float = DISTINCT,
 ) -> list[tuple[np.ndarray, float, np.ndarray]]:
     """Turn the search's best profiles P(λ(ξ)) into spline profiles, one per basin (README §Refinement).
 
@@ -515,28 +540,30 @@ def spline_seeds(
         Their best T, s; the profiles come best first and are all feasible.
     n_starts : int
         At most this many seeds: the best profile, then each next one whose Q(ξ) differs from every seed
-        kept by more than DISTINCT somewhere (a population converges to copies of its best; the others
-        are the other basins).
+        kept by more than ``distinct`` (rad or m) somewhere (a population converges to copies of its best; the
+        others are the other basins); ``distinct = 0`` keeps them all.
     ends : "velocity" or "acceleration"
         The end conditions of both the search's profiles and the splines (`trajplan.profile.rest_spline`).
     via_lam : array, shape (n_via,), optional
         The path abscissae λ of the via points (`trajplan.chromosome.ChromosomeLayout.via_lam`).
+    n_knots : int
+        Knots of the splines, ends included.
 
     Returns
     -------
-    list of (ordinates (FIRST_KNOTS, n_dof), T, via ξ (n_via,))
+    list of (ordinates (n_knots, n_dof), T, via ξ (n_via,))
         The via points' ξ are where each profile's motion reaches their λ (`trajplan.profile.motion_times`).
     """
     xi = xi_grid(8 * (FIRST_KNOTS - 1) + 1)
     Q, _ = profile_derivatives(path_ordinates, motion_ordinates, xi, ends)
     kept: list[int] = []
     for p in range(Q.value.shape[0]):
-        if all(np.max(np.abs(Q.value[p] - Q.value[k])) > DISTINCT for k in kept):
+        if all(np.max(np.abs(Q.value[p] - Q.value[k])) > distinct for k in kept):
             kept.append(p)
             if len(kept) == n_starts:
                 break
     via_lam = np.zeros(0) if via_lam is None else via_lam
     return [
-        (fit_spline(Q.value[p], xi, FIRST_KNOTS, ends), float(T[p]), motion_times(motion_ordinates[p], via_lam, ends))
+        (fit_spline(Q.value[p], xi, n_knots, ends), float(T[p]), motion_times(motion_ordinates[p], via_lam, ends))
         for p in kept
     ]

@@ -81,6 +81,7 @@ class History:
     stages: tuple[RefinementStage, ...] = ()  # the refinement's, in order; none when it is off
     routes: int = 0  # ways around the obstacles planned (`trajplan.plan.route`), seeds of the search
     route_time: float = 0.0  # s: planning them, part of search_time
+    basins: int = 0  # distinct starts refined (README §Refinement); 0 without a refinement
 
 
 @dataclass(frozen=True, eq=False)

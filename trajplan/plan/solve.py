@@ -19,8 +19,10 @@ from threadpoolctl import ThreadpoolController
 from trajplan.errors import InfeasibleTaskError
 from trajplan.method.chromosome import (
     ChromosomeLayout,
+    FOLD,
     chromosome_layout,
     decode,
+    folded_individuals,
     path_individuals,
     seed_individuals,
 )
@@ -45,7 +47,7 @@ from trajplan.plan.evaluate import (
     trajectory_usage,
 )
 from trajplan.plan.limits import CLEARANCE, CLEARANCES, SELF_CLEARANCE, VIA
-from trajplan.plan.refine import refine_profile, spline_seeds
+from trajplan.plan.refine import SCREEN_KNOTS, refine_profile, screen_seeds, spline_seeds
 from trajplan.plan.route import routes_around
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
 from trajplan.problem.bind import Problem, build_problem
@@ -257,7 +259,13 @@ def _solve_problem(
         settings.path_knots,
         settings.motion_knots,
         via=None if problem.via is None else problem.via.q,
+        whole_turn=settings.refine,
     )
+    # Before a refinement, the joints without position limits are searched over their whole turn, and with α < 1 from
+    # folded seeds too (README §5); the thesis's method alone keeps its box and its seeds.
+    folds = np.zeros((0, layout.n_genes))
+    if settings.refine and problem.alpha < 1:
+        folds = folded_individuals(layout, folding_joints(problem))
 
     # With an obstacle on the straight line, ways around it join the seeds, each with the rest-to-rest cubic motion
     # (their own stream: the GA's draws stay those of the seed alone).
@@ -285,7 +293,7 @@ def _solve_problem(
             }
         ),
         np.random.default_rng(settings.seed),
-        initial=np.concatenate([seed_individuals(layout), around]),
+        initial=np.concatenate([seed_individuals(layout), around, folds]),
         on_generation=progress,
     )
     n_dense = dense_samples(settings.samples)
@@ -309,13 +317,19 @@ def _solve_problem(
     search_J = float(best[1].value[0]) if best is not None else math.nan
     search_time = time.perf_counter() - started
     stages: tuple[RefinementStage, ...] = ()
+    basins = 0
     # With obstacles or via points the search may end without a feasible profile: the refinement, which follows the
     # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
     constrained = problem.via is not None or any(limit.active(problem) for limit in CLEARANCES)
     if settings.refine and (best is not None or constrained):
         # The ways around are in the search's population; as starts of their own only when it found nothing feasible.
-        refined, stages = refine_search(
-            problem, layout, result.population_genes, result.population_fitness, around if best is None else around[:0]
+        refined, stages, basins = refine_search(
+            problem,
+            layout,
+            result.population_genes,
+            result.population_fitness,
+            around if best is None else around[:0],
+            np.concatenate([folds, result.population_genes]) if folds.size else folds,
         )
         if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
             best = refined
@@ -332,6 +346,7 @@ def _solve_problem(
         stages=stages,
         routes=len(routes or ()),
         route_time=route_time,
+        basins=basins,
     )
     if best is None:
         p = int(rank_order(result.population_fitness)[0])
@@ -352,16 +367,25 @@ def _solve_problem(
 REFINE_STARTS = (
     2  # distinct profiles refined: the search's best and the straight line, or another basin (README §Refinement)
 )
+SCREENED = 12  # folded basins at most screened (`fold_basins`): the best of each by its own J
+BASINS = 2  # of these, the basins refined beside the other starts: those lowest after the screen (README §Refinement)
 ROUTE_STREAM = 1  # the random stream of the way around the obstacles (`trajplan.plan.route`), beside the GA's
 
 
 def refine_search(
-    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, fitness: Fitness, around: np.ndarray
-) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...]]:
-    """Refine the final population's best distinct profiles and the straight line (README §Refinement).
+    problem: Problem,
+    layout: ChromosomeLayout,
+    genes: np.ndarray,
+    fitness: Fitness,
+    around: np.ndarray,
+    folded: np.ndarray | None = None,
+) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...], int]:
+    """Refine the final population's best distinct profiles and the straight line (README §Refinement), and, given
+    ``folded`` profiles (genes, e.g. the folded seeds and the final population), the best of up to BASINS of their
+    basins that none of those starts is in (`fold_basins`).
 
     Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the ξ
-    of its via points, and the stages. A refined profile that breaks a limit between the stage's samples where T
+    of its via points, the stages and the number of distinct starts refined (the basins). A refined profile that breaks a limit between the stage's samples where T
     cannot help (a position overshoot, a clearance) is re-optimised once on the dense grid itself; the profile is
     None when that fails too, and the search's stands.
     """
@@ -375,12 +399,19 @@ def refine_search(
     candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], around, genes[order[1:]]])
     path, motion = decode(layout, candidates)
     T = evaluate_profiles(problem, path, motion, settings.samples).duration
+    n_starts = REFINE_STARTS + len(around)
+    if folded is not None and folded.size and np.isfinite(T).any():
+        head = min(order.size, 1) + 1  # the search's best (if any) and the straight line
+        seeds = fold_basins(problem, layout, folded, candidates[:head])
+        candidates = np.concatenate([candidates[:head], around, seeds, candidates[head + len(around) :]])
+        n_starts += len(seeds)
+        path, motion = decode(layout, candidates)
+        T = evaluate_profiles(problem, path, motion, settings.samples).duration
     if constrained and not np.isfinite(T).any():
         # No feasible profile: the least infeasible ones go on, with the best T they would have without the
         # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
         T = evaluate_profiles(free_of_collision(problem), path, motion, settings.samples).duration
     feasible = np.isfinite(T)
-    n_starts = REFINE_STARTS + len(around)
     seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], n_starts, problem.ends, layout.via_lam)
     refinement = refine_profile(
         problem,
@@ -390,7 +421,7 @@ def refine_search(
         min_samples=settings.samples,
     )
     if refinement is None:
-        return None, ()
+        return None, (), len(seeds)
     n_dense = dense_samples(settings.samples)
     stages, ordinates, via_xi, knots = refinement.stages, refinement.ordinates, refinement.via_xi, refinement.knots
     dense = evaluate_splines(problem, ordinates[None], n_dense, knots)
@@ -406,13 +437,80 @@ def refine_search(
             switch_rounds=0,
         )
         if tightened is None:
-            return None, stages
+            return None, stages, len(seeds)
         stages, ordinates, via_xi = stages + tightened.stages, tightened.ordinates, tightened.via_xi
         dense = evaluate_splines(problem, ordinates[None], n_dense, knots)
         profile = SplineProfile(ordinates=ordinates, ends=problem.ends, knots=knots)
         if not _holds(problem, dense, profile, via_xi, n_dense):
-            return None, stages
-    return (profile, dense, via_xi), stages
+            return None, stages, len(seeds)
+    return (profile, dense, via_xi), stages, len(seeds)
+
+
+FOLD_GRAVITY = 1e-6  # normalised torque: a fold that changes no gravity torque by more than this leaves a joint unfolded
+FOLD_SAMPLES = 5  # points of the straight line at which a fold's change of the gravity torques is measured
+
+
+def folding_joints(problem: Problem) -> np.ndarray:
+    """The joints the folded seeds fold, (n_dof,) bool: those without position limits whose fold (FOLD either way, at
+    FOLD_SAMPLES points of the straight line) changes some gravity torque by more than FOLD_GRAVITY of its limit.
+
+    A fold pays for its longer path only by the torques it saves, and the torques it can save are gravity's: the
+    optimum of example 4 folds joints 2-4 so that gravity's moment stays small. A joint that gravity does not see
+    (a vertical axis, every joint of the IBM 7535) is not folded: its folds would cost a screen each for nothing
+    (example 1 at α = 0.5: 0.7 → 2.3 s, the same J).
+    """
+    free = ~np.isfinite(problem.limits.lower) & ~np.isfinite(problem.limits.upper)
+    lam = np.linspace(0.0, 1.0, FOLD_SAMPLES)[:, None]
+    line = problem.start + lam * (problem.goal - problem.start)  # (FOLD_SAMPLES, n_dof)
+    n_dof = problem.robot.n_dof
+    offsets = FOLD * np.concatenate([-np.eye(n_dof), np.eye(n_dof)])  # (2 n_dof, n_dof): each joint either way
+    q = np.concatenate([line[None], line[None] + offsets[:, None]])  # (1 + 2 n_dof, FOLD_SAMPLES, n_dof)
+    G = gravity_torques(problem.robot, q, gravity=problem.gravity) / problem.limits.effort
+    change = np.abs(G[1:] - G[0]).reshape(2, n_dof, -1).max(axis=(0, 2))  # (n_dof,): the largest, per folded joint
+    moved = change > FOLD_GRAVITY
+    return free & moved
+
+
+def fold_basins(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """The best profile of each of up to BASINS basins among ``genes`` that no profile of ``starts`` is in, best first
+    (README §Refinement).
+
+    A profile's basin is the way it folds each joint: the sign of its path's largest departure from the straight line,
+    or 0 where that stays below FOLD/2 (`trajplan.method.chromosome.FOLD`). The feasible profile of lowest J of each
+    basin is its best; the SCREENED best of those are screened (`trajplan.plan.refine.screen_seeds`: one cheap stage
+    each) and the BASINS lowest after it kept.
+    """
+    path, motion = decode(layout, genes)
+    evaluation = evaluate_profiles(problem, path, motion, problem.task.optimizer.samples)
+    value = np.where(evaluation.admissible.violation == 0, evaluation.value, np.inf)
+    keys = _fold_keys(layout, genes)
+    taken = {tuple(k) for k in _fold_keys(layout, starts)}
+    chosen: list[int] = []
+    for p in np.argsort(value, kind="stable"):
+        if not np.isfinite(value[p]) or len(chosen) == SCREENED:
+            break
+        if tuple(keys[p]) not in taken:
+            taken.add(tuple(keys[p]))
+            chosen.append(int(p))
+    if not chosen:
+        return genes[:0]
+    T = evaluation.duration[chosen]
+    seeds = spline_seeds(
+        path[chosen], motion[chosen], T, len(chosen), problem.ends, layout.via_lam, n_knots=SCREEN_KNOTS, distinct=0.0
+    )
+    reached = screen_seeds(problem, seeds)
+    best = np.argsort(reached, kind="stable")[:BASINS]
+    return genes[np.asarray(chosen)[best[np.isfinite(reached[best])]]]
+
+
+def _fold_keys(layout: ChromosomeLayout, genes: np.ndarray) -> np.ndarray:
+    """(n, n_dof) int in {−1, 0, 1}: per joint, the sign of the path's largest departure from the straight line
+    beyond FOLD/2 (`fold_basins`)."""
+    path, _ = decode(layout, genes)
+    line, _ = decode(layout, seed_individuals(layout)[:1])
+    departure = path - line
+    largest = np.take_along_axis(departure, np.argmax(np.abs(departure), axis=-2)[..., None, :], axis=-2)[..., 0, :]
+    return np.where(np.abs(largest) > 0.5 * FOLD, np.sign(largest), 0).astype(int)
 
 
 def _holds(problem: Problem, dense: Evaluation, profile: Profile, via_xi: np.ndarray, n_dense: int) -> bool:

@@ -81,6 +81,18 @@ def test_the_ways_around_are_stored_and_a_file_without_them_reads_as_none(soluti
     assert (read.history.routes, read.history.route_time) == (0, 0.0)
 
 
+def test_the_basins_refined_are_stored_and_a_file_without_them_reads_0(solution: Solution, tmp_path: Path) -> None:
+    import h5py
+
+    refined = dataclasses.replace(solution, history=dataclasses.replace(solution.history, basins=5))
+    path = write_solution(tmp_path / "t.h5", refined)
+    assert read_solution(path).history.basins == 5
+    _assert_same(read_solution(path), refined)
+    with h5py.File(path, "r+") as f:  # as a file written before the basins were counted
+        del f["optimizer"].attrs["basins"]
+    assert read_solution(path).history.basins == 0
+
+
 def test_a_profile_on_inserted_knots_keeps_them_and_uneven_knots_are_refused(solution: Solution, tmp_path: Path) -> None:
     import h5py
 

@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 
 from trajplan.method.chromosome import (
+    FOLD,
     MIN_MARGIN,
+    TURN,
     chromosome_layout,
     decode,
     encode,
+    folded_individuals,
     path_individuals,
     seed_individuals,
 )
@@ -40,6 +43,42 @@ def test_bounds_without_limits_use_the_documented_margin() -> None:
     np.testing.assert_allclose(layout.gene_upper, [0.39, 0.78 + 0.78, 1.02 + 0.39], rtol=0, atol=1e-15)
     # A joint that does not move still gets room on both sides.
     assert layout.gene_upper[0] - layout.gene_lower[0] > 0.0
+
+
+def test_before_a_refinement_a_joint_without_limits_is_searched_over_its_whole_turn() -> None:
+    start, goal = np.array([0.0, 0.78, 1.0]), np.array([0.0, 0.0, 1.02])
+    inf = np.full(3, np.inf)
+    lower, upper = np.array([-inf[0], -1.0, -inf[2]]), np.array([inf[0], 1.0, 4.5])
+    layout = chromosome_layout(start, goal, lower, upper, path_knots=3, motion_knots=2, whole_turn=True)
+    # By hand: joint 0 s ∓ π; joint 1 its limits; joint 2 s − π below (wider than 1.0 − 0.39), its limit above.
+    np.testing.assert_allclose(layout.gene_lower, [-TURN, -1.0, 1.0 - TURN], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(layout.gene_upper, [TURN, 1.0, 4.5], rtol=0, atol=1e-15)
+    # A travel beyond the turn keeps its margin: the goal stays inside the box.
+    far = chromosome_layout(np.zeros(1), np.array([5.0]), -inf[:1], inf[:1], 3, 2, whole_turn=True)
+    np.testing.assert_allclose([far.gene_lower[0], far.gene_upper[0]], [-5.0, 10.0], rtol=0, atol=1e-15)
+    # Without a refinement (the thesis's method), the box is the margin's, as before.
+    plain = chromosome_layout(start, goal, lower, upper, path_knots=3, motion_knots=2)
+    np.testing.assert_allclose(plain.gene_lower, [-0.39, -1.0, 1.0 - 0.39], rtol=0, atol=1e-15)
+
+
+def test_folded_seeds_hold_each_free_joint_off_the_straight_line_either_way() -> None:
+    start, goal = np.zeros(3), np.array([1.0, 0.5, 0.0])
+    inf = np.full(3, np.inf)
+    layout = chromosome_layout(start, goal, -inf, inf, path_knots=5, motion_knots=4, whole_turn=True)
+    free = np.array([True, False, True])
+    folds = folded_individuals(layout, free)
+    assert folds.shape == (8, layout.n_genes)  # 3² sign patterns of joints 0 and 2 but all zeros
+    path, motion = decode(layout, folds)
+    line, line_motion = decode(layout, seed_individuals(layout)[:1])
+    departure = path - line
+    np.testing.assert_allclose(departure[:, 1:-1, 1], 0.0, atol=1e-15)  # the limited joint stays on the line
+    patterns = np.sign(departure[:, 2, [0, 2]])
+    assert len({tuple(p) for p in patterns}) == 8 and not np.any(np.all(patterns == 0, axis=1))
+    np.testing.assert_allclose(
+        np.abs(departure[:, 1:-1, [0, 2]]), np.broadcast_to(FOLD * np.abs(patterns)[:, None], (8, 3, 2)), atol=1e-12
+    )
+    np.testing.assert_array_equal(motion, np.broadcast_to(line_motion, motion.shape))
+    assert folded_individuals(layout, np.zeros(3, dtype=bool)).shape == (0, layout.n_genes)
 
 
 def test_bounds_one_sided_limits_and_no_motion_at_all() -> None:
