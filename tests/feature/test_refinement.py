@@ -12,7 +12,7 @@ from data import one_joint_problem
 
 from trajplan.io.toml_task import load_task, with_overrides
 from trajplan.method.profile import SplineProfile
-from trajplan.plan.solve import solve_problem
+from trajplan.plan.solve import folding_joints, solve_problem
 from trajplan.plan.verify import verify_solution
 from trajplan.problem.bind import build_problem
 from trajplan.robot.urdf import load_robot
@@ -66,4 +66,39 @@ def test_a_joint_that_need_not_move_stays_still(tmp_path: Path) -> None:
     solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
     q = solution.sample(np.linspace(0.0, solution.T, 4001)).q
     assert np.max(np.abs(q[:, 2])) <= 1e-3
+    assert verify_solution(solution).ok
+
+
+@pytest.mark.filterwarnings("ignore::trajplan.robot.chain.InertiaWarning")  # the thesis's PUMA inertias, by design
+def test_the_joints_folded_are_those_without_limits_that_gravity_sees() -> None:
+    # Example 4: joint 1's axis is vertical (no fold changes a gravity torque), joints 2-4 carry the arm; example 1's
+    # IBM 7535 has only vertical axes; example 5's PUMA has position limits on every joint.
+    folded = {}
+    for name in ("ex4-puma560-4dof", "ex1-ibm7535-alpha0.5", "ex5-puma560"):
+        task = load_task(ROOT / "tasks" / "thesis" / f"{name}.toml")
+        folded[name] = folding_joints(build_problem(task, load_robot(task.robot_path))).tolist()
+    assert folded == {
+        "ex4-puma560-4dof": [False, True, True, True],
+        "ex1-ibm7535-alpha0.5": [False, False],
+        "ex5-puma560": [False] * 6,
+    }
+
+
+def test_the_starts_refined_are_counted_and_the_search_alone_refines_none() -> None:
+    task = load_task(ROOT / "tasks" / "thesis" / "ex1-ibm7535-alpha0.5.toml")
+    robot = load_robot(task.robot_path)
+    refined = solve_problem(build_problem(with_overrides(task, population=20, generations=10), robot))
+    assert refined.history.basins >= 1 and refined.history.stages
+    alone = solve_problem(build_problem(with_overrides(task, refine=False, population=20, generations=10), robot))
+    assert alone.history.basins == 0
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::trajplan.robot.chain.InertiaWarning")
+def test_example_4_reaches_the_folded_optimum() -> None:
+    # J* = 0.1605 folds the arm (joints 2-4 up to 3 rad from the start); the straight line's basins end at 0.1775
+    # (README §Refinement, folded basins). Measured 0.16077 on seeds 0-3, about 6 s a solve.
+    task = load_task(ROOT / "tasks" / "thesis" / "ex4-puma560-4dof.toml")
+    solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
+    assert solution.J <= 0.1610 and solution.history.basins >= 3
     assert verify_solution(solution).ok

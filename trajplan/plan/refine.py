@@ -84,8 +84,8 @@ RESTART = 1e-3
 FREE_USE = 0.9  # normalised use: at α = 1, a joint below this on every limit is held in the knot insertions
 ACTIVE = 1e-4  # normalised use: a limit this close to 1 is active (SLSQP meets its rows to SQP_TOLERANCE)
 # The screen of the basins (`screen_seeds`): one cheap stage per seed, so that the refinement's full stages go to the
-# basins whose bottom is low, not to those whose seed is (example 4: the folded seed that leads to J* ranks 9th of 80 by
-# its own J, 1st after this stage).
+# basins whose bottom is low, not to those whose seed is (example 4: the folded seed that leads to J* ranked 9th of the
+# 80 folding all four joints by its own J, 1st after this stage).
 SCREEN_KNOTS = 5  # knots per joint spline, ends included (3 knots and 4 ranked J*'s basin 52nd and 54th)
 SCREEN_SAMPLES = 17  # the screen's grid, samples at least
 SCREEN_ITERATIONS = 40  # SLSQP's iterations at most (10 or 15 stopped too early to rank the basins)

@@ -18,8 +18,8 @@ from threadpoolctl import ThreadpoolController
 
 from trajplan.errors import InfeasibleTaskError
 from trajplan.method.chromosome import (
-    ChromosomeLayout,
     FOLD,
+    ChromosomeLayout,
     chromosome_layout,
     decode,
     folded_individuals,
@@ -446,7 +446,7 @@ def refine_search(
     return (profile, dense, via_xi), stages, len(seeds)
 
 
-FOLD_GRAVITY = 1e-6  # normalised torque: a fold that changes no gravity torque by more than this leaves a joint unfolded
+FOLD_GRAVITY = 1e-6  # normalised torque: a fold that changes no gravity torque by more than this leaves a joint as is
 FOLD_SAMPLES = 5  # points of the straight line at which a fold's change of the gravity torques is measured
 
 
