@@ -92,7 +92,7 @@ def _nonuniform_grid(knots: tuple[float, ...], min_samples: int, ends: Ends) -> 
         first += n
     # The distances dip between samples by their curvature times the squared step in ξ, whatever the pieces: their
     # grid keeps the density of the uniform stages' (CLEARANCE_REFINE times `min_samples`) and the knots, not four
-    # samples more per inserted piece (the Panda at a table: 1000 distance samples at 59 knots instead of 520).
+    # samples more per inserted piece (the Panda at a table: 520 distance samples at 59 knots instead of 1000).
     dense = np.maximum(1, np.ceil(CLEARANCE_REFINE * (min_samples - 1) * widths - 1e-9).astype(int))
     return _grid(knots, ends, xi, weights, pieces(dense))
 
