@@ -379,8 +379,11 @@ def refine_profile(
         # T was 3.5 % above Ruckig's at 17 uniform knots and 0.6 % at 65; inserting knots into the switching pieces
         # alone reaches 65 knots' T with 37 of them).
         # Only for minimum time: with α < 1 the integral of τ² smooths the optimum, and the rounds cost more than they
-        # gain (the Panda at α = 0.5: 1.6 % lower J for 40 s more, its stages at the iteration limit).
-        for _ in range(0 if converged or problem.alpha < 1 else switch_rounds):
+        # gain (the Panda at α = 0.5: 1.6 % lower J for 40 s more, its stages at the iteration limit). Not with via
+        # points either: with 64 of them the inserted knots' optimum failed the dense re-check, and the search's
+        # profile was kept instead (T 22.6 s against 3.8 s).
+        inserting = not converged and problem.alpha == 1 and problem.via is None
+        for _ in range(switch_rounds if inserting else 0):
             if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
                 break
             inserted = switching_knots(state)
