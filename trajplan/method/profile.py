@@ -602,10 +602,10 @@ def _clamped_basis(knots: Knots, ends: Ends, xi_bytes: bytes) -> np.ndarray:
 
 
 # The refinement's representation (README §Refinement): Q(ξ) itself, one spline of `rest_spline` per joint
-# through its knots (uniform, or with knots inserted where the optimum switches), ends included (Q(0) = q_start, Q(1) = q_goal, Q'(0) = Q'(1) = 0, and Q''(0) = Q''(1) = 0
-# for "acceleration" ends). It is linear in its ordinates, so every sampled quantity is a fixed matrix times them;
-# Q'' is piecewise linear (its extremes are at the breakpoints) and Q''' piecewise constant (its values are the
-# pieces' constants).
+# through its knots (uniform, or with knots inserted where the optimum switches), ends included (Q(0) = q_start, Q(1) =
+# q_goal, Q'(0) = Q'(1) = 0, and Q''(0) = Q''(1) = 0 for "acceleration" ends). It is linear in its ordinates, so every
+# sampled quantity is a fixed matrix times them; Q'' is piecewise linear (its extremes are at the breakpoints) and Q'''
+# piecewise constant (its values are the pieces' constants).
 
 
 def spline_basis(knots: Knots, xi: np.ndarray, ends: Ends) -> np.ndarray:

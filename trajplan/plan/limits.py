@@ -33,8 +33,8 @@ from trajplan.method.admissible import (
     rate_usage,
     torque_band,
 )
-from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
 from trajplan.method.local import Deferred
+from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
 from trajplan.plan.stage import JointJacobian, StageGrid, StageState
 from trajplan.robot.collision import (
     Capsules,

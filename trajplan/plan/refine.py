@@ -19,8 +19,11 @@ dependence on Q needs a true finite difference (central, δ = 1e-5 rad: error ~1
 
 The knots are then doubled (9 → 17 → 33 → …, each stage started from the previous optimum, which the finer
 spline represents exactly) until J improves by less than a tolerance or the largest number of knots is
-reached; from there, knots are inserted only in the pieces where the optimum switches (`switching_knots`: a limit
-turning active or inactive, a jerk between its bang-bang values), round after round while J still gains. A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
+reached; from there, for minimum time without via points, knots are inserted only in the pieces where the optimum
+switches (`switching_knots`: a limit turning active or inactive, a jerk between its bang-bang values), round after
+round while J still gains.
+
+A joint whose start and goal coincide may wander wherever J does not care (minimum time: only the slowest
 joint sets T): a final check puts it back at rest (`hold_still`) when that keeps every limit and costs at most IDLE_COST
 of J. Where its motion does lower J (example 2: moving joint 1 makes the arm faster), it keeps it.
 
@@ -73,7 +76,9 @@ FEASIBLE = 1e-9  # normalised use above 1 that the final check of resting joints
 DISTINCT = 0.25  # rad or m: seeds whose profiles Q(ξ) differ by less than this are taken for one basin
 VIA_PASSES = 4  # corrections at most, each from the residual the last one left
 PAIR_ROUNDS = 3  # runs of a stage at most: the first, then again with the clearance pairs its optimum broke
-SWITCH_ROUNDS = 5  # knot insertions at most after the uniform stages, each halving the pieces where the optimum switches
+SWITCH_ROUNDS = (
+    5  # knot insertions at most after the uniform stages, each halving the pieces where the optimum switches
+)
 SWITCH_PIECES = 4  # the inserted knots make at most this many times the finest uniform stage's pieces
 # A round of insertions gains about half of what the one before it gained (the Panda: 2.3, 0.8, 0.5, 0.2 %; the
 # closed-form trapezoid: 60, 40, 45 %): rounds stop once the next one is expected to gain less than the tolerance.
@@ -205,8 +210,8 @@ def optimise_stage(
     """Optimise the interior ordinates (n_knots, n_dof), T and the via points' ξ of one spline profile together.
 
     ``knots``: the spline's (`trajplan.method.profile.Knots`), by default n_knots uniform ones. ``free``: (n_dof,)
-    bool, the joints whose ordinates are optimised (`setting_joints`), the others held; by default all. Returns the ordinates,
-    T, J, the optimiser's result, the stage's grid and the via points' ξ (README §Refinement, §Via points and
+    bool, the joints whose ordinates are optimised (`setting_joints`), the others held; by default all. Returns the
+    ordinates, T, J, the optimiser's result, the stage's grid and the via points' ξ (README §Refinement, §Via points and
     obstacles).
     """
     n_knots, n_dof = ordinates.shape
@@ -232,9 +237,14 @@ def optimise_stage(
             result = _stage_optimum(model, x0, lower, upper, max_iterations, restore)
         else:
             kept = np.concatenate(
-                [(np.arange(n_knots - 2)[:, None] * n_dof + np.flatnonzero(free)).ravel(), n_ordinates + np.arange(1 + n_via)]
+                [
+                    (np.arange(n_knots - 2)[:, None] * n_dof + np.flatnonzero(free)).ravel(),
+                    n_ordinates + np.arange(1 + n_via),
+                ]
             )
-            part = _stage_optimum(restricted(model, x0, kept), x0[kept], lower[kept], upper[kept], max_iterations, restore)
+            part = _stage_optimum(
+                restricted(model, x0, kept), x0[kept], lower[kept], upper[kept], max_iterations, restore
+            )
             x = x0.copy()
             x[kept] = part.x
             result = dataclasses.replace(part, x=x)
@@ -335,17 +345,19 @@ def refine_profile(
 
     def run(
         ordinates: np.ndarray, T: float, via_xi: np.ndarray, knots: Knots | None, free: np.ndarray | None = None
-    ) -> tuple[np.ndarray, float, float, np.ndarray, StageState] | None:
+    ) -> tuple[np.ndarray, float, float, np.ndarray, StageGrid] | None:
         started = time.perf_counter()
         C, T_opt, J, result, grid, via_xi = optimise_stage(
             problem, ordinates, T, min_samples, via_xi=via_xi, knots=knots, free=free
         )
         stages.append(
-            RefinementStage(C.shape[0], grid.xi.size, T_opt, J, result.iterations, result.status, time.perf_counter() - started)
+            RefinementStage(
+                C.shape[0], grid.xi.size, T_opt, J, result.iterations, result.status, time.perf_counter() - started
+            )
         )
         if result.status == "infeasible":
             return None
-        return C, T_opt, J, via_xi, stage_state(problem, grid, C, T_opt, via_xi)
+        return C, T_opt, J, via_xi, grid
 
     first = sorted((r for r in (run(*seed, knots) for seed in seeds) if r is not None), key=lambda r: r[2])
     if not first:
@@ -363,7 +375,7 @@ def refine_profile(
     ]
     finals = []
     for reached in carried:
-        C, T, J, via_xi, state = reached
+        C, T, J, via_xi, grid = reached
         converged = knots is not None  # a given set of knots is refined by insertion only
         gain = np.inf
         while not converged and 2 * C.shape[0] - 1 <= max_knots:
@@ -373,7 +385,7 @@ def refine_profile(
                 break
             gain = (J - finer[2]) / J
             converged = gain < tolerance
-            C, T, J, via_xi, state = finer
+            C, T, J, via_xi, grid = finer
         # Past the uniform stages, knots go where the optimum switches (README §Refinement): a minimum-time motion
         # under jerk limits is bang-bang in the jerk, and a uniform spline can switch only at its knots (the Panda's
         # T was 3.5 % above Ruckig's at 17 uniform knots and 0.6 % at 65; inserting knots into the switching pieces
@@ -386,17 +398,18 @@ def refine_profile(
         for _ in range(switch_rounds if inserting else 0):
             if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
                 break
+            state = stage_state(problem, grid, C, T, via_xi)
             inserted = switching_knots(state)
             if inserted is None or len(inserted) > SWITCH_PIECES * (max_knots - 1) + 1:
                 break
-            coarse = None if isinstance(state.grid.knots, int) else state.grid.knots
+            coarse = None if isinstance(grid.knots, int) else grid.knots
             ordinates = resample_spline(C, inserted, problem.ends, coarse)
             finer = run(ordinates, T * (1 + RESTART), via_xi, inserted, setting_joints(state))
             if finer is None or finer[2] >= J:
                 break
             gain = (J - finer[2]) / J
-            C, T, J, via_xi, state = finer
-        finals.append((C, T, J, via_xi, state.grid.knots))
+            C, T, J, via_xi, grid = finer
+        finals.append((C, T, J, via_xi, grid.knots))
     C, T, J, via_xi, final_knots = min(finals, key=lambda r: r[2])
     final_knots = None if isinstance(final_knots, int) else final_knots
     C, T, J = rest_idle_joints(problem, C, T, J, min_samples, via_xi, final_knots)

@@ -385,9 +385,9 @@ def refine_search(
     basins that none of those starts is in (`fold_basins`).
 
     Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the ξ
-    of its via points, the stages and the number of distinct starts refined (the basins). A refined profile that breaks a limit between the stage's samples where T
-    cannot help (a position overshoot, a clearance) is re-optimised once on the dense grid itself; the profile is
-    None when that fails too, and the search's stands.
+    of its via points, the stages and the number of distinct starts refined (the basins). A refined profile that
+    breaks a limit between the stage's samples where T cannot help (a position overshoot, a clearance) is
+    re-optimised once on the dense grid itself; the profile is None when that fails too, and the search's stands.
     """
     settings = problem.task.optimizer
     order = rank_order(fitness)

@@ -213,8 +213,13 @@ def box_section(view: ArmView, corners: np.ndarray) -> tuple[np.ndarray, bool]:
     plane that misses the box, or only touches an edge or a corner, gives the box's outline: the hull of its
     projected corners.
     """
+    return _polyhedron_section(view, corners, _BOX_EDGES)
+
+
+def _polyhedron_section(view: ArmView, corners: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, bool]:
+    """A convex polyhedron (corners (m, 3), edges (e, 2) indices) in a planar view, as `box_section` describes."""
     d = _height(view, corners)
-    i, j = _BOX_EDGES.T
+    i, j = edges.T
     crossing = d[i] * d[j] < 0.0
     w = (d[i] / np.where(crossing, d[i] - d[j], 1.0))[crossing, None]
     points = np.vstack([corners[i[crossing]] + w * (corners[j[crossing]] - corners[i[crossing]]),
@@ -223,7 +228,7 @@ def box_section(view: ArmView, corners: np.ndarray) -> tuple[np.ndarray, bool]:
     if section is not None:
         return section, True
     outline = _hull(project(view, corners))
-    assert outline is not None  # a box of positive size always has a shadow of positive area
+    assert outline is not None  # a solid of positive size always has a shadow of positive area
     return outline, False
 
 
@@ -280,18 +285,7 @@ def cylinder_section(view: ArmView, a: np.ndarray, b: np.ndarray, radius: float)
     k = np.arange(n)
     edges = np.concatenate([np.column_stack([k, (k + 1) % n]), np.column_stack([n + k, n + (k + 1) % n]),
                             np.column_stack([k, n + k])])  # fmt: skip
-    d = _height(view, corners)
-    i, j = edges.T
-    crossing = d[i] * d[j] < 0.0
-    w = (d[i] / np.where(crossing, d[i] - d[j], 1.0))[crossing, None]
-    points = np.vstack([corners[i[crossing]] + w * (corners[j[crossing]] - corners[i[crossing]]),
-                        corners[np.abs(d) <= PLANAR_TOLERANCE]])  # fmt: skip
-    section = _hull(project(view, points))
-    if section is not None:
-        return section, True
-    outline = _hull(project(view, corners))
-    assert outline is not None  # a cylinder of positive size always has a shadow of positive area
-    return outline, False
+    return _polyhedron_section(view, corners, edges)
 
 
 def _cylinder_mesh(a: np.ndarray, b: np.ndarray, radius: float | np.ndarray) -> np.ndarray:

@@ -93,17 +93,21 @@ def test_the_basins_refined_are_stored_and_a_file_without_them_reads_0(solution:
     assert read_solution(path).history.basins == 0
 
 
-def test_a_profile_on_inserted_knots_keeps_them_and_uneven_knots_are_refused(solution: Solution, tmp_path: Path) -> None:
+def test_a_profile_on_inserted_knots_keeps_them_and_uneven_knots_are_refused(
+    solution: Solution, tmp_path: Path
+) -> None:
     import h5py
 
     from trajplan.method.profile import SplineProfile, knot_positions, resample_spline
 
     assert isinstance(solution.profile, SplineProfile)
-    n_knots = solution.profile.ordinates.shape[0]
-    uniform = knot_positions(solution.profile.knot_set if hasattr(solution.profile, "knot_set") else n_knots)
+    given = solution.profile.knots
+    uniform = knot_positions(solution.profile.ordinates.shape[0] if given is None else given)
     knots = tuple(np.sort(np.concatenate([uniform, [0.5 * (uniform[0] + uniform[1])]])))
     ordinates = resample_spline(solution.profile.ordinates, knots, solution.profile.ends, solution.profile.knots)
-    inserted = dataclasses.replace(solution, profile=SplineProfile(ordinates=ordinates, ends=solution.profile.ends, knots=knots))
+    inserted = dataclasses.replace(
+        solution, profile=SplineProfile(ordinates=ordinates, ends=solution.profile.ends, knots=knots)
+    )
     path = write_solution(tmp_path / "t.h5", inserted)
     read = read_solution(path)
     _assert_same(read, inserted)

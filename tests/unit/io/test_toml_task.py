@@ -345,8 +345,10 @@ def test_bad_refinement_settings(tmp_path: Path, line: str, field: str) -> None:
         ('[[obstacle]]\nshape = "cylinder"\na = [0, 0, 0]\nb = [0, 0, 0]\nradius = 0.1\n', "obstacle[0].b"),
         ('[[obstacle]]\nshape = "cylinder"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = 0\n', "obstacle[0].radius"),
         ('[[obstacle]]\nshape = "cylinder"\na = [0, 0]\nb = [0, 0, 1]\nradius = 0.1\n', "obstacle[0].a"),
-        ('[[obstacle]]\nshape = "cylinder"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = 0.1\nrpy = [0, 0, 0]\n',
-         "obstacle[0].rpy"),
+        (
+            '[[obstacle]]\nshape = "cylinder"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = 0.1\nrpy = [0, 0, 0]\n',
+            "obstacle[0].rpy",
+        ),
         ('[[obstacle]]\nshape = "cylinder"\na = [0, 0, 0]\nb = [0, 0, 2e3]\nradius = 0.1\n', "obstacle[0].b"),
         ("[collision]\nmargin = -0.1\n", "collision.margin"),
         ('[[collision.link]]\nname = "l1"\nspheres = [[0, 0, 0, 0]]\n', "collision.link[0].spheres[0][3]"),

@@ -215,7 +215,9 @@ def test_a_minimum_time_stage_computes_no_torque_derivative(tmp_path: Path) -> N
     effort = values.inequality_jacobian.blocks[-4]  # position, velocity, acceleration, jerk, effort, 2 clearances, via
     assert effort._value is None  # not computed until a row of it is asked for
     rows = np.arange(values.inequality.size)
-    np.testing.assert_array_equal(values.inequality_jacobian.rows(rows)[:, : x.size], values.inequality_jacobian.toarray())
+    np.testing.assert_array_equal(
+        values.inequality_jacobian.rows(rows)[:, : x.size], values.inequality_jacobian.toarray()
+    )
 
 
 def test_a_model_restricted_to_some_variables_is_the_model_with_the_others_held(tmp_path: Path) -> None:
