@@ -80,6 +80,24 @@ class Deferred:
         return self.value.toarray() if sp.issparse(self.value) else np.asarray(self.value)
 
 
+class RowsOnDemand:
+    """A block of `StackedRows` that computes only the rows asked for, by ``rows(indices) -> (k, width)``.
+
+    The distances of every pair at every sample are tens of thousands of rows (a Panda in a cell: 32,000 of 421
+    columns, 100 MB), of which screening passes about a thousand: built whole at every evaluation they cost more
+    than SLSQP itself.
+    """
+
+    def __init__(self, shape: tuple[int, int], rows: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.shape, self._rows = shape, rows
+
+    def __getitem__(self, index: np.ndarray) -> np.ndarray:
+        return self._rows(np.arange(self.shape[0])[index])
+
+    def toarray(self) -> np.ndarray:
+        return self._rows(np.arange(self.shape[0]))
+
+
 @dataclass(frozen=True, eq=False)
 class ModelValues:
     """The objective, constraints and their derivatives at one point x of n variables."""
@@ -87,7 +105,8 @@ class ModelValues:
     value: float
     gradient: np.ndarray  # (n,)
     inequality: np.ndarray  # (m,): feasible where ≥ 0
-    # (m, n): an array, a sparse matrix or `StackedRows` (only the rows that screening passes are made an array)
+    # (m, n): an array, a sparse matrix or `StackedRows` (only the rows that screening passes are made an array;
+    # its blocks may be `Deferred` or `RowsOnDemand`)
     inequality_jacobian: np.ndarray | sp.spmatrix | sp.sparray | StackedRows
     equality: np.ndarray  # (p,): feasible where = 0
     equality_jacobian: np.ndarray  # (p, n)

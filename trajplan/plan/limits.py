@@ -18,6 +18,7 @@ VERIFY_TOLERANCE less (rounding).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
@@ -33,7 +34,7 @@ from trajplan.method.admissible import (
     rate_usage,
     torque_band,
 )
-from trajplan.method.local import Deferred
+from trajplan.method.local import Deferred, RowsOnDemand
 from trajplan.method.profile import Profile, family_basis, rest_spline, sample_profile
 from trajplan.plan.stage import JointJacobian, StageGrid, StageState
 from trajplan.robot.collision import (
@@ -43,9 +44,12 @@ from trajplan.robot.collision import (
     Spheres,
     closest_approach,
     closest_self_approach,
+    least_along_motions,
+    listed_distance_jacobians,
     near_distances,
-    pair_distance_jacobians,
+    pair_distances_at,
     scene_distance_jacobians,
+    scene_frames,
     scene_primitives,
     self_distance_jacobians,
     self_distances,
@@ -84,7 +88,7 @@ BETWEEN_LEVELS = 40
 # array, or compressed sparse rows for the kinematic families (a row there touches one joint's ordinates and T), and
 # the length of the row blocks that sample one function in order (a limit of one joint along the grid, its knots or
 # its pieces), which the optimiser's screening reads.
-Rows = tuple[np.ndarray, np.ndarray | sp.csr_matrix, int]
+Rows = tuple[np.ndarray, np.ndarray | sp.csr_matrix | Deferred | RowsOnDemand, int]
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,13 +275,22 @@ class Clearance(Limit):
         n_ordinates = state.C[1:-1].size
         if scene is None or scene.n_pairs == 0:
             return np.zeros(0), np.zeros((0, n_ordinates + 1)), 1
-        B0 = state.grid.clearance
-        if state.grid.pairs is None:
-            d, dd = scene_distance_jacobians(state.problem.robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
+        B0, robot, pairs = state.grid.clearance, state.problem.robot, state.grid.pairs
+        if pairs is None:
+            d, dd = scene_distance_jacobians(robot, scene, B0 @ state.C)  # (s, p, o), (s, p, o, j)
             d, dd = d.reshape(d.shape[0], -1), dd.reshape(dd.shape[0], -1, dd.shape[-1])
-        else:  # the pairs that came near at the stage's start: the others cannot reach the margin within it
-            d, dd = pair_distance_jacobians(state.problem.robot, scene, B0 @ state.C, state.grid.pairs)  # (s, m)
-        return _distance_rows(d, dd, B0, scene.margin)
+            return _distance_rows(d, lambda pair, sample: dd[sample, pair], B0, scene.margin, robot.n_dof)
+        # the pairs that came near at the stage's start (the others cannot reach the margin within it), their
+        # derivatives only where screening asks for a row: a few hundred of tens of thousands
+        frames = scene_frames(robot, B0 @ state.C)
+        d = pair_distances_at(robot, scene, frames, pairs)  # (s, m)
+        return _distance_rows(
+            d,
+            lambda pair, sample: listed_distance_jacobians(robot, scene, frames, sample, pairs[pair]),
+            B0,
+            scene.margin,
+            robot.n_dof,
+        )
 
     def stage_pairs(
         self, problem: Problem, grid: StageGrid, C: np.ndarray, influence: float = STAGE_INFLUENCE
@@ -444,7 +457,7 @@ class SelfClearance(Clearance):
             return np.zeros(0), np.zeros((0, state.C[1:-1].size + 1)), 1
         B0 = state.grid.clearance
         d, dd = self_distance_jacobians(problem.robot, problem.self_collision, B0 @ state.C, state.grid.self_pairs)
-        return _distance_rows(d, dd, B0, self.margin(problem))
+        return _distance_rows(d, lambda pair, sample: dd[sample, pair], B0, self.margin(problem), problem.robot.n_dof)
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of two of the robot's bodies on the trajectory's samples (the
@@ -559,13 +572,26 @@ def _interval_steps(
     return chord * (1.0 + np.abs(q_hi - q_lo).sum(axis=-1))[:, None]
 
 
-def _distance_rows(d: np.ndarray, dd: np.ndarray, B0: np.ndarray, margin: float) -> Rows:
-    """Rows (d − margin − CLEARANCE_PAD)/CLEARANCE_SCALE ≥ 0 of distances d (s, m) with derivatives dd (s, m, n_dof)
-    at the samples Q = B0 C of the distances' grid (B0: (s, n_knots)), one block of s rows per pair; ∂/∂T = 0."""
-    n_ordinates = (B0.shape[1] - 2) * dd.shape[-1]
+def _distance_rows(
+    d: np.ndarray,
+    derivative: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    B0: np.ndarray,
+    margin: float,
+    n_dof: int,
+) -> Rows:
+    """Rows (d − margin − CLEARANCE_PAD)/CLEARANCE_SCALE ≥ 0 of distances d (s, m) at the samples Q = B0 C of the
+    distances' grid (B0: (s, n_knots)), one block of s rows per pair; ∂/∂T = 0. ``derivative(pair, sample)``: ∂d/∂q
+    (k, n_dof) of pairs ``pair`` at samples ``sample`` (k,), asked for only for the rows that screening passes
+    (`RowsOnDemand`)."""
+    n_samples = d.shape[0]
     g = (d.T - margin - CLEARANCE_PAD) / CLEARANCE_SCALE  # (m, s): one block per pair
-    dC = np.einsum("smj,sk->mskj", dd, B0[:, 1:-1]).reshape(g.size, n_ordinates) / CLEARANCE_SCALE
-    return g.ravel(), np.concatenate([dC, np.zeros((g.size, 1))], axis=1), d.shape[0]
+
+    def rows(r: np.ndarray) -> np.ndarray:  # row r: pair r // s at sample r % s; ∂Q_s/∂C = B0[s]
+        pair, sample = np.divmod(r, n_samples)
+        dC = derivative(pair, sample)[:, None, :] * B0[sample, 1:-1][:, :, None]
+        return dC.reshape(r.size, -1) / CLEARANCE_SCALE
+
+    return g.ravel(), RowsOnDemand((g.size, (B0.shape[1] - 2) * n_dof), rows), n_samples
 
 
 def clearance_deficit(
@@ -610,6 +636,9 @@ def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: boo
             ],
             axis=-1,
         )  # (n_pop, n_samples - 1, n_p)
+        if type(limit) is Clearance:  # the obstacles stand still: their broad phase bounds runs of samples at once
+            low = least_along_motions(spheres, capsules, problem.scene.obstacles, reach, step)
+            return np.maximum(margin + pad - low, 0.0)
         # A pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too: each sample's
         # reach, per primitive, takes the larger δ of its two intervals.
         widest = np.maximum(np.pad(step, ((0, 0), (1, 0), (0, 0))), np.pad(step, ((0, 0), (0, 1), (0, 0))))

@@ -60,7 +60,7 @@ from trajplan.method.profile import (
     rest_spline,
     xi_grid,
 )
-from trajplan.plan.limits import CLEARANCE, CLEARANCES, LIMITS, SELF_CLEARANCE, VIA, VIA_GAP
+from trajplan.plan.limits import CLEARANCE, LIMITS, SELF_CLEARANCE, VIA, VIA_GAP
 from trajplan.plan.solution import RefinementStage
 from trajplan.plan.stage import StageGrid, StageState, stage_grid, stage_state
 from trajplan.problem.bind import STILL, Problem
@@ -417,18 +417,17 @@ def refine_profile(
 
 
 def setting_joints(state: StageState) -> np.ndarray | None:
-    """The joints that can set a minimum-time motion's T, (n_dof,) bool: those with a limit used above FREE_USE; None
-    (every joint) unless α = 1 with kinematic limits alone near binding (no obstacle, no via point, every torque below
-    FREE_USE of its limit).
+    """The joints that can set a minimum-time motion's T, (n_dof,) bool: those with a limit (velocity, acceleration,
+    jerk or effort) used above FREE_USE; None (every joint) unless α = 1 without via points, or when all or none are.
 
-    With J = T, a joint whose limits all keep their distance does not change the optimum, and holding it (the finer
+    With J = T, a joint whose limits all keep their distance does not set the optimum, and holding it (the finer
     spline represents its profile exactly) leaves the SQP a fraction of the variables: on the Panda, one to three of
-    seven. Its rows stay, so that T cannot shrink past where it would reach a limit.
+    seven without obstacles, five of seven at a table. Its rows stay, so that T cannot shrink past where it would
+    reach a limit, and so do the clearance rows: a held joint moves the bodies as before, and the others keep them
+    clear (at the table 1.25544 s against 1.25538 s with every joint free, in 1.9 s instead of 9.4 s).
     """
     problem = state.problem
-    if problem.alpha < 1 or problem.via is not None or any(limit.active(problem) for limit in CLEARANCES):
-        return None
-    if np.abs(state.tau_bar).max() >= FREE_USE:
+    if problem.alpha < 1 or problem.via is not None:
         return None
     grid, limits, u = state.grid, problem.limits, 1.0 / state.T
     used = np.max(
@@ -436,6 +435,7 @@ def setting_joints(state: StageState) -> np.ndarray | None:
             np.abs(grid.basis[1] @ state.C).max(axis=0) * u / limits.velocity,
             np.abs(grid.knot_acceleration @ state.C).max(axis=0) * u * u / limits.acceleration,
             np.abs(grid.jerk @ state.C).max(axis=0) * u**3 / limits.jerk,
+            np.abs(state.tau_bar).max(axis=tuple(range(state.tau_bar.ndim - 1))),
         ],
         axis=0,
     )

@@ -25,6 +25,7 @@ every sample, with the gradient of each distance with respect to the robot primi
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
 DEGENERATE = 1e-24  # m², squared segment length under which a segment is treated as its first end point
 PARALLEL = 1e-12  # relative, sin² of the angle under which two segments are treated as parallel
 BROAD_SLACK = 1e-6  # m: the broad phase's bounds are widened by this, far beyond their rounding (~1e-8 m at 1 m)
+MOTION_RUN = 8  # intervals a primitive is bounded over at once in `least_along_motions`' broad phase
 EXACT_CHUNK = 2**16  # (sample, primitive, obstacle) triples whose exact distance `near_distances` computes at once
 AXIS_ALIGNED = 1e-12  # relative, |axis × direction| / |direction| under which a zonotope facet vanishes
 # Bisection steps on the slope of a segment's signed distance to a cylinder: t to 2⁻⁴³ (the midpoint of a bracket of
@@ -425,6 +427,80 @@ def near_distances(
                 )
     out.reshape(-1, *lower.shape[-2:])[index] = values
     return out
+
+
+def least_along_motions(
+    spheres: Spheres, capsules: Capsules, obstacles: Obstacles, reach: float, step: np.ndarray, run: int = MOTION_RUN
+) -> np.ndarray:
+    """The least distance of any robot primitive to any obstacle along each motion (n_pop,), m: at its samples, and
+    between two samples by the bound (d₁ + d₂ − δ)/2 of a primitive that moves by at most δ (``step``: (n_pop,
+    n_samples − 1, n_p)); exact wherever it is below ``reach``, some value ≥ ``reach`` elsewhere.
+
+    The primitives are posed along each motion (n_pop, n_samples, n_p, ...), samples in order. What `near_distances`
+    with ``neighbours`` gives, then reduced, for a fraction of its cost: the broad phase first bounds each
+    primitive over a run of ``run`` intervals (run + 1 samples, neighbouring runs sharing their end sample) by one
+    sphere, and a run whose sphere keeps reach + ½ max δ from an obstacle has every sample at least that far and every
+    interval's bound at least ``reach``; only the other runs get exact distances, at every sample. A robot sphere
+    moves ~7 mm between two of the search's 101 samples, so a run of 8 is bounded within a few cm: about one pair
+    in eight is left for the exact distances, and the broad phase itself handles 1/run of the pair-samples.
+    """
+    n_pop, n_samples, n_s = spheres.center.shape[0], spheres.center.shape[1], spheres.center.shape[-2]
+    n_runs = max(1, -(-(n_samples - 1) // run))
+    at = np.minimum(np.arange(n_runs)[:, None] * run + np.arange(run + 1), n_samples - 1)  # (n_runs, run + 1)
+    p_center, p_outer, _ = primitive_bounds(spheres, capsules)  # (n_pop, n_samples, n_p, 3), (..., n_p)
+    p_outer = p_outer.reshape(-1, p_outer.shape[-1]).max(axis=0)  # a rigid primitive's: the same at every pose
+    o_center, o_outer, _ = obstacle_bounds(obstacles)
+    swept = p_center[:, at]  # (n_pop, n_runs, run + 1, n_p, 3)
+    centre = swept[:, :, run // 2]  # each run's middle pose, and the sphere about it that holds the others
+    apart = swept - centre[:, :, None]
+    # (sums and maxima over an axis of 3 written out: numpy's reductions over so short an axis cost several times more)
+    radius = np.sqrt((apart[..., 0] ** 2 + apart[..., 1] ** 2 + apart[..., 2] ** 2).max(axis=2)) + p_outer
+    square = np.sum(centre**2, axis=-1)[..., None] + np.sum(o_center**2, axis=-1) - 2.0 * (centre @ o_center.T)
+    lower = np.sqrt(np.maximum(square, 0.0)) - radius[..., None] - o_outer - BROAD_SLACK  # (n_pop, n_runs, n_p, n_o)
+    if obstacles.boxes is not None:  # a flat box is far from its bounding sphere: its slabs bound better
+        first, count = _obstacle_columns(obstacles)["box"]
+        box = obstacles.boxes
+        # in the boxes' axes, Rᵀ(p − c) for every box by one matrix product: columns (box, axis)
+        rotations = np.moveaxis(box.rotation, 0, 1).reshape(3, -1)
+        local = (centre @ rotations - np.einsum("ki,kij->kj", box.center, box.rotation).ravel()).reshape(
+            *centre.shape[:-1], count, 3
+        )
+        excess = np.abs(local) - box.half_size
+        slab = np.maximum(np.maximum(excess[..., 0], excess[..., 1]), excess[..., 2]) - radius[..., None] - BROAD_SLACK
+        lower[..., first : first + count] = np.maximum(lower[..., first : first + count], slab)
+    padded = np.concatenate([step, np.zeros((n_pop, 1, step.shape[-1]))], axis=1)  # the repeated last sample's
+    moves = padded[:, at[:, :-1]]  # (n_pop, n_runs, run, n_p): δ of each interval
+    near = np.nonzero(lower < reach + 0.5 * moves.max(axis=2)[..., None])
+    least = np.full(n_pop, np.inf)
+    if near[0].size == 0:
+        return least
+    pop, where, p, o = near
+    samples = at[where]  # (k, run + 1)
+    columns = _obstacle_columns(obstacles)
+    d = np.empty((run + 1, pop.size))
+    for kind, (first, count) in columns.items():
+        for robot_kind in ("sphere", "capsule"):
+            pick = np.flatnonzero(
+                (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
+            )
+            if pick.size == 0:
+                continue
+            k, row, pp = o[pick] - first, p[pick] - (0 if robot_kind == "sphere" else n_s), pop[pick]
+            if robot_kind == "sphere":
+                center = np.moveaxis(spheres.center[pp[:, None], samples[pick], row[:, None]], 1, 0)
+                value = _sphere_pair(center, obstacles, kind, k)[0]
+                own = np.broadcast_to(spheres.radius, spheres.center.shape[:-1])[
+                    pp[:, None], samples[pick], row[:, None]
+                ]
+            else:
+                a = np.moveaxis(capsules.a[pp[:, None], samples[pick], row[:, None]], 1, 0)
+                b = np.moveaxis(capsules.b[pp[:, None], samples[pick], row[:, None]], 1, 0)
+                value = _capsule_pair(a, b, obstacles, kind, k)[0]
+                own = np.broadcast_to(capsules.radius, capsules.a.shape[:-1])[pp[:, None], samples[pick], row[:, None]]
+            d[:, pick] = value - own.T
+    between = 0.5 * (d[1:] + d[:-1] - moves[pop, where, :, p].T)
+    np.minimum.at(least, pop, np.minimum(d.min(axis=0), between.min(axis=0)))
+    return least
 
 
 def _obstacle_columns(obstacles: Obstacles) -> dict[str, tuple[int, int]]:
@@ -905,9 +981,14 @@ def _body_frames(poses: np.ndarray) -> np.ndarray:
 
 def _placed(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points (n, 3) fixed on bodies (n,), in the base frame at every sample: shape (..., n, 3)."""
-    placed = frames[..., body, :, :]  # (..., n, 4, 4); indexed apart, so that no advanced index moves the batch axes
-    rotation, origin = placed[..., :3, :3], placed[..., :3, 3]
-    return (rotation @ points[:, :, None])[..., 0] + origin  # a stacked matmul: twice einsum's speed here
+    out = np.empty((*frames.shape[:-3], len(body), 3))
+    # body by body, each body's points by one stacked product with its pose: half the time of gathering a pose for
+    # every point (a spherized Panda: 58 spheres on 8 bodies)
+    for b in np.unique(body):
+        mine = np.flatnonzero(body == b)
+        pose = frames[..., b, :, :]
+        out[..., mine, :] = np.swapaxes(pose[..., :3, :3] @ points[mine].T, -1, -2) + pose[..., None, :3, 3]
+    return out
 
 
 def scene_primitives(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[Spheres, Capsules]:
@@ -949,8 +1030,8 @@ def point_jacobians(model: RobotModel, frames: np.ndarray, body: np.ndarray, poi
     prismatic = np.array([kind == "prismatic" for kind in model.joint_types])
     lever = points[..., :, None, :] - origin[..., None, :, :]  # (..., n, n_dof, 3)
     velocity = np.where(prismatic[:, None], omega[..., None, :, :], np.cross(omega[..., None, :, :], lever))
-    upstream = np.arange(1, n_dof + 1)[None, :] <= body[:, None]  # (n, n_dof): joint j moves body b iff j ≤ b
-    return np.moveaxis(velocity * upstream[:, :, None], -1, -2)
+    upstream = np.arange(1, n_dof + 1) <= body[..., None]  # (n, n_dof): joint j moves body b iff j ≤ b
+    return np.moveaxis(velocity * upstream[..., None], -1, -2)
 
 
 def scene_distance_jacobians(model: RobotModel, scene: Scene, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -982,39 +1063,96 @@ def pair_distance_jacobians(
 
     ``pairs``: shape (m, 2), int: rows of the distance matrix (spheres first, then capsules) and its columns.
     """
-    frames = _body_frames(link_poses(model, q))
-    batch = q.shape[:-1]
-    n_s, columns = scene.sphere_body.size, _obstacle_columns(scene.obstacles)
-    d = np.empty((*batch, len(pairs)))
-    dd = np.empty((*batch, len(pairs), model.n_dof))
-    p, o = pairs[:, 0], pairs[:, 1]
-    for kind, (first, count) in columns.items():
-        for robot_kind in ("sphere", "capsule"):
-            pick = np.flatnonzero(
-                (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
-            )
-            if pick.size == 0:
-                continue
-            k = o[pick] - first
-            if robot_kind == "sphere":
-                body = scene.sphere_body[p[pick]]
-                center = _placed(frames, body, scene.sphere_center[p[pick]])
-                d[..., pick], n = _sphere_pair(center, scene.obstacles, kind, k)
-                d[..., pick] -= scene.sphere_radius[p[pick]]
-                J = point_jacobians(model, frames, body, center)
-                dd[..., pick, :] = np.einsum("...ma,...maj->...mj", n, J)
-            else:
-                c = p[pick] - n_s
-                body = scene.capsule_body[c]
-                a = _placed(frames, body, scene.capsule_a[c])
-                b = _placed(frames, body, scene.capsule_b[c])
-                d[..., pick], s, n = _capsule_pair(a, b, scene.obstacles, kind, k)
-                d[..., pick] -= scene.capsule_radius[c]
-                J_a, J_b = point_jacobians(model, frames, body, a), point_jacobians(model, frames, body, b)
-                dd[..., pick, :] = np.einsum("...ma,...maj->...mj", (1.0 - s)[..., None] * n, J_a) + np.einsum(
-                    "...ma,...maj->...mj", s[..., None] * n, J_b
-                )
+    frames = scene_frames(model, q)
+    d = np.empty((*q.shape[:-1], len(pairs)))
+    dd = np.empty((*q.shape[:-1], len(pairs), model.n_dof))
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+        d[..., pick], dd[..., pick, :] = _pair_values(model, scene, frames, kind, robot_kind, row, k, jacobians=True)
     return d, dd
+
+
+def scene_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The bodies' poses (..., n_dof + 1, 4, 4) at joint positions q (..., n_dof), the root's identity first: what
+    `pair_distances_at` and `listed_distance_jacobians` take, so that one posing serves both."""
+    return _body_frames(link_poses(model, q))
+
+
+def pair_distances_at(model: RobotModel, scene: Scene, frames: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """The signed distances (..., m), m, of the listed pairs (m, 2) on body poses ``frames`` (`scene_frames`), without
+    their derivatives (`listed_distance_jacobians` gives those where they are needed)."""
+    d = np.empty((*frames.shape[:-3], len(pairs)))
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+        d[..., pick] = _pair_values(model, scene, frames, kind, robot_kind, row, k, jacobians=False)[0]
+    return d
+
+
+def listed_distance_jacobians(
+    model: RobotModel, scene: Scene, frames: np.ndarray, samples: np.ndarray, pairs: np.ndarray
+) -> np.ndarray:
+    """∂d/∂q (k, n_dof) of one pair at one sample each: pair ``pairs[i]`` (k, 2) on the poses ``frames[samples[i]]``
+    (``frames``: (s, n_dof + 1, 4, 4), `scene_frames`). The same values as `pair_distance_jacobians`' entries, for the
+    k entries asked for rather than every pair at every sample."""
+    dd = np.empty((len(pairs), model.n_dof))
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+        dd[pick] = _pair_values(model, scene, frames[samples[pick]], kind, robot_kind, row, k, True, paired=True)[1]
+    return dd
+
+
+def _pair_kinds(scene: Scene, pairs: np.ndarray) -> Iterator[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The listed pairs (m, 2) by kinds: (obstacle kind, "sphere" or "capsule", their indices into ``pairs``, the
+    primitives' indices among the robot's spheres or capsules, the obstacles' among their kind)."""
+    n_s = scene.sphere_body.size
+    p, o = pairs[:, 0], pairs[:, 1]
+    for kind, (first, count) in _obstacle_columns(scene.obstacles).items():
+        for robot_kind in ("sphere", "capsule"):
+            sphere = p < n_s if robot_kind == "sphere" else p >= n_s
+            pick = np.flatnonzero((o >= first) & (o < first + count) & sphere)
+            if pick.size:
+                yield kind, robot_kind, pick, p[pick] - (0 if robot_kind == "sphere" else n_s), o[pick] - first
+
+
+def _pair_values(
+    model: RobotModel,
+    scene: Scene,
+    frames: np.ndarray,
+    kind: str,
+    robot_kind: str,
+    row: np.ndarray,
+    k: np.ndarray,
+    jacobians: bool,
+    paired: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Distances (..., m) of primitives ``row`` of one kind to obstacles ``k`` of one kind, and with ``jacobians``
+    their derivatives (..., m, n_dof). ``paired``: frames (m, n_dof + 1, 4, 4), pair i posed by frames[i]; else every
+    pair on every pose of frames (..., n_dof + 1, 4, 4)."""
+    place = _placed_each if paired else _placed
+
+    def moved(body: np.ndarray, points: np.ndarray) -> np.ndarray:  # ∂p/∂q (..., m, 3, n_dof)
+        if paired:
+            return point_jacobians(model, frames, body[:, None], points[:, None, :])[:, 0]
+        return point_jacobians(model, frames, body, points)
+
+    if robot_kind == "sphere":
+        body = scene.sphere_body[row]
+        center = place(frames, body, scene.sphere_center[row])
+        d, n = _sphere_pair(center, scene.obstacles, kind, k)
+        d = d - scene.sphere_radius[row]
+        return d, np.einsum("...ma,...maj->...mj", n, moved(body, center)) if jacobians else None
+    body = scene.capsule_body[row]
+    a, b = place(frames, body, scene.capsule_a[row]), place(frames, body, scene.capsule_b[row])
+    d, s, n = _capsule_pair(a, b, scene.obstacles, kind, k)
+    d = d - scene.capsule_radius[row]
+    if not jacobians:
+        return d, None
+    return d, np.einsum("...ma,...maj->...mj", (1.0 - s)[..., None] * n, moved(body, a)) + np.einsum(
+        "...ma,...maj->...mj", s[..., None] * n, moved(body, b)
+    )
+
+
+def _placed_each(frames: np.ndarray, body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Point i (m, 3) fixed on body ``body[i]`` (m,), placed by its own poses ``frames[i]`` (m, n_b, 4, 4): (m, 3)."""
+    placed = frames[np.arange(len(body)), body]
+    return (placed[:, :3, :3] @ points[:, :, None])[..., 0] + placed[:, :3, 3]
 
 
 def _sphere_pair(center: np.ndarray, obstacles: Obstacles, kind: str, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
