@@ -234,3 +234,50 @@ def test_the_search_deficit_with_its_broad_phase_is_the_all_pairs_one(problem, b
     expected = np.maximum(scene.margin + pad - low, 0.0)
     assert np.count_nonzero(expected) > 5  # many of the random paths hit something
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+def test_the_clearance_rows_are_their_derivative_row_by_row() -> None:
+    # A planar 2R arm by a sphere, a box and a capsule. The rows' Jacobian, made only for the rows asked for
+    # (`RowsOnDemand`), is the rows' derivative (central differences, 1e-6); any set of rows asked for alone is the
+    # same as in the whole; and the rows of the pairs kept for a stage (`StageGrid.pairs`) are those pairs' rows of
+    # the every-pair rows, values and derivatives (1e-12).
+    task = {
+        "name": "clearance-rows",
+        "robot": str(ROOT / "tests" / "data" / "planar2r.urdf"),
+        "motion": {"start": [0.0, 0.3], "goal": [2.0, 0.3]},
+        "obstacle": [
+            {"shape": "sphere", "center": [0.45, 0.55, 0.0], "radius": 0.1},
+            {"shape": "box", "center": [-0.3, 0.9, 0.0], "size": [0.2, 0.1, 0.3], "rpy": [0.0, 0.0, 0.4]},
+            {"shape": "capsule", "a": [0.2, -0.5, -0.1], "b": [0.6, -0.4, 0.1], "radius": 0.05},
+        ],
+    }
+    problem = trajplan.check(task).problem
+    rng = np.random.default_rng(5)
+    C = np.linspace(problem.start, problem.goal, 7)
+    C[1:-1] += rng.normal(0.0, 0.3, (5, 2))
+    grid = stage_grid(7, 41, "acceleration")
+    every = CLEARANCE.rows(stage_state(problem, grid, C, 1.2))
+    pairs = np.array([[0, 2], [1, 0], [1, 1]])  # rows of the distance matrix (primitive, obstacle)
+    kept = dataclasses.replace(grid, pairs=pairs)
+    some = CLEARANCE.rows(stage_state(problem, kept, C, 1.2))
+    n_samples = every[2]
+    for (g, dg, _), this in ((every, grid), (some, kept)):
+        numeric = np.empty((g.size, C[1:-1].size))
+        for k in range(C[1:-1].size):
+            rows = []
+            for sign in (1.0, -1.0):
+                moved = C.copy()
+                moved[1:-1].flat[k] += sign * 1e-6
+                rows.append(CLEARANCE.rows(stage_state(problem, this, moved, 1.2))[0])
+            numeric[:, k] = (rows[0] - rows[1]) / 2e-6
+        whole = dg.toarray()
+        assert np.all(np.abs(whole).reshape(-1, n_samples, whole.shape[1]).max(axis=(1, 2)) > 0.05)  # every pair moves
+        np.testing.assert_allclose(whole, numeric, rtol=0, atol=1e-6)
+        asked = np.sort(rng.choice(g.size, 9, replace=False))
+        np.testing.assert_array_equal(dg[asked], whole[asked])
+    n_obstacles = len(task["obstacle"])
+    for m, (p, o) in enumerate(pairs):
+        block = slice((p * n_obstacles + o) * n_samples, (p * n_obstacles + o + 1) * n_samples)
+        mine = slice(m * n_samples, (m + 1) * n_samples)
+        np.testing.assert_allclose(some[0][mine], every[0][block], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(some[1].toarray()[mine], every[1].toarray()[block], rtol=0, atol=1e-12)
