@@ -28,6 +28,14 @@ from scipy.optimize import minimize
 
 Status = Literal["converged", "iteration limit", "stalled", "infeasible"]
 RUNAWAY = 0.05  # a round whose left-out rows are broken by more than this is restarted from its start
+# iterations: a round ends when f has moved by less than its tolerance over this many at a point that keeps the
+# round's rows. SLSQP's own test also wants its multipliers settled: on a Panda in a cell it went on for 10-25
+# iterations at the same J (to 7 digits), 0.3 s each.
+SETTLED = 3
+# normalised: a round is ended at once where a row it left out is broken by this much (a use of 200 %): SLSQP, blind
+# to it, has run away through the gaps between its rows (T shrinking to its bound: 30-50 iterations at 9 knots in a
+# cell), and the round's end restarts from its start anyway. Smaller breaks are often passing (a first full step).
+ADRIFT = 1.0
 
 
 class StackedRows:
@@ -222,6 +230,7 @@ def minimize_constrained(
     iterations, message, status, rounds = 0, "", "stalled", 0
     for rounds in range(1, max_rounds + 1):  # noqa: B007 - the count is reported
         selected = np.flatnonzero(rows)
+        settled = _Settled(values, selected, tolerance, feasibility)
         constraints = [
             {
                 "type": "ineq",
@@ -241,13 +250,20 @@ def minimize_constrained(
             bounds=bounds,
             constraints=constraints if selected.size else constraints[1:],
             options={"maxiter": max_iterations, "ftol": tolerance},
+            callback=settled,
         )
         iterations += int(result.nit)
         message = str(result.message)
         landed = np.clip(result.x, lower, upper)
         at = values(landed)
         missed = (at.inequality < 0.0) & ~rows  # any broken row left out: SLSQP never saw it
-        status = "converged" if result.status == 0 else "iteration limit" if result.status == 9 else "stalled"
+        status = (
+            "converged"
+            if result.status == 0 or settled.stopped
+            else "iteration limit"
+            if result.status == 9
+            else "stalled"
+        )
         rows |= _screened(at, screen)  # the rows that came near or broke join the next round
         if not np.any(missed):
             x = landed
@@ -265,6 +281,35 @@ def minimize_constrained(
         x = best[0]
     v = values(x)
     return LocalResult(x, v.value, constraint_violation(v), iterations, evaluations[0], rounds, status, message)
+
+
+class _Settled:
+    """SLSQP's callback that ends a round early: once f has moved by less than ``tolerance`` (relative, at least
+    absolute) over SETTLED iterations at a point that keeps the round's rows (``selected``) and the equalities to
+    ``feasibility`` ("converged"), or as soon as a row the round left out is broken by more than ADRIFT."""
+
+    def __init__(self, values: Callable[[np.ndarray], ModelValues], selected: np.ndarray, tolerance: float,
+                 feasibility: float) -> None:  # fmt: skip
+        self.values, self.selected, self.tolerance, self.feasibility = values, selected, tolerance, feasibility
+        self.f: list[float] = []
+        self.stopped = False
+
+    def __call__(self, intermediate_result: object) -> None:
+        v = self.values(intermediate_result.x)
+        if np.min(np.delete(v.inequality, self.selected), initial=np.inf) < -ADRIFT:
+            raise StopIteration  # the round's end restarts from its start, with the rows broken here
+        self.f.append(v.value)
+        if len(self.f) <= SETTLED:
+            return
+        recent = np.array(self.f[-SETTLED - 1 :])
+        if np.ptp(recent) > self.tolerance * max(1.0, abs(v.value)):
+            return
+        if np.min(v.inequality[self.selected], initial=np.inf) < -self.feasibility:
+            return
+        if v.equality.size and np.max(np.abs(v.equality)) > self.feasibility:
+            return
+        self.stopped = True
+        raise StopIteration
 
 
 def dense_rows(jacobian: np.ndarray | sp.spmatrix | sp.sparray | StackedRows, rows: np.ndarray) -> np.ndarray:
@@ -291,6 +336,12 @@ def _screened(v: ModelValues, screen: float) -> np.ndarray:
     peak[1:] &= ~same | (g[1:] <= g[:-1])
     peak[:-1] &= ~same | (g[:-1] <= g[1:])
     kept = (peak & (g < screen)) | (g < TIGHT)  # broken rows are below TIGHT too
+    if v.groups is not None and g.size:
+        # every group's least row: without it a round can shrink T through a group it has no row of at all
+        order = np.lexsort((g, groups))
+        first = np.ones(g.size, bool)
+        first[1:] = groups[order[1:]] != groups[order[:-1]]
+        kept[order[first]] = True
     kept[1:] |= kept[:-1] & same
     kept[:-1] |= kept[1:] & same
     return kept
