@@ -32,10 +32,11 @@ RUNAWAY = 0.05  # a round whose left-out rows are broken by more than this is re
 # round's rows. SLSQP's own test also wants its multipliers settled: on a Panda in a cell it went on for 10-25
 # iterations at the same J (to 7 digits), 0.3 s each.
 SETTLED = 3
-# normalised: a round is ended at once where a row it left out is broken by this much (a use of 200 %): SLSQP, blind
-# to it, has run away through the gaps between its rows (T shrinking to its bound: 30-50 iterations at 9 knots in a
-# cell), and the round's end restarts from its start anyway. Smaller breaks are often passing (a first full step).
-ADRIFT = 1.0
+# normalised: a round is ended at once where a row it left out is broken by this much (a use of 11 times the
+# limit): SLSQP, blind to it, has run away through the gaps between its rows (T shrinking to its bound, rows broken by
+# 10⁹: 30-50 iterations at 9 knots in a cell), and the round's end restarts from its start anyway. Smaller breaks are
+# often passing: at 1 (200 %), example 4's basins were ranked otherwise and it ended 3.5 % above its optimum.
+ADRIFT = 10.0
 
 
 class StackedRows:
@@ -336,12 +337,6 @@ def _screened(v: ModelValues, screen: float) -> np.ndarray:
     peak[1:] &= ~same | (g[1:] <= g[:-1])
     peak[:-1] &= ~same | (g[:-1] <= g[1:])
     kept = (peak & (g < screen)) | (g < TIGHT)  # broken rows are below TIGHT too
-    if v.groups is not None and g.size:
-        # every group's least row: without it a round can shrink T through a group it has no row of at all
-        order = np.lexsort((g, groups))
-        first = np.ones(g.size, bool)
-        first[1:] = groups[order[1:]] != groups[order[:-1]]
-        kept[order[first]] = True
     kept[1:] |= kept[:-1] & same
     kept[:-1] |= kept[1:] & same
     return kept

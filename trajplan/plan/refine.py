@@ -83,6 +83,9 @@ SWITCH_PIECES = 4  # the inserted knots make at most this many times the finest 
 # A round of insertions gains about half of what the one before it gained (the Panda: 2.3, 0.8, 0.5, 0.2 %; the
 # closed-form trapezoid: 60, 40, 45 %): rounds stop once the next one is expected to gain less than the tolerance.
 EXPECTED_GAIN = 0.5
+# of the pieces where the optimum switches, the share that must fit under SWITCH_PIECES for a last round: on the
+# Panda, 20 of 22 took T/T_Ruckig from 1.0060 to 1.0038 in 1.8 s; 7 of 10 made it worse (stalled) in 38 s
+FITTING = 0.8
 # An insertion round starts from T (1 + RESTART): its spline is the coarse optimum, where every row of a velocity
 # plateau is active at once, and SLSQP started there stalled in one iteration (the Panda: 3 of 10 tasks stopped at
 # 0.3-0.6 % above Ruckig's T; from a little slack, at 0.03-0.18 %).
@@ -399,8 +402,8 @@ def refine_profile(
             if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
                 break
             state = stage_state(problem, grid, C, T, via_xi)
-            inserted = switching_knots(state)
-            if inserted is None or len(inserted) > SWITCH_PIECES * (max_knots - 1) + 1:
+            inserted = switching_knots(state, SWITCH_PIECES * (max_knots - 1) + 1)
+            if inserted is None:
                 break
             coarse = None if isinstance(grid.knots, int) else grid.knots
             ordinates = resample_spline(C, inserted, problem.ends, coarse)
@@ -443,8 +446,9 @@ def setting_joints(state: StageState) -> np.ndarray | None:
     return free if np.any(free) and not np.all(free) else None
 
 
-def switching_knots(state: StageState) -> tuple[float, ...] | None:
-    """The stage's knots with one more in the middle of every piece where the optimum switches; None when none does.
+def switching_knots(state: StageState, most: int) -> tuple[float, ...] | None:
+    """The stage's knots with one more in the middle of every piece where the optimum switches, ``most`` knots at the
+    most (the widest such pieces first); None when none does, or when fewer than FITTING of them fit.
 
     A piece switches where a limit of a joint passes from active (use within ACTIVE of 1) to inactive along it: the
     velocity, acceleration, effort and position uses at the grid's samples, or, for a joint whose jerk limit is active
@@ -474,9 +478,12 @@ def switching_knots(state: StageState) -> tuple[float, ...] | None:
     partial = (jerk > ACTIVE) & (jerk < 1.0 - ACTIVE) & np.any(jerk >= 1.0 - ACTIVE, axis=0)
     pieces = np.flatnonzero(np.any(partial, axis=1))
     marked[np.searchsorted(edges, 0.5 * (family.breaks[pieces] + family.breaks[pieces + 1]), side="right") - 1] = True
-    if not np.any(marked):
+    room = most - edges.size
+    if not np.any(marked) or room < FITTING * np.count_nonzero(marked):
         return None
-    inserted = 0.5 * (edges[:-1][marked] + edges[1:][marked])
+    # at most ``most`` knots in all: the widest marked pieces first (a knot there moves the switch furthest)
+    widest = np.flatnonzero(marked)[np.argsort(-np.diff(edges)[marked], kind="stable")][: most - edges.size]
+    inserted = 0.5 * (edges[:-1][widest] + edges[1:][widest])
     return tuple(float(x) for x in np.sort(np.concatenate([edges, inserted])))
 
 

@@ -187,8 +187,19 @@ def test_knots_go_only_where_a_limit_switches(tmp_path: Path) -> None:
     )
     grid = stage_grid(17, 41, problem.ends)
     state = stage_state(problem, grid, result.ordinates, result.T)
-    inserted = np.setdiff1d(switching_knots(state), knot_positions(17))
+    inserted = np.setdiff1d(switching_knots(state, 65), knot_positions(17))
     assert 2 <= inserted.size <= 8  # two or three switches each side, a piece or two each: not all 16 pieces
+    # at most so many knots: the widest of the marked pieces first while FITTING of them fit, else none
+    from trajplan.plan.refine import FITTING
+
+    fit = int(np.ceil(FITTING * inserted.size))
+    fewer = np.setdiff1d(switching_knots(state, 17 + fit), knot_positions(17))
+    assert fewer.size == fit and np.all(np.isin(fewer, inserted))
+    if fit < inserted.size:
+        widths = np.diff(knot_positions(17))
+        pieces = np.searchsorted(knot_positions(17), inserted) - 1
+        assert widths[pieces[np.isin(inserted, fewer)]].min() >= widths[pieces[~np.isin(inserted, fewer)]].max()
+    assert switching_knots(state, 17 + fit - 1) is None
     B1, B2 = grid.basis[1], grid.basis[2]
     velocity = np.abs(B1 @ result.ordinates)[:, 0] / result.T / 1.0
     acceleration = np.abs(B2 @ result.ordinates)[:, 0] / result.T**2 / 3.0
@@ -196,7 +207,7 @@ def test_knots_go_only_where_a_limit_switches(tmp_path: Path) -> None:
         piece = (grid.xi >= x - 1 / 32 - 1e-12) & (grid.xi <= x + 1 / 32 + 1e-12)
         active = [use[piece] >= 1 - 1e-4 for use in (velocity, acceleration)]
         assert any(np.any(a) and not np.all(a) for a in active), x
-    assert switching_knots(stage_state(problem, grid, result.ordinates, 3 * result.T)) is None
+    assert switching_knots(stage_state(problem, grid, result.ordinates, 3 * result.T), 65) is None
 
 
 def test_a_minimum_time_stage_computes_no_torque_derivative(tmp_path: Path) -> None:
