@@ -398,8 +398,12 @@ def refine_profile(
         # points either: with 64 of them the inserted knots' optimum failed the dense re-check, and the search's
         # profile was kept instead (T 22.6 s against 3.8 s).
         inserting = not converged and problem.alpha == 1 and problem.via is None
+        gains = [gain]  # the uniform stages' last, then each round's
         for _ in range(switch_rounds if inserting else 0):
-            if EXPECTED_GAIN * gain < tolerance:  # the next round would gain less than the tolerance
+            # the next round would gain less than the tolerance; after the first, judged by the larger of its gain
+            # and the uniform stages': a first round can gain little where the next ones gain much (the UR5's task 8
+            # of `bench_ruckig.py`: 0.03 % then 0.43 % and 0.10 %, 1.0057 → 1.0014 × Ruckig's T)
+            if EXPECTED_GAIN * (max(gains[-2:]) if len(gains) == 2 else gains[-1]) < tolerance:
                 break
             state = stage_state(problem, grid, C, T, via_xi)
             inserted = switching_knots(state, SWITCH_PIECES * (max_knots - 1) + 1)
@@ -410,7 +414,7 @@ def refine_profile(
             finer = run(ordinates, T * (1 + RESTART), via_xi, inserted, setting_joints(state))
             if finer is None or finer[2] >= J:
                 break
-            gain = (J - finer[2]) / J
+            gains.append((J - finer[2]) / J)
             C, T, J, via_xi, grid = finer
         finals.append((C, T, J, via_xi, grid.knots))
     C, T, J, via_xi, final_knots = min(finals, key=lambda r: r[2])
