@@ -339,10 +339,10 @@ def test_a_job_that_lost_its_worker_is_retried(tmp_path: Path) -> None:
 
 # J* of each thesis task: an independent optimum of the same models (tests/data/j_star.json names its source). The
 # default solve (search, then refinement) must come within 0.3 % of it: measured 0.0-0.2 % on seed 0 with knots where
-# the optimum switches for α = 1 and the folded basins of example 4 (10.6 % on every seed before them). Example 3 with
-# α = 0.3 and 0.5, where the insertions do not run (α < 1), stays at 0.30 % and 0.38 % (docs/results.md).
+# the optimum switches for α = 1, the folded basins of example 4 (10.6 % on every seed before them) and 33 knots in
+# the tasks of examples 3 (α = 0.3, 0.5: 0.30 % and 0.38 % at 17) and 4 (docs/results.md).
 J_STAR = json.loads((Path(__file__).resolve().parents[1] / "data" / "j_star.json").read_text())["J_star"]
-J_STAR_BOUND = {"ex3-planar3r-alpha0.3-beta0.5": 1.005, "ex3-planar3r-alpha0.5": 1.005}  # others: 1.003
+J_STAR_BOUND = 1.003
 
 
 @pytest.mark.slow
@@ -358,4 +358,4 @@ def test_thesis_batch(tasks_dir: Path, tmp_path: Path) -> None:
     for key, star in J_STAR.items():
         J = float(rows[key]["J"])
         # J* rounds to 4 digits: a result may sit a hair below it, never 0.1 % below an optimum
-        assert 0.999 * star <= J <= J_STAR_BOUND.get(key, 1.003) * star, (key, J, star)
+        assert 0.999 * star <= J <= J_STAR_BOUND * star, (key, J, star)
