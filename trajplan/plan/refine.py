@@ -402,7 +402,7 @@ def refine_profile(
         for _ in range(switch_rounds if inserting else 0):
             # the next round would gain less than the tolerance; after the first, judged by the larger of its gain
             # and the uniform stages': a first round can gain little where the next ones gain much (the UR5's task 8
-            # of `bench_ruckig.py`: 0.03 % then 0.43 % and 0.10 %, 1.0057 → 1.0014 × Ruckig's T)
+            # of `bench_ruckig.py`: 0.03 % then 0.43, 0.10 and 0.03 %, 1.0057 → 1.0004 × Ruckig's T)
             if EXPECTED_GAIN * (max(gains[-2:]) if len(gains) == 2 else gains[-1]) < tolerance:
                 break
             state = stage_state(problem, grid, C, T, via_xi)

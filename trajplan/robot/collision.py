@@ -476,28 +476,19 @@ def least_along_motions(
         return least
     pop, where, p, o = near
     samples = at[where]  # (k, run + 1)
-    columns = _obstacle_columns(obstacles)
     d = np.empty((run + 1, pop.size))
-    for kind, (first, count) in columns.items():
-        for robot_kind in ("sphere", "capsule"):
-            pick = np.flatnonzero(
-                (o >= first) & (o < first + count) & ((p < n_s) if robot_kind == "sphere" else (p >= n_s))
-            )
-            if pick.size == 0:
-                continue
-            k, row, pp = o[pick] - first, p[pick] - (0 if robot_kind == "sphere" else n_s), pop[pick]
-            if robot_kind == "sphere":
-                center = np.moveaxis(spheres.center[pp[:, None], samples[pick], row[:, None]], 1, 0)
-                value = _sphere_pair(center, obstacles, kind, k)[0]
-                own = np.broadcast_to(spheres.radius, spheres.center.shape[:-1])[
-                    pp[:, None], samples[pick], row[:, None]
-                ]
-            else:
-                a = np.moveaxis(capsules.a[pp[:, None], samples[pick], row[:, None]], 1, 0)
-                b = np.moveaxis(capsules.b[pp[:, None], samples[pick], row[:, None]], 1, 0)
-                value = _capsule_pair(a, b, obstacles, kind, k)[0]
-                own = np.broadcast_to(capsules.radius, capsules.a.shape[:-1])[pp[:, None], samples[pick], row[:, None]]
-            d[:, pick] = value - own.T
+    for kind, robot_kind, pick, row, k in _pair_kinds(n_s, obstacles, np.stack([p, o], axis=-1)):
+        pp = pop[pick]
+        if robot_kind == "sphere":
+            center = np.moveaxis(spheres.center[pp[:, None], samples[pick], row[:, None]], 1, 0)
+            value = _sphere_pair(center, obstacles, kind, k)[0]
+            own = np.broadcast_to(spheres.radius, spheres.center.shape[:-1])[pp[:, None], samples[pick], row[:, None]]
+        else:
+            a = np.moveaxis(capsules.a[pp[:, None], samples[pick], row[:, None]], 1, 0)
+            b = np.moveaxis(capsules.b[pp[:, None], samples[pick], row[:, None]], 1, 0)
+            value = _capsule_pair(a, b, obstacles, kind, k)[0]
+            own = np.broadcast_to(capsules.radius, capsules.a.shape[:-1])[pp[:, None], samples[pick], row[:, None]]
+        d[:, pick] = value - own.T
     between = 0.5 * (d[1:] + d[:-1] - moves[pop, where, :, p].T)
     np.minimum.at(least, pop, np.minimum(d.min(axis=0), between.min(axis=0)))
     return least
@@ -1030,7 +1021,7 @@ def point_jacobians(model: RobotModel, frames: np.ndarray, body: np.ndarray, poi
     prismatic = np.array([kind == "prismatic" for kind in model.joint_types])
     lever = points[..., :, None, :] - origin[..., None, :, :]  # (..., n, n_dof, 3)
     velocity = np.where(prismatic[:, None], omega[..., None, :, :], np.cross(omega[..., None, :, :], lever))
-    upstream = np.arange(1, n_dof + 1) <= body[..., None]  # (n, n_dof): joint j moves body b iff j ≤ b
+    upstream = np.arange(1, n_dof + 1) <= body[..., None]  # (..., n, n_dof): joint j moves body b iff j ≤ b
     return np.moveaxis(velocity * upstream[..., None], -1, -2)
 
 
@@ -1066,7 +1057,7 @@ def pair_distance_jacobians(
     frames = scene_frames(model, q)
     d = np.empty((*q.shape[:-1], len(pairs)))
     dd = np.empty((*q.shape[:-1], len(pairs), model.n_dof))
-    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene.sphere_body.size, scene.obstacles, pairs):
         d[..., pick], dd[..., pick, :] = _pair_values(model, scene, frames, kind, robot_kind, row, k, jacobians=True)
     return d, dd
 
@@ -1081,7 +1072,7 @@ def pair_distances_at(model: RobotModel, scene: Scene, frames: np.ndarray, pairs
     """The signed distances (..., m), m, of the listed pairs (m, 2) on body poses ``frames`` (`scene_frames`), without
     their derivatives (`listed_distance_jacobians` gives those where they are needed)."""
     d = np.empty((*frames.shape[:-3], len(pairs)))
-    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene.sphere_body.size, scene.obstacles, pairs):
         d[..., pick] = _pair_values(model, scene, frames, kind, robot_kind, row, k, jacobians=False)[0]
     return d
 
@@ -1093,17 +1084,19 @@ def listed_distance_jacobians(
     (``frames``: (s, n_dof + 1, 4, 4), `scene_frames`). The same values as `pair_distance_jacobians`' entries, for the
     k entries asked for rather than every pair at every sample."""
     dd = np.empty((len(pairs), model.n_dof))
-    for kind, robot_kind, pick, row, k in _pair_kinds(scene, pairs):
+    for kind, robot_kind, pick, row, k in _pair_kinds(scene.sphere_body.size, scene.obstacles, pairs):
         dd[pick] = _pair_values(model, scene, frames[samples[pick]], kind, robot_kind, row, k, True, paired=True)[1]
     return dd
 
 
-def _pair_kinds(scene: Scene, pairs: np.ndarray) -> Iterator[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]]:
-    """The listed pairs (m, 2) by kinds: (obstacle kind, "sphere" or "capsule", their indices into ``pairs``, the
-    primitives' indices among the robot's spheres or capsules, the obstacles' among their kind)."""
-    n_s = scene.sphere_body.size
+def _pair_kinds(
+    n_s: int, obstacles: Obstacles, pairs: np.ndarray
+) -> Iterator[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The listed (primitive, obstacle) pairs (m, 2), of a robot with ``n_s`` spheres first, by kinds: (obstacle
+    kind, "sphere" or "capsule", their indices into ``pairs``, the primitives' indices among the robot's spheres or
+    capsules, the obstacles' among their kind)."""
     p, o = pairs[:, 0], pairs[:, 1]
-    for kind, (first, count) in _obstacle_columns(scene.obstacles).items():
+    for kind, (first, count) in _obstacle_columns(obstacles).items():
         for robot_kind in ("sphere", "capsule"):
             sphere = p < n_s if robot_kind == "sphere" else p >= n_s
             pick = np.flatnonzero((o >= first) & (o < first + count) & sphere)
