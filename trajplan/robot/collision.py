@@ -1046,22 +1046,6 @@ def scene_distance_jacobians(model: RobotModel, scene: Scene, q: np.ndarray) -> 
     return d.distance, np.concatenate([sphere, capsule], axis=-3)
 
 
-def pair_distance_jacobians(
-    model: RobotModel, scene: Scene, q: np.ndarray, pairs: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """`scene_distance_jacobians` for the listed (primitive, obstacle) pairs only: distances (..., m), m, and their
-    derivatives with respect to q (..., m, n_dof), the same values for a fraction of the work when few pairs matter.
-
-    ``pairs``: shape (m, 2), int: rows of the distance matrix (spheres first, then capsules) and its columns.
-    """
-    frames = scene_frames(model, q)
-    d = np.empty((*q.shape[:-1], len(pairs)))
-    dd = np.empty((*q.shape[:-1], len(pairs), model.n_dof))
-    for kind, robot_kind, pick, row, k in _pair_kinds(scene.sphere_body.size, scene.obstacles, pairs):
-        d[..., pick], dd[..., pick, :] = _pair_values(model, scene, frames, kind, robot_kind, row, k, jacobians=True)
-    return d, dd
-
-
 def scene_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """The bodies' poses (..., n_dof + 1, 4, 4) at joint positions q (..., n_dof), the root's identity first: what
     `pair_distances_at` and `listed_distance_jacobians` take, so that one posing serves both."""
@@ -1081,7 +1065,7 @@ def listed_distance_jacobians(
     model: RobotModel, scene: Scene, frames: np.ndarray, samples: np.ndarray, pairs: np.ndarray
 ) -> np.ndarray:
     """∂d/∂q (k, n_dof) of one pair at one sample each: pair ``pairs[i]`` (k, 2) on the poses ``frames[samples[i]]``
-    (``frames``: (s, n_dof + 1, 4, 4), `scene_frames`). The same values as `pair_distance_jacobians`' entries, for the
+    (``frames``: (s, n_dof + 1, 4, 4), `scene_frames`). The same values as `scene_distance_jacobians`' entries, for the
     k entries asked for rather than every pair at every sample."""
     dd = np.empty((len(pairs), model.n_dof))
     for kind, robot_kind, pick, row, k in _pair_kinds(scene.sphere_body.size, scene.obstacles, pairs):

@@ -237,7 +237,7 @@ def test_the_search_deficit_with_its_broad_phase_is_the_all_pairs_one(problem, b
 
 
 def test_the_clearance_rows_are_their_derivative_row_by_row() -> None:
-    # A planar 2R arm by a sphere, a box and a capsule. The rows' Jacobian, made only for the rows asked for
+    # A planar 2R arm by a sphere, a box, a capsule and a cylinder. The rows' Jacobian, made only for the rows asked for
     # (`RowsOnDemand`), is the rows' derivative (central differences, 1e-6); any set of rows asked for alone is the
     # same as in the whole; and the rows of the pairs kept for a stage (`StageGrid.pairs`) are those pairs' rows of
     # the every-pair rows, values and derivatives (1e-12).
@@ -249,6 +249,7 @@ def test_the_clearance_rows_are_their_derivative_row_by_row() -> None:
             {"shape": "sphere", "center": [0.45, 0.55, 0.0], "radius": 0.1},
             {"shape": "box", "center": [-0.3, 0.9, 0.0], "size": [0.2, 0.1, 0.3], "rpy": [0.0, 0.0, 0.4]},
             {"shape": "capsule", "a": [0.2, -0.5, -0.1], "b": [0.6, -0.4, 0.1], "radius": 0.05},
+            {"shape": "cylinder", "a": [0.9, 0.6, -0.2], "b": [0.9, 0.7, 0.2], "radius": 0.06},
         ],
     }
     problem = trajplan.check(task).problem
@@ -257,7 +258,7 @@ def test_the_clearance_rows_are_their_derivative_row_by_row() -> None:
     C[1:-1] += rng.normal(0.0, 0.3, (5, 2))
     grid = stage_grid(7, 41, "acceleration")
     every = CLEARANCE.rows(stage_state(problem, grid, C, 1.2))
-    pairs = np.array([[0, 2], [1, 0], [1, 1]])  # rows of the distance matrix (primitive, obstacle)
+    pairs = np.array([[0, 2], [1, 0], [1, 1], [1, 3]])  # rows of the distance matrix (primitive, obstacle)
     kept = dataclasses.replace(grid, pairs=pairs)
     some = CLEARANCE.rows(stage_state(problem, kept, C, 1.2))
     n_samples = every[2]
