@@ -13,6 +13,7 @@ from trajplan.plan.solution import Solution
 from trajplan.terms import DEFAULT_DPI, LIMIT_KINDS
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 
@@ -116,9 +117,22 @@ def with_style(draw: Callable[_P, _R]) -> Callable[_P, _R]:
 def text_width(text: str, size: float) -> float:
     """Width of one line of ``text`` in points at font size ``size`` (pt), without a renderer."""
     from matplotlib.font_manager import FontProperties
+
+    # The font is resolved from the rcParams in force (the family a user's style sets) and is part of the key, so
+    # that a cached width is always the width in the font the figure will draw with.
+    return _font_text_width(text, FontProperties(size=size))
+
+
+@functools.lru_cache(maxsize=4096)
+def _font_text_width(text: str, font: object) -> float:
+    """Width (pt) of ``text`` in ``font`` (a FontProperties, hashed by its family, style, weight and size).
+
+    fit_label, _truncate and the legend's columns measure the same joint names and notes again and again, in
+    every figure of a set; each measurement lays the glyphs out anew.
+    """
     from matplotlib.textpath import text_to_path
 
-    return text_to_path.get_text_width_height_descent(text, FontProperties(size=size), ismath=False)[0]
+    return text_to_path.get_text_width_height_descent(text, font, ismath=False)[0]
 
 
 def _truncate(text: str, width: float, size: float) -> str:
@@ -201,6 +215,70 @@ def panel_width(width: float, n_columns: int) -> float:
     return (width - _LEFT - _RIGHT - (n_columns - 1) * _COLUMN_GAP) / n_columns
 
 
+@functools.cache
+def _in_view_locator() -> type:
+    """The class of `_draw_in_view_ticks_only`'s locator (defined on first use: matplotlib is imported lazily)."""
+    from matplotlib.ticker import Locator
+
+    class InViewLocator(Locator):
+        """The ticks of ``locator`` that lie within the axis's view interval, or all of them when fewer than two do.
+
+        matplotlib draws only the ticks in the view, but it builds a Tick (two lines, a grid line and two texts) for
+        every location its locator returns, and a linear locator returns one beyond each end: a third of the set's
+        ticks, never drawn. The ticks drawn are the same: matplotlib keeps those within 1e-10 of the view, these
+        are kept within 1e-6. Their labels are the same too: ScalarFormatter takes its offset and power from the
+        ticks in the view only, and the decimals it needs for a grid of round steps do not depend on how many steps
+        it is given, as long as there are two (below two it reads the view's ends instead: then all are kept).
+        """
+
+        def __init__(self, locator: Locator) -> None:
+            self.locator = locator
+
+        def set_axis(self, axis: object) -> None:
+            super().set_axis(axis)
+            self.locator.set_axis(axis)
+
+        def set_params(self, **kwargs: object) -> None:
+            self.locator.set_params(**kwargs)
+
+        def __call__(self) -> np.ndarray:
+            return self._in_view(self.locator(), *self.axis.get_view_interval())
+
+        def tick_values(self, vmin: float, vmax: float) -> np.ndarray:
+            return self._in_view(self.locator.tick_values(vmin, vmax), vmin, vmax)
+
+        def nonsingular(self, v0: float, v1: float) -> tuple[float, float]:
+            return self.locator.nonsingular(v0, v1)
+
+        def view_limits(self, vmin: float, vmax: float) -> tuple[float, float]:
+            return self.locator.view_limits(vmin, vmax)
+
+        @staticmethod
+        def _in_view(locs: object, vmin: float, vmax: float) -> np.ndarray:
+            locs = np.asarray(locs)
+            low, high = min(vmin, vmax), max(vmin, vmax)
+            slack = 1e-6 * (high - low)
+            inside = locs[(locs >= low - slack) & (locs <= high + slack)]
+            return inside if inside.size >= 2 else locs
+
+    return InViewLocator
+
+
+def _draw_in_view_ticks_only(ax: Axes) -> None:
+    """Make ``ax`` (2-D, linear) build only the ticks it draws, and skip placing its x label (see below).
+
+    Both change no pixel; both save work that each draw repeats on every panel. A panel of these pages has no x
+    label of its own (the page has one, `page_figure`'s ``xlabel``): fixed coordinates for the empty label spare
+    matplotlib measuring the panel's x tick labels once more to place it. A scale set later (log) brings its
+    own locator, and `set_xticks` a fixed one.
+    """
+    for axis in (ax.xaxis, ax.yaxis):
+        locator = axis.get_major_locator()
+        if not isinstance(locator, _in_view_locator()):  # shared axes share one locator: wrap it once
+            axis.set_major_locator(_in_view_locator()(locator))
+    ax.xaxis.set_label_coords(0.5, 0.0)
+
+
 def page_figure(
     width: float,
     heights: list[float],
@@ -264,6 +342,9 @@ def page_figure(
             wspace=_COLUMN_GAP / panel_width(width, n_columns),
         ),
     )
+    if projection is None:
+        for ax in axes.flat:
+            _draw_in_view_ticks_only(ax)
     fig.suptitle("\n".join(title_lines), y=1.0 - _PAD / height, va="top")
     if labels:
         anchor = (0.5, 1.0 - (_PAD + title_height) / height)
