@@ -47,8 +47,15 @@ def plot_seconds(n_dof: int) -> float:
     return SECONDS_PER_PANEL * (8 * n_dof + 4)
 
 
+# zlib's level for PNG (Pillow's default: 6). PNG is lossless, so the level changes the file's size, never a pixel:
+# at 3 (zlib's fastest matching) the Panda's set of benchmarks/bench_plots.py encodes in 0.55 s of CPU instead
+# of 0.77 s, for files 16 % larger (2.47 MB for the nine figures instead of 2.14 MB); levels 1 and 2 are no faster.
+PNG_COMPRESS_LEVEL = 3
+
+
 @with_style
 def save_figure(fig: Figure, target: Path | IO[bytes], fmt: PlotFormat = "png", dpi: int = DEFAULT_DPI) -> None:
     """Render ``fig`` to a file or a binary stream in ``fmt`` (``dpi`` px per inch for PNG; SVG keeps its text as
     text), not atomically: see `write_plots`."""
-    fig.savefig(target, format=fmt, dpi=dpi)
+    options = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
+    fig.savefig(target, format=fmt, dpi=dpi, **options)
