@@ -33,9 +33,10 @@ def figures(solution: Solution, robot: RobotModel | None = None, arm: bool = Tru
     return result
 
 
-# s of CPU per panel of the set, drawn and rendered to PNG at 200 dpi: benchmarks/bench_plots.py measured 4.3 s for
-# the Panda's 60 panels (7 joints) on a 2-core machine; the panels' axes, ticks and texts are most of the time
-SECONDS_PER_PANEL = 0.072
+# s of CPU per panel of the set, drawn and rendered to PNG at 200 dpi: benchmarks/bench_plots.py measured 2.7 s for
+# the Panda's 60 panels (7 joints) on a 2-core machine (4.3 s before only the drawn ticks were built and PNG's
+# compression was lowered to level 3); the panels' axes, ticks and texts are most of the time
+SECONDS_PER_PANEL = 0.046
 
 
 def plot_seconds(n_dof: int) -> float:
