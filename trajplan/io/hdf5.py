@@ -24,6 +24,7 @@ from trajplan.io.toml_task import (
     MAX_POPULATION,
     MAX_REFINE_KNOTS,
     MAX_SAMPLES,
+    MAX_VIA_POINTS,
     task_document,
 )
 from trajplan.method.admissible import JointLimits, LimitUsage
@@ -169,7 +170,8 @@ _MOST = {
     # with knots inserted where the optimum switches, up to `trajplan.plan.refine.SWITCH_PIECES` times the pieces
     "/profile/ordinates": SWITCH_PIECES * (MAX_REFINE_KNOTS - 1) + 1,
     "/profile/knots": SWITCH_PIECES * (MAX_REFINE_KNOTS - 1) + 1,
-    "/profile/path_ordinates": MAX_REFINE_KNOTS,
+    # the search's path through its via points: path_knots − 1 pieces per segment between start, via points and goal
+    "/profile/path_ordinates": max(MAX_REFINE_KNOTS, (MAX_VIA_POINTS + 1) * (MAX_KNOTS - 1) + 1),
     "/profile/motion_ordinates": MAX_REFINE_KNOTS,
     "/files/robot": MAX_URDF_BYTES,
     "/files/limits": LIMITS_FILE_MAX_BYTES,

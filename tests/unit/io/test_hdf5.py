@@ -118,3 +118,16 @@ def test_a_profile_on_inserted_knots_keeps_them_and_uneven_knots_are_refused(
         f["profile/knots"][...] = stored
     with pytest.raises(InputError, match=r"/profile/knots: expected increasing ξ from 0 to 1"):
         read_solution(path)
+
+
+def test_the_searchs_path_through_many_via_points_reads_back(solution: Solution, tmp_path: Path) -> None:
+    # The search's composite profile with 64 via points and 5 path knots a segment has 65 × 4 + 1 = 261 path knots,
+    # more than a refinement spline's 257: it was written, then refused on reading (/profile/path_ordinates).
+    from trajplan.method.profile import CompositeProfile
+
+    n_dof = solution.profile.ordinates.shape[1]
+    path = np.linspace(0.0, 1.0, 65 * 4 + 1)[:, None] * np.ones(n_dof)
+    composite = CompositeProfile(path_ordinates=path, motion_ordinates=np.linspace(0.0, 1.0, 5), ends="velocity")
+    written = dataclasses.replace(solution, profile=composite)
+    read = read_solution(write_solution(tmp_path / "many.h5", written))
+    np.testing.assert_array_equal(read.profile.path_ordinates, path)
