@@ -114,9 +114,9 @@ HOSTILE: dict[str, tuple[Callable[[h5py.File, Path], None], str]] = {
         "/profile/path_ordinates: expected finite floats, 2 axes (the trajplan HDF5 layout), got text of shape (5, 2)",
     ),
     "NaN in ordinates": (_nan, "/profile/path_ordinates: expected finite numbers, got NaN or inf"),
-    "10^6 knots": (
+    "10^6 knots": (  # at most 64 via points, 64 knots a segment: 65 × 63 + 1
         _million_knots,
-        "/profile/path_ordinates: expected at most 257 along its first axis, got shape (1000000, 2)",
+        "/profile/path_ordinates: expected at most 4096 along its first axis, got shape (1000000, 2)",
     ),
     "@samples = 999999": (_samples, "/optimizer/@samples: expected an integer from 0 to 100001, got 999999"),
 }
