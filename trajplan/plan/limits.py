@@ -267,6 +267,15 @@ class Clearance(Limit):
         `distances`: a primitive's own displacement, the obstacles being fixed."""
         return step[..., None]
 
+    def least_along(
+        self, problem: Problem, spheres: Spheres, capsules: Capsules, reach: float, step: np.ndarray
+    ) -> np.ndarray:
+        """The least distance along each motion (n_pop,), m, at its samples and between them by the bound
+        (d₁ + d₂ − δ)/2, ``step`` δ (n_pop, n_samples − 1, n_p) each primitive's displacement between two samples:
+        exact where below ``reach``, ≥ ``reach`` elsewhere. The obstacles stand still, so the broad phase bounds runs
+        of samples at once (`least_along_motions`)."""
+        return least_along_motions(spheres, capsules, self.scene(problem).obstacles, reach, step)
+
     def rows(self, state: StageState) -> Rows:
         """Signed distance ≥ margin + CLEARANCE_PAD at every sample of a grid CLEARANCE_REFINE times denser than
         the torques'. The distances and their derivatives are exact (`scene_distance_jacobians`); between samples
@@ -445,6 +454,19 @@ class SelfClearance(Clearance):
         most the sum of their displacements (the sum of both levers)."""
         pairs = problem.self_collision.pairs
         return step[..., pairs[:, 0]] + step[..., pairs[:, 1]]
+
+    def least_along(
+        self, problem: Problem, spheres: Spheres, capsules: Capsules, reach: float, step: np.ndarray
+    ) -> np.ndarray:
+        """`Clearance.least_along` for the robot's own pairs: both bodies move, so every pair at every sample, exact
+        where it may come within reach + δ/2 (a pair farther than that at both ends of an interval keeps the margin
+        across it too; each sample's reach takes the larger δ of its two intervals)."""
+        widest = np.maximum(np.pad(step, ((0, 0), (1, 0), (0, 0))), np.pad(step, ((0, 0), (0, 1), (0, 0))))
+        widest, step = self.pair_steps(problem, widest), self.pair_steps(problem, step)  # per pair now
+        distance = self.distances(problem, spheres, capsules, reach + 0.5 * widest, neighbours=True)
+        bound = 0.5 * (distance[:, 1:] + distance[:, :-1] - step)
+        axes = tuple(range(1, distance.ndim))
+        return np.minimum(distance.min(axis=axes, initial=np.inf), bound.min(axis=axes, initial=np.inf))
 
     def listed(self, problem: Problem, near: np.ndarray) -> np.ndarray:
         return problem.self_collision.pairs[near]
@@ -636,17 +658,7 @@ def _clearance_deficit(problem: Problem, q: np.ndarray, pad: float, between: boo
             ],
             axis=-1,
         )  # (n_pop, n_samples - 1, n_p)
-        if type(limit) is Clearance:  # the obstacles stand still: their broad phase bounds runs of samples at once
-            low = least_along_motions(spheres, capsules, problem.scene.obstacles, reach, step)
-            return np.maximum(margin + pad - low, 0.0)
-        # A pair farther than reach + δ/2 at both ends of an interval keeps the margin across it too: each sample's
-        # reach, per primitive, takes the larger δ of its two intervals.
-        widest = np.maximum(np.pad(step, ((0, 0), (1, 0), (0, 0))), np.pad(step, ((0, 0), (0, 1), (0, 0))))
-        widest, step = limit.pair_steps(problem, widest), limit.pair_steps(problem, step)  # per pair now
-        distance = limit.distances(problem, spheres, capsules, reach + 0.5 * widest, neighbours=True)
-        bound = 0.5 * (distance[:, 1:] + distance[:, :-1] - step)
-        axes = tuple(range(1, distance.ndim))
-        low = np.minimum(distance.min(axis=axes, initial=np.inf), bound.min(axis=axes, initial=np.inf))
+        low = limit.least_along(problem, spheres, capsules, reach, step)
     else:
         distance = limit.distances(problem, spheres, capsules, reach)  # (n_pop, n_samples, n_p, n_o) or (…, m)
         low = distance.min(axis=tuple(range(1, distance.ndim)), initial=np.inf)
