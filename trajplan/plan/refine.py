@@ -68,6 +68,9 @@ from trajplan.terms import Ends
 
 FIRST_KNOTS = 9  # the first stage's knots per joint spline, ends included (8 pieces)
 SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on the constraint rows alike
+# of the largest diagonal entry: the least curvature `criterion_metric` gives a direction (no result of the thesis's
+# examples or a Panda changes between 1e-9 and 1e-6; at 1e-3 the Panda took 50 % more iterations)
+METRIC_FLOOR = 1e-6
 SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
 TIE = 1e-4  # relative J: first-stage optima this close are one (the first kept)
@@ -161,6 +164,33 @@ def stage_criterion(state: StageState) -> tuple[float, np.ndarray]:
     return state.T * mean, gradient
 
 
+def criterion_metric(state: StageState, scale: float, n_via: int) -> np.ndarray | None:
+    """The Gauss-Newton Hessian of J / scale over x at a stage's point, for SLSQP's start (`minimize_constrained`).
+
+    J's torque part is a sum of squares, T Σ_s w_s Σ_i e_si² with e = √β τ̄ and √(1-β) τ̄ q̇/v: its Gauss-Newton
+    Hessian is 2 T Σ_s w_s Σ_i ∇e_si ∇e_siᵀ (J's own scale; the curvature of T itself left out). None at α = 1,
+    where J = T is linear. Directions J does not curve in (the via points' ξ) get METRIC_FLOOR of its largest
+    diagonal entry.
+    """
+    problem = state.problem
+    alpha, beta = problem.alpha, problem.beta
+    if alpha >= 1:
+        return None
+    tau, dtau = state.tau_bar, state.dtau_bar
+    weights = 2.0 * (1 - alpha) * state.T / scale * state.grid.weights
+    metric = beta * np.einsum("s,siv,siw->vw", weights, dtau, dtau)
+    if beta < 1:
+        r, dr = state.linear(state.grid.basis[1], 1, problem.limits.velocity)
+        de = dtau * r[..., None] + tau[..., None] * dr
+        metric += (1 - beta) * np.einsum("s,siv,siw->vw", weights, de, de)
+    metric = np.pad(metric, (0, n_via))
+    diagonal = np.diag(metric)
+    if not np.max(diagonal) > 0:
+        return None
+    metric[np.diag_indices_from(metric)] = np.maximum(diagonal, METRIC_FLOOR * np.max(diagonal))
+    return metric
+
+
 def _group_ids(sizes: list[tuple[int, int]]) -> np.ndarray:
     """Number the row blocks of the families in order: (rows, block length) per family → a group id per row."""
     ids, first = [], 0
@@ -236,8 +266,9 @@ def optimise_stage(
         scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
         model = stage_model(problem, grid, start, goal, scale, n_via)
         restore = bool(families) or n_via > 0
+        metric = criterion_metric(stage_state(problem, grid, ordinates, T, via_xi), scale, n_via)
         if free is None:
-            result = _stage_optimum(model, x0, lower, upper, max_iterations, restore)
+            result = _stage_optimum(model, x0, lower, upper, max_iterations, restore, metric)
         else:
             kept = np.concatenate(
                 [
@@ -246,7 +277,13 @@ def optimise_stage(
                 ]
             )
             part = _stage_optimum(
-                restricted(model, x0, kept), x0[kept], lower[kept], upper[kept], max_iterations, restore
+                restricted(model, x0, kept),
+                x0[kept],
+                lower[kept],
+                upper[kept],
+                max_iterations,
+                restore,
+                None if metric is None else metric[np.ix_(kept, kept)],
             )
             x = x0.copy()
             x[kept] = part.x
@@ -271,9 +308,16 @@ def optimise_stage(
 
 
 def _stage_optimum(
-    model: Model, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iterations: int, restore: bool
+    model: Model,
+    x0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_iterations: int,
+    restore: bool,
+    metric: np.ndarray | None = None,
 ) -> LocalResult:
-    """SLSQP on J from x0, or from the feasible point nearest to it where x0 breaks a constraint (``restore``)."""
+    """SLSQP on J from x0, or from the feasible point nearest to it where x0 breaks a constraint (``restore``); with
+    J's ``metric`` as its Hessian's start where given (`criterion_metric`)."""
     restored = nearest_feasible(model, x0, lower, upper, max_iterations) if restore else x0
     if restored is None:  # no feasible point near this seed: SLSQP on J would wander as long and end there too
         values = model(x0)
@@ -281,7 +325,14 @@ def _stage_optimum(
             x0, values.value, constraint_violation(values), 0, 1, 0, "infeasible", "no feasible point found"
         )
     return minimize_constrained(
-        model, restored, lower, upper, max_iterations=max_iterations, tolerance=SQP_TOLERANCE, screen=SCREEN
+        model,
+        restored,
+        lower,
+        upper,
+        max_iterations=max_iterations,
+        tolerance=SQP_TOLERANCE,
+        screen=SCREEN,
+        metric=metric,
     )
 
 
@@ -393,10 +444,10 @@ def refine_profile(
         # under jerk limits is bang-bang in the jerk, and a uniform spline can switch only at its knots (the Panda's
         # T was 3.5 % above Ruckig's at 17 uniform knots and 0.6 % at 65; inserting knots into the switching pieces
         # alone reaches 65 knots' T with 37 of them).
-        # Only for minimum time: with α < 1 the integral of τ² smooths the optimum, and the rounds cost more than they
-        # gain (the Panda at α = 0.5: 1.6 % lower J for 40 s more, its stages at the iteration limit). Not with via
-        # points either: with 64 of them the inserted knots' optimum failed the dense re-check, and the search's
-        # profile was kept instead (T 22.6 s against 3.8 s).
+        # Only for minimum time: with α < 1 the rounds cost more than they gain (the Panda at α = 0.5, with
+        # `criterion_metric`: J 1.9 % lower in 10 s instead of 2.6 s, 2.1 % lower in 18 s with 3 kg; 0.2 s an
+        # iteration at 65 knots). Not with via points either: with 64 of them the inserted knots' optimum failed the
+        # dense re-check, and the search's profile was kept instead (T 22.6 s against 3.8 s).
         inserting = not converged and problem.alpha == 1 and problem.via is None
         gains = [gain]  # the uniform stages' last, then each round's
         for _ in range(switch_rounds if inserting else 0):
@@ -518,18 +569,19 @@ def rest_idle_joints(
     With α = 1 the search's profiles let such a joint wander at no cost, and the refinement, which follows J's
     gradient, has no reason to bring it back; a gain in J below 0.1 % is no reason to move either (an engineer
     reads a wrist that swings out and back as a fault). Checked on the stage's own rows (every limit's,
-    `trajplan.plan.limits.LIMITS`) at T and at T (1 + IDLE_COST); the caller's dense check follows.
+    `trajplan.plan.limits.LIMITS`) at T and at T stretched by up to IDLE_COST (SLSQP meets its rows to SQP_TOLERANCE:
+    a row it left at 1 + 3e-7 is met by a stretch of 1e-6); the caller's dense check follows.
     """
     held = hold_still(problem, C)
     if np.array_equal(held, C):
         return C, T, J
     grid = stage_grid(C.shape[0] if knots is None else knots, min_samples, problem.ends)
-    for duration in (T, T * (1 + IDLE_COST)):
+    for duration in T * (1 + np.array([0.0, 1e-6, 1e-5, 1e-4, IDLE_COST])):
         state = stage_state(problem, grid, held, duration, via_xi)
         rows = np.concatenate([limit.rows(state)[0] for limit in LIMITS])
         J_held = stage_criterion(state)[0]
         if rows.min() >= -FEASIBLE and J_held <= J * (1 + IDLE_COST):
-            return held, duration, J_held
+            return held, float(duration), J_held
     return C, T, J
 
 

@@ -73,3 +73,50 @@ def test_an_infeasible_problem_is_reported_as_such() -> None:
     result = minimize_constrained(model, np.zeros(1), np.full(1, -np.inf), np.full(1, np.inf))
     assert result.status == "infeasible"
     assert result.violation >= 1.0 - 1e-9
+
+
+def _scaled_quadratic(a: np.ndarray, centre: np.ndarray, normal: np.ndarray, offset: float):
+    """min Σ aᵢ (xᵢ - cᵢ)² subject to normal @ x ≤ offset, as a model."""
+
+    def model(x: np.ndarray) -> ModelValues:
+        return ModelValues(
+            value=float(a @ (x - centre) ** 2),
+            gradient=2.0 * a * (x - centre),
+            inequality=np.array([offset - normal @ x]),
+            inequality_jacobian=-normal[None],
+            equality=np.zeros(0),
+            equality_jacobian=np.zeros((0, x.size)),
+        )
+
+    return model
+
+
+def test_a_metric_starts_slsqp_at_the_hessian_and_keeps_the_bounds() -> None:
+    # Curvatures 1 to 10⁶ over 12 variables, the halfspace Σx ≤ 1 and the bound x₀ ≥ 0.5, which binds. KKT, with
+    # x₀ = 0.5 and λ the halfspace's multiplier: xᵢ = cᵢ - λ / (2 aᵢ) for i ≥ 1, Σx = 1, so
+    # λ = (Σ_{i≥1} cᵢ + 0.5 - 1) / Σ_{i≥1} 1/(2 aᵢ).
+    n = 12
+    a, centre, normal = np.logspace(0, 6, n), np.full(n, 0.3), np.ones(n)
+    lam = (np.sum(centre[1:]) + 0.5 - 1.0) / np.sum(0.5 / a[1:])
+    expected = np.concatenate([[0.5], centre[1:] - lam / (2 * a[1:])])
+    assert centre[0] - lam / (2 * a[0]) < 0.5  # the bound binds
+    lower, upper = np.concatenate([[0.5], np.full(n - 1, -np.inf)]), np.full(n, np.inf)
+    model = _scaled_quadratic(a, centre, normal, 1.0)
+    x0 = np.ones(n)
+    plain = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf)
+    scaled = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf, metric=np.diag(2 * a))
+    np.testing.assert_allclose(scaled.x, expected, rtol=0, atol=1e-9)
+    assert scaled.x[0] >= 0.5 - 1e-12 and scaled.violation <= 1e-12
+    np.testing.assert_allclose(plain.x, expected, rtol=0, atol=1e-6)
+    # with the exact Hessian SLSQP's first QP is the problem itself; the iterations after it are its stop test
+    # (8 here against 25 from the identity)
+    assert 2 * scaled.iterations < plain.iterations
+
+
+def test_a_metric_that_is_not_positive_definite_is_ignored() -> None:
+    a, centre = np.array([1.0, 4.0]), np.array([2.0, 2.0])
+    model = _scaled_quadratic(a, centre, np.array([1.0, 1.0]), 2.0)
+    bounds = np.full(2, -np.inf), np.full(2, np.inf)
+    plain = minimize_constrained(model, np.zeros(2), *bounds, tolerance=1e-14)
+    odd = minimize_constrained(model, np.zeros(2), *bounds, tolerance=1e-14, metric=np.diag([1.0, -1.0]))
+    np.testing.assert_array_equal(odd.x, plain.x)

@@ -248,3 +248,50 @@ def test_a_model_restricted_to_some_variables_is_the_model_with_the_others_held(
     np.testing.assert_array_equal(a.inequality, b.inequality)
     np.testing.assert_array_equal(a.gradient, b.gradient[free])
     np.testing.assert_array_equal(a.inequality_jacobian.toarray(), b.inequality_jacobian.toarray()[:, free])
+
+
+@pytest.mark.parametrize("task", ["ex3-planar3r-alpha0.3-beta0.5", "ex1-ibm7535-alpha0.5"])
+def test_the_criterion_metric_is_gauss_newton_of_the_torque_residuals(task: str) -> None:
+    from data import bound_problem
+
+    from trajplan.plan.refine import criterion_metric
+    from trajplan.plan.stage import stage_state
+
+    # J = T (α + (1-α) Σ_s w_s Σ_i e_si²), e = (√β τ̄, √(1-β) τ̄ q̇/v): its Gauss-Newton Hessian over x with T's own
+    # factor held is 2 (1-α) T Σ_s w_s J_sᵀ J_s, J_s the residuals' Jacobian, here by central differences of the
+    # residuals themselves (not of `StageState.dtau_bar`, which the metric is made of).
+    problem = bound_problem(ROOT / "tasks" / "thesis" / f"{task}.toml")
+    grid = stage_grid(9, 41, problem.ends)
+    seed = _smooth_seed(problem)
+    seed[1:-1] += np.random.default_rng(5).normal(0.0, 0.05, seed[1:-1].shape)
+    T, scale, n_dof = 1.9, 2.5, seed.shape[1]
+    x = np.concatenate([seed[1:-1].ravel(), [T]])
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        C = np.concatenate([seed[:1], x[:-1].reshape(-1, n_dof), seed[-1:]])
+        state = stage_state(problem, grid, C, float(x[-1]))
+        power = state.tau_bar * (grid.basis[1] @ C) / (x[-1] * problem.limits.velocity)
+        return np.concatenate([np.sqrt(problem.beta) * state.tau_bar, np.sqrt(1 - problem.beta) * power], axis=1)
+
+    step = 1e-6
+    jacobian = np.stack(
+        [(residuals(x + step * e) - residuals(x - step * e)) / (2 * step) for e in np.eye(x.size)], axis=-1
+    )
+    expected = 2 * (1 - problem.alpha) * T / scale * np.einsum("s,siv,siw->vw", grid.weights, jacobian, jacobian)
+    metric = criterion_metric(stage_state(problem, grid, seed, T), scale, n_via=0)
+    # central differences: truncation ~step² and rounding ~1e-16/step, relative to the largest entry; no entry of
+    # these problems is below the floor (1e-6 of the largest diagonal)
+    np.testing.assert_allclose(metric, expected, rtol=0, atol=1e-6 * np.max(np.abs(expected)))
+    assert np.min(np.diag(expected)) > 1e-6 * np.max(np.diag(expected))
+    with_via = criterion_metric(stage_state(problem, grid, seed, T), scale, n_via=2)
+    np.testing.assert_array_equal(with_via[:-2, :-2], metric)
+    np.testing.assert_array_equal(with_via[-2:, -2:], 1e-6 * np.max(np.diag(metric)) * np.eye(2))
+
+
+def test_at_alpha_one_there_is_no_criterion_metric(tmp_path: Path) -> None:
+    from trajplan.plan.refine import criterion_metric
+    from trajplan.plan.stage import stage_state
+
+    problem = one_joint_problem(tmp_path, CLOSED_FORMS[0][0])
+    state = stage_state(problem, stage_grid(9, 41, problem.ends), _smooth_seed(problem), 2.0)
+    assert criterion_metric(state, 1.0, n_via=0) is None and "dtau_bar" not in vars(state)
