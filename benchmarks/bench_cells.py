@@ -6,6 +6,16 @@ Run: ``python benchmarks/bench_cells.py DIR [--timeout S] [NAME_SUBSTRING ...]``
 (``python -c``), so its peak resident size is its own; the machine's load is printed before and after, since the
 times depend on it. No assertions: the tests check the numbers, this measures.
 
+Beside trajplan's T stands TOPP-RA's (a test extra): the time-optimal timing of the planner's own path, as MoveIt
+would time it. The path is the first way around the obstacles that trajplan's planner finds for the solve
+(`trajplan.plan.route`, RRT-Connect then shortcuts, the solve's own random stream), or the straight line where that is
+clear, interpolated through its waypoints by a cubic spline (`toppra.SplineInterpolator` over the joint-space arc
+length) and timed under the same velocity, acceleration and effort limits (effort through trajplan's own inverse
+dynamics, Coulomb friction as TOPP-RA's own term; viscous friction, which TOPP-RA's torque form cannot hold, left
+out). TOPP-RA has no jerk limit, so its T is optimistic against trajplan's, which keeps the jerk limits too; and
+its spline between the waypoints is not re-checked for collisions. trajplan's T is below it where optimising the
+path pays.
+
 With ``--robot URDF``, DIR is a folder of MoveIt problems instead (MotionBenchMaker's layout: ``<scene>/requestNNNN
 .yaml`` beside ``<scene>/sceneNNNN.yaml``, searched recursively), each solved as ``trajplan solve --request --scene
 --robot --margin M`` would (``--margin``, default 0: a grasp's goal nearly touches its object).
@@ -28,6 +38,43 @@ warnings.simplefilter("ignore")
 import trajplan
 from trajplan.plan.solve import reuse_freed_memory
 reuse_freed_memory()
+
+
+def toppra_duration(problem, seed):
+    import numpy as np
+    import toppra
+    from toppra import algorithm, constraint
+    from trajplan.plan.route import routes_around
+    from trajplan.plan.solve import ROUTE_STREAM
+    from trajplan.robot.dynamics import inverse_dynamics
+
+    routes = routes_around(problem, np.random.default_rng([seed, ROUTE_STREAM]))
+    if routes is None:
+        waypoints = np.array([problem.start, problem.goal])
+    elif not routes:
+        return None
+    else:
+        segments = routes[0].segments
+        waypoints = np.concatenate([segments[0], *(segment[1:] for segment in segments[1:])])
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
+    keep = np.concatenate([[True], np.diff(length) > 1e-9])
+    path = toppra.SplineInterpolator(length[keep] / length[-1], waypoints[keep])
+    limits, model = problem.limits, problem.robot
+    both = lambda x: np.column_stack([-x, x]).clip(-1e12, 1e12)  # TOPP-RA takes no infinite bound
+    coulomb = np.asarray(model.coulomb, dtype=float)
+
+    def rigid(q, qd, qdd):  # the torque TOPP-RA expects: without Coulomb's term (its own) and viscous friction
+        return inverse_dynamics(model, q, qd, qdd, problem.gravity) - coulomb * np.sign(qd) - model.viscous * qd
+
+    constraints = [
+        constraint.JointVelocityConstraint(both(limits.velocity)),
+        constraint.JointAccelerationConstraint(both(limits.acceleration)),
+        constraint.JointTorqueConstraint(rigid, both(limits.effort), coulomb),
+    ]
+    trajectory = algorithm.TOPPRA(constraints, path, parametrizer="ParametrizeConstAccel").compute_trajectory()
+    return None if trajectory is None else float(trajectory.duration)
+
+
 if len(sys.argv) > 2:  # a MoveIt problem: request, scene, robot, margin
     from trajplan.io.toml_task import moveit_task, with_task_overrides
     task = moveit_task(sys.argv[1], sys.argv[3], sys.argv[2])
@@ -43,7 +90,7 @@ if result.success:
     out |= {"T": result.T, "ok": check.ok, "problems": list(check.problems[:2]),
             "clearance": None if result.clearance is None else result.clearance.distance,
             "search": result.history.search_time, "stages": len(result.history.stages),
-            "route": result.history.route_time}
+            "route": result.history.route_time, "toppra": toppra_duration(result.problem, result.settings.seed)}
 else:
     out |= {"reason": result.reason[:120]}
 print(json.dumps(out))
@@ -65,9 +112,10 @@ def _problems(folder: Path, robot: Path | None, margin: float) -> list[tuple[str
 def main(folder: Path, selection: list[str], timeout: float, robot: Path | None = None, margin: float = 0.0) -> None:
     tasks = [(n, a) for n, a in _problems(folder, robot, margin) if not selection or any(s in n for s in selection)]
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
-    header = ("T [s]", "verify", "clear [m]", "wall [s]", "search", "route", "RSS")
-    print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, (8, 7, 10, 9, 7, 6, 8))))
-    solved = 0
+    header = ("T [s]", "TOPP-RA", "verify", "clear [m]", "wall [s]", "search", "route", "RSS")
+    widths = (8, 8, 7, 10, 9, 7, 6, 8)
+    print(f"{'task':34} {'outcome':10} " + " ".join(f"{h:>{w}}" for h, w in zip(header, widths)))
+    solved, ratios = 0, []
     for name, arguments in tasks:
         started = time.perf_counter()
         try:
@@ -86,15 +134,20 @@ def main(folder: Path, selection: list[str], timeout: float, robot: Path | None 
         if r["success"]:
             solved += r["ok"]
             clearance = "-" if r["clearance"] is None else f"{r['clearance']:.4f}"
+            topp = "-" if r["toppra"] is None else f"{r['toppra']:.4f}"
+            if r["toppra"] is not None:
+                ratios.append(r["T"] / r["toppra"])
             print(
-                f"{name:34} {'solved':10} {r['T']:8.4f} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
+                f"{name:34} {'solved':10} {r['T']:8.4f} {topp:>8} {str(r['ok']):>7} {clearance:>10} {r['wall']:9.1f} "
                 f"{r['search']:7.1f} {r['route']:6.1f} {rss:>8}"
             )
         else:
-            blank = f"{'':>8} {'':>7} {'':>10}"
+            blank = f"{'':>8} {'':>8} {'':>7} {'':>10}"
             print(f"{name:34} {'infeasible':10} {blank} {r['wall']:9.1f} {'':>7} {'':>6} {rss:>8}")
             print(f"    {r['reason']}")
     print(f"solved and verified: {solved} of {len(tasks)}")
+    if ratios:
+        print(f"T / T_TOPP-RA: median {sorted(ratios)[len(ratios) // 2]:.4f} over {len(ratios)} solved")
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
 
 
