@@ -18,7 +18,9 @@ path pays.
 
 With ``--robot URDF``, DIR is a folder of MoveIt problems instead (MotionBenchMaker's layout: ``<scene>/requestNNNN
 .yaml`` beside ``<scene>/sceneNNNN.yaml``, searched recursively), each solved as ``trajplan solve --request --scene
---robot --margin M`` would (``--margin``, default 0: a grasp's goal nearly touches its object).
+--robot --margin M`` would (``--margin``, default 0: a grasp's goal nearly touches its object), with ``--limits
+joint_limits.yaml`` as the task's ``limits_file`` where given (the spherized URDFs carry no acceleration or jerk
+limits: without them a Panda's optimum is set by its torques).
 """
 
 from __future__ import annotations
@@ -75,10 +77,10 @@ def toppra_duration(problem, seed):
     return None if trajectory is None else float(trajectory.duration)
 
 
-if len(sys.argv) > 2:  # a MoveIt problem: request, scene, robot, margin
+if len(sys.argv) > 2:  # a MoveIt problem: request, scene, robot, margin[, joint_limits.yaml]
     from trajplan.io.toml_task import moveit_task, with_task_overrides
     task = moveit_task(sys.argv[1], sys.argv[3], sys.argv[2])
-    task = with_task_overrides(task, collision={"margin": float(sys.argv[4])})
+    task = with_task_overrides(task, collision={"margin": float(sys.argv[4])}, limits_file=(sys.argv[5:] or [None])[0])
 else:
     task = trajplan.load_task(sys.argv[1])
 started = time.perf_counter()
@@ -97,7 +99,9 @@ print(json.dumps(out))
 """
 
 
-def _problems(folder: Path, robot: Path | None, margin: float) -> list[tuple[str, list[str]]]:
+def _problems(
+    folder: Path, robot: Path | None, margin: float, limits: Path | None = None
+) -> list[tuple[str, list[str]]]:
     """(name, arguments of the one-solve script) of every task file, or with ``robot`` every MoveIt problem."""
     if robot is None:
         return [(p.stem, [str(p)]) for p in sorted(folder.glob("*.toml"))]
@@ -105,12 +109,21 @@ def _problems(folder: Path, robot: Path | None, margin: float) -> list[tuple[str
     for request in sorted(folder.rglob("request*.yaml")):
         scene = request.with_name(request.name.replace("request", "scene"))
         name = f"{request.parent.name}-{request.stem.removeprefix('request')}"
-        problems.append((name, [str(request), str(scene), str(robot.resolve()), str(margin)]))
+        extra = [] if limits is None else [str(limits.resolve())]
+        problems.append((name, [str(request), str(scene), str(robot.resolve()), str(margin), *extra]))
     return problems
 
 
-def main(folder: Path, selection: list[str], timeout: float, robot: Path | None = None, margin: float = 0.0) -> None:
-    tasks = [(n, a) for n, a in _problems(folder, robot, margin) if not selection or any(s in n for s in selection)]
+def main(
+    folder: Path,
+    selection: list[str],
+    timeout: float,
+    robot: Path | None = None,
+    margin: float = 0.0,
+    limits: Path | None = None,
+) -> None:
+    problems = _problems(folder, robot, margin, limits)
+    tasks = [(n, a) for n, a in problems if not selection or any(s in n for s in selection)]
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min)")
     header = ("T [s]", "TOPP-RA", "verify", "clear [m]", "wall [s]", "search", "route", "RSS")
     widths = (8, 8, 7, 10, 9, 7, 6, 8)
@@ -158,5 +171,8 @@ if __name__ == "__main__":
     parser.add_argument("--timeout", type=float, default=900.0, help="s per task (default 900)")
     parser.add_argument("--robot", type=Path, help="the robot's URDF: DIR holds MoveIt problems, not task files")
     parser.add_argument("--margin", type=float, default=0.0, help="m, with --robot (default 0)")
+    parser.add_argument(
+        "--limits", type=Path, help="with --robot: a MoveIt joint_limits.yaml (the robot's published limits)"
+    )
     args = parser.parse_args()
-    main(args.folder, args.names, args.timeout, args.robot, args.margin)
+    main(args.folder, args.names, args.timeout, args.robot, args.margin, args.limits)

@@ -219,6 +219,8 @@ def run_job(job: Job) -> RunResult:
                 T=solution.T,
                 J=solution.J,
                 binding=solution.binding,
+                clearance=_distance(solution.clearance),
+                self_clearance=_distance(solution.self_clearance),
                 evaluations=solution.history.evaluations,
                 wall_time=wall_time,
                 reference_source=ref.source if ref else "",
@@ -277,6 +279,11 @@ def discard_leftovers(job: Job) -> None:
         for pattern in (f".{folder.name}.*.partial", f".{folder.name}.*.old"):
             for leftover in folder.parent.glob(pattern):
                 shutil.rmtree(leftover, ignore_errors=True)
+
+
+def _distance(closest: object) -> float:
+    """A closest approach's signed distance in m (`trajplan.robot.collision.ClosestApproach`), nan where none."""
+    return float("nan") if closest is None else float(closest.distance)
 
 
 def completed_result(job: Job) -> RunResult | None:

@@ -43,6 +43,8 @@ class RunResult:
     T: float = float("nan")
     J: float = float("nan")
     binding: str = ""
+    clearance: float = float("nan")  # m, the closest approach to an obstacle over the trajectory (nan: no obstacles)
+    self_clearance: float = float("nan")  # m, between the robot's own bodies (nan: self-collision not checked)
     evaluations: int = 0
     wall_time: float = 0.0  # s, in the worker, from receiving the job to its solution (writing excluded)
     reference_source: str = ""
@@ -66,6 +68,8 @@ SUMMARY_COLUMNS = (
     "T",
     "J",
     "binding",
+    "clearance",
+    "self_clearance",
     "runs",
     "J_best",
     "J_median",
@@ -119,6 +123,8 @@ def summary_rows(results: Iterable[RunResult]) -> list[dict[str, object]]:
                 "T": best.T,
                 "J": best.J,
                 "binding": best.binding,
+                "clearance": _given(best.clearance),
+                "self_clearance": _given(best.self_clearance),
                 "runs": len(runs),
                 "J_best": values[0],
                 "J_median": median,
@@ -134,6 +140,10 @@ def summary_rows(results: Iterable[RunResult]) -> list[dict[str, object]]:
             }
         )
     return rows
+
+
+def _given(value: float) -> float | None:
+    return None if value != value else value  # nan: not measured, an empty cell
 
 
 def _cell(value: object) -> str:

@@ -139,3 +139,17 @@ def test_terminal_table_columns_line_up_and_cut_what_does_not_fit() -> None:
     ]
     narrow = summary_table(summary_rows([_ok("x" * 80, 0, 0.5, T=1.0)]), width=60).splitlines()
     assert max(map(len, narrow)) <= 60 and narrow[1].startswith("x" * 30) and "…" in narrow[1]
+
+
+def test_the_best_runs_closest_approaches_are_columns_and_empty_where_none() -> None:
+    runs = [
+        _ok("cell", 0, 0.40, clearance=0.004, self_clearance=0.031),
+        _ok("cell", 1, 0.35, clearance=0.0021, self_clearance=0.027),
+        _ok("free", 0, 1.0),
+    ]
+    cell, free = summary_rows(runs)
+    assert (cell["clearance"], cell["self_clearance"]) == (0.0021, 0.027)  # run 1's, the best J
+    table = list(csv.DictReader(io.StringIO(summary_csv([cell, free]))))
+    assert (table[0]["clearance"], table[0]["self_clearance"]) == ("0.0021", "0.027")
+    assert (table[1]["clearance"], table[1]["self_clearance"]) == ("", "")
+    assert "| 0.0021 | 0.027 |" in summary_markdown([cell])
