@@ -20,7 +20,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("files", ["files"]),  # a user's input file opened and read, bounded
     ("terms", ["terms"]),
     ("method", ["profile", "admissible", "criterion", "chromosome", "genetic", "local"]),
-    ("robot", ["model", "chain", "urdf", "dynamics", "collision"]),
+    ("robot", ["model", "spheres", "chain", "urdf", "meshes", "dynamics", "collision"]),
     ("problem", ["spec", "scene", "bind"]),
     ("plan", ["solution", "stage", "limits", "evaluate", "route", "refine", "solve", "budget", "verify"]),
     ("plots", ["style", "series", "arm", "figures"]),
@@ -32,7 +32,8 @@ LAYERS: list[tuple[str, list[str]]] = [
 ]
 # third-party library → the packages (or modules) that may import it (numpy and scipy: anywhere)
 RESTRICTED = {
-    "yourdfpy": {"robot.urdf", "robot.chain"},
+    "yourdfpy": {"robot.urdf", "robot.chain", "robot.meshes"},  # meshes: its filename resolution
+    "trimesh": {"robot.spheres", "robot.meshes"},  # comes with yourdfpy: reading meshes, splitting triangles
     "lxml": {"robot.urdf", "io.moveit"},  # the URDF, and the SRDF beside MoveIt's other files
     "h5py": {"io.hdf5"},
     "matplotlib": {"plots", "facade"},  # the facade names Figure for its type hints only

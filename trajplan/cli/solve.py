@@ -321,6 +321,25 @@ def _print_limit_sources(problem: Problem) -> None:
         for link, geometry in problem.link_geometry:
             typer.echo(f"  link {link}: {geometry}")
     _print_self_collision(problem)
+    _print_fits(problem)
+
+
+def _print_fits(problem: Problem) -> None:
+    """The spheres fitted to mesh-only links, as ``[[collision.link]]`` tables a task can take (to edit them)."""
+    from trajplan.problem.scene import fit_summary
+
+    if not problem.fits:
+        return
+    if problem.scene is None:  # self-collision alone: the obstacles' listing above did not name them
+        for fit in problem.fits:
+            typer.echo(f"  link {fit.link}: {fit_summary(fit)}")
+    typer.echo("fitted spheres, as [[collision.link]] tables a task may take (x, y, z, r in the link's frame, m):")
+    for fit in problem.fits:
+        # centres to the µm and radii rounded up past the centres' rounding (√3 · 0.5 µm): still a cover
+        rows = ", ".join(
+            f"[{x:.6f}, {y:.6f}, {z:.6f}, {math.ceil((r + 1e-6) * 1e6) / 1e6:.6f}]" for x, y, z, r in fit.spheres
+        )
+        typer.echo(f'[[collision.link]]\nname = "{fit.link}"\nspheres = [{rows}]')
 
 
 def _print_self_collision(problem: Problem) -> None:

@@ -35,6 +35,7 @@ from trajplan.plan.solution import History, RefinementStage, Solution, SolveSett
 from trajplan.problem.bind import Problem
 from trajplan.problem.spec import Reference
 from trajplan.robot.collision import ClosestApproach
+from trajplan.robot.meshes import fits_to_json
 from trajplan.robot.urdf import MAX_URDF_BYTES
 from trajplan.terms import ENDS, LIMIT_KINDS, VERSION
 
@@ -118,6 +119,7 @@ _LAYOUT: dict[str, tuple[str, int]] = {
     "/files/scene": ("bytes", 1),
     "/files/request": ("bytes", 1),
     "/files/srdf": ("bytes", 1),
+    "/files/mesh_spheres": ("bytes", 1),
     "/profile/ordinates": ("finite", 2),
     "/profile/path_ordinates": ("finite", 2),
     "/profile/motion_ordinates": ("finite", 1),
@@ -178,6 +180,7 @@ _MOST = {
     "/files/scene": MAX_INPUT_BYTES,
     "/files/request": MAX_INPUT_BYTES,
     "/files/srdf": MAX_INPUT_BYTES,
+    "/files/mesh_spheres": MAX_INPUT_BYTES,
     "/optimizer/@samples": MAX_SAMPLES,
     "/optimizer/@dense_samples": _MAX_DENSE,
     "/optimizer/@population": MAX_POPULATION,
@@ -422,6 +425,8 @@ def _write(f: h5py.File, s: Solution) -> None:
         source = getattr(task, read, None)
         if source is not None and source.data:
             stored.create_dataset(name, data=np.frombuffer(source.data, dtype=np.uint8))
+    if s.problem is not None and s.problem.fits:  # the meshes are not stored: their spheres are what was solved with
+        stored.create_dataset("mesh_spheres", data=np.frombuffer(fits_to_json(s.problem.fits), dtype=np.uint8))
     profile = f.create_group("profile")
     if isinstance(s.profile, SplineProfile):
         profile.attrs["kind"] = "spline"

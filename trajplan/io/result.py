@@ -23,6 +23,7 @@ from trajplan.plan.solution import Solution
 from trajplan.plan.verify import Verification, verify_solution
 from trajplan.plots.figures import figures, save_figure
 from trajplan.problem.bind import Problem, build_problem, load_task_robot
+from trajplan.robot.meshes import fits_from_json
 from trajplan.robot.model import RobotModel
 from trajplan.terms import DEFAULT_DPI, VERSION
 
@@ -46,6 +47,7 @@ def bind_stored(
     with the solve's), else from the bytes the result stores (``files``: "robot", "limits", and MoveIt's "scene",
     "request" and "srdf"), so that a result travels without the files it was solved from. ``robot_file``: another
     copy of the URDF to bind to instead (its SHA-256 is then compared with the solve's by `verify` and `export`).
+    Spheres fitted to mesh-only links are the stored ones ("mesh_spheres"), not refitted: the meshes are not stored.
 
     Raises
     ------
@@ -77,7 +79,13 @@ def bind_stored(
             task = dataclasses.replace(task, robot_path=Path(robot_file).resolve())
         if robot is None:
             robot = load_task_robot(task)
-    return build_problem(task, robot)
+    stored_fits = None
+    if "mesh_spheres" in files:  # the spheres solved with, as they were: the meshes may have moved or changed since
+        try:
+            stored_fits = fits_from_json(files["mesh_spheres"])
+        except ValueError as err:
+            raise KeyError("/files/mesh_spheres") from err  # `read_stored` names the item of the layout
+    return build_problem(task, robot, stored_fits)
 
 
 def read_solution(

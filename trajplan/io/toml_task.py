@@ -73,6 +73,7 @@ from trajplan.problem.spec import (
     ViaPoint,
     obstacle_size,
 )
+from trajplan.robot.meshes import DEFAULT_MESH_SPHERES, MAX_MESH_SPHERES
 from trajplan.terms import DEFAULT_ENDS, GRAVITY, PLOT_FORMATS, Ends, PlotFormat, Survival
 
 if sys.version_info >= (3, 11):
@@ -557,14 +558,20 @@ def _obstacles(doc: Mapping[str, Any], path: Path) -> tuple[Obstacle, ...]:
 
 def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
     """``[collision]``: ``margin`` (m, ≥ 0), ``self`` (true/false: self-collision; default: on with an SRDF) and
-    ``[[collision.link]]`` spheres (name, spheres = [[x, y, z, r], …])."""
-    check_keys(table, ("margin", "self", "link"), "collision", path)
+    ``mesh_spheres`` (1 to MAX_MESH_SPHERES: the most spheres fitted to a mesh-only link) and ``[[collision.link]]``
+    spheres (name, spheres = [[x, y, z, r], …])."""
+    check_keys(table, ("margin", "self", "mesh_spheres", "link"), "collision", path)
     self_collision = boolean_field(table, "self", "collision.self", path) if "self" in table else None
     margin = DEFAULT_MARGIN
     if "margin" in table:
         margin = number_field(
             table["margin"], "collision.margin", path, lambda v: 0 <= v < math.inf, "a finite number ≥ 0 (m)"
         )
+    most = DEFAULT_MESH_SPHERES
+    if "mesh_spheres" in table:
+        most = table["mesh_spheres"]
+        if not (isinstance(most, int) and not isinstance(most, bool) and 1 <= most <= MAX_MESH_SPHERES):
+            raise TaskError(path, "collision.mesh_spheres", f"an integer from 1 to {MAX_MESH_SPHERES}", shorten(most))
     links, named = [], set()
     for k, entry in enumerate(array_of_tables(table, "link", "collision.link", path, MAX_OBSTACLES)):
         field_ = f"collision.link[{k}]"
@@ -596,7 +603,7 @@ def _collision(table: Mapping[str, Any], path: Path) -> CollisionSettings:
             )
         spheres.setflags(write=False)
         links.append(LinkSpheres(field=field_, name=name, spheres=spheres))
-    return CollisionSettings(margin=margin, links=tuple(links), self_collision=self_collision)
+    return CollisionSettings(margin=margin, links=tuple(links), self_collision=self_collision, mesh_spheres=most)
 
 
 def _payload(doc: Mapping[str, Any], path: Path) -> Payload | None:
@@ -785,6 +792,8 @@ def task_document(task: Task) -> dict[str, Any]:
     doc["collision"] = {"margin": collision.margin}
     if collision.self_collision is not None:
         doc["collision"]["self"] = collision.self_collision
+    if collision.mesh_spheres != DEFAULT_MESH_SPHERES:
+        doc["collision"]["mesh_spheres"] = collision.mesh_spheres
     if collision.links:
         doc["collision"]["link"] = [{"name": link.name, "spheres": link.spheres.tolist()} for link in collision.links]
     return doc

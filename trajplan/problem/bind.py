@@ -11,10 +11,18 @@ import numpy as np
 
 from trajplan.errors import InfeasibleTaskError, RobotError, TaskError, escaped
 from trajplan.method.admissible import JointLimits
-from trajplan.problem.scene import ViaPoints, bind_scene, bind_self_collision, check_clearance, check_self_clearance
+from trajplan.problem.scene import (
+    ViaPoints,
+    bind_scene,
+    bind_self_collision,
+    check_clearance,
+    check_self_clearance,
+    fit_meshes,
+)
 from trajplan.problem.spec import JointValues, LimitOverrides, Task
 from trajplan.robot.collision import Scene, SelfCollision
 from trajplan.robot.dynamics import gravity_torques
+from trajplan.robot.meshes import FittedLink
 from trajplan.robot.model import RobotModel, attach_payload, replace_joint_data
 from trajplan.robot.urdf import load_robot
 from trajplan.terms import Ends
@@ -47,6 +55,8 @@ class Problem:
     # the robot's own primitive pairs that keep the margin (README §Self-collision); None: not checked
     self_collision: SelfCollision | None = None
     notes: tuple[str, ...] = ()  # what binding noticed and left (pairs always in contact): `check` warns of them
+    # the spheres fitted to the mesh-only links the scene checks, in link order: `check` lists them, a result stores
+    fits: tuple[FittedLink, ...] = ()
 
 
 def load_task_robot(task: Task) -> RobotModel:
@@ -67,7 +77,7 @@ def load_task_robot(task: Task) -> RobotModel:
         raise TaskError(task.path, "tip_link", f"{err.expected} in {task.robot_path.name}", err.got) from err
 
 
-def build_problem(task: Task, robot: RobotModel) -> Problem:
+def build_problem(task: Task, robot: RobotModel, fits: dict[str, FittedLink] | None = None) -> Problem:
     """Resolve the task's per-joint values against the robot's joints and check them once.
 
     Parameters
@@ -76,6 +86,9 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
         As read by `trajplan.task.load_task`.
     robot : RobotModel
         As read by `trajplan.robot.load_robot`, with the task's tip link.
+    fits : dict, optional
+        Spheres already fitted to mesh-only links (a result's, `trajplan.robot.meshes.fits_from_json`); the others
+        are fitted from the meshes (`fit_meshes`).
 
     Returns
     -------
@@ -136,10 +149,11 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
     gravity = np.asarray(task.gravity, float)
     check_rest_torques(model, start, goal, limits.effort, gravity, task.ends, task.path)
     via = _via_points(task, names, limits)
-    scene, link_geometry = bind_scene(task, model)
+    fitted = fit_meshes(task, model, fits)
+    scene, link_geometry = bind_scene(task, model, fitted)
     if scene is not None:
         check_clearance(model, scene, start, goal, via, task.path)
-    self_collision, notes = bind_self_collision(task, model, start, goal)
+    self_collision, notes = bind_self_collision(task, model, start, goal, fitted)
     if self_collision is not None:
         check_self_clearance(model, self_collision, start, goal, via, task.path)
     return Problem(
@@ -160,6 +174,7 @@ def build_problem(task: Task, robot: RobotModel) -> Problem:
         link_geometry=link_geometry,
         self_collision=self_collision,
         notes=notes,
+        fits=tuple(fitted.values()),
     )
 
 

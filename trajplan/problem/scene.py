@@ -23,6 +23,7 @@ from trajplan.robot.collision import (
     scene_primitives,
     self_distances,
 )
+from trajplan.robot.meshes import FittedLink, fit_link
 from trajplan.robot.model import RobotModel
 
 
@@ -94,11 +95,52 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
     )
 
 
-def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple[str, str], ...]]:
+def self_collision_wanted(task: Task) -> bool:
+    """``[collision] self``, or when it is not given, whether an SRDF is (README §Self-collision)."""
+    collision = task.collision
+    return collision.self_collision if collision.self_collision is not None else task.srdf is not None
+
+
+def fit_meshes(task: Task, model: RobotModel, stored: dict[str, FittedLink] | None = None) -> dict[str, FittedLink]:
+    """Spheres for every link the task checks whose geometry is meshes only and not given in ``[[collision.link]]``
+    (README §Via points and obstacles): the moving links when there are obstacles, every link with self-collision.
+
+    ``stored``: the fits a result stores, used as they are (the problem it was solved with is rebuilt even where the
+    meshes are gone or changed); any other link's meshes are read and fitted (`fit_link`, cached).
+
+    Raises
+    ------
+    RobotError
+        A mesh file missing or unreadable, naming the URDF, the link and the path it resolved to.
+    """
+    geometry = model.collision
+    with_base = self_collision_wanted(task)
+    if not (task.all_obstacles or with_base):
+        return {}
+    given = {entry.name for entry in task.collision.links}
+    primitive = set(geometry.link)
+    meshed = {mesh.link for mesh in geometry.meshes}
+    fits = {}
+    for n, link in enumerate(geometry.link_names):
+        if link in given or link in primitive or link not in meshed:
+            continue
+        if int(geometry.link_bodies[n]) == 0 and not with_base:  # the obstacles never move relative to the base
+            continue
+        if stored is not None and link in stored:
+            fits[link] = stored[link]
+        else:
+            fits[link] = fit_link(model, link, task.collision.mesh_spheres)
+    return fits
+
+
+def bind_scene(
+    task: Task, model: RobotModel, fits: dict[str, FittedLink] | None = None
+) -> tuple[Scene | None, tuple[tuple[str, str], ...]]:
     """The robot's collision primitives and the task's obstacles (README §Via points and obstacles), or None.
 
-    Each link's geometry is the task's ``[[collision.link]]`` spheres where given (they replace the URDF's), else
-    its URDF primitives: spheres stay spheres, cylinders were read as the capsules that contain them, and a box is
+    Each link's geometry is the task's ``[[collision.link]]`` spheres where given (they replace the URDF's), else the
+    spheres fitted to its meshes (``fits``, `fit_meshes`) where it has only meshes, else its URDF primitives: spheres
+    stay spheres, cylinders were read as the capsules that contain them, and a box is
     carried as the capsule that contains it (its longest edges' axis, radius half the diagonal of the other two
     edges), since the distances are exact for spheres and capsules against every obstacle shape.
 
@@ -106,7 +148,8 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
     ------
     TaskError
         A ``[[collision.link]]`` naming no link of the URDF; with obstacles, a moving link (on a body the joints
-        move) with no geometry or only meshes that is not a bare frame. Links fixed to the base are not checked.
+        move) with no geometry (and no fitted spheres) that is not a bare frame. Links fixed to the base are not
+        checked.
     """
     geometry = model.collision
     for entry in task.collision.links:
@@ -118,12 +161,20 @@ def bind_scene(task: Task, model: RobotModel) -> tuple[Scene | None, tuple[tuple
     if not task.all_obstacles:
         return None, ()
     obstacles, names = obstacle_set(task.all_obstacles)
-    scene, described = _robot_scene(task, model, obstacles, names, with_base=False, needed="when there are obstacles")
+    scene, described = _robot_scene(
+        task, model, obstacles, names, with_base=False, needed="when there are obstacles", fits=fits or {}
+    )
     return scene, described
 
 
 def _robot_scene(
-    task: Task, model: RobotModel, obstacles: Obstacles, names: tuple[str, ...], with_base: bool, needed: str
+    task: Task,
+    model: RobotModel,
+    obstacles: Obstacles,
+    names: tuple[str, ...],
+    with_base: bool,
+    needed: str,
+    fits: dict[str, FittedLink],
 ) -> tuple[Scene, tuple[tuple[str, str], ...]]:
     """The robot's primitives (`bind_scene`) with these obstacles, and what stands for each link; the root body's
     links are left out unless ``with_base`` (the obstacles cannot move relative to them; the other links can).
@@ -131,10 +182,11 @@ def _robot_scene(
     Raises
     ------
     TaskError
-        A moving link with no geometry or only meshes that is not a bare frame (``needed`` says when it is needed).
+        A moving link with no geometry or only meshes (not fitted) that is not a bare frame (``needed`` says when).
     """
     geometry = model.collision
-    given = {entry.name: entry for entry in task.collision.links}
+    given = {entry.name: entry.spheres for entry in task.collision.links}
+    fitted = {link: fit.spheres for link, fit in fits.items() if link not in given}
     sphere_body, sphere_center, sphere_radius, sphere_link = [], [], [], []
     capsule_body, capsule_a, capsule_b, capsule_radius, capsule_link = [], [], [], [], []
     described, missing = [], []
@@ -143,14 +195,15 @@ def _robot_scene(
         if body == 0 and not with_base:  # the base does not move: no motion changes its distances to the obstacles
             described.append((link, "fixed to the base: not checked"))
             continue
-        if link in given:
+        if link in given or link in fitted:  # spheres in the link's frame, placed on its body
             frame = geometry.link_frames[n]
-            for x, y, z, r in given[link].spheres:
+            spheres = given[link] if link in given else fitted[link]
+            for x, y, z, r in spheres:
                 sphere_body.append(body)
                 sphere_center.append(frame[:3, :3] @ (x, y, z) + frame[:3, 3])
                 sphere_radius.append(r)
                 sphere_link.append(link)
-            described.append((link, f"task: {len(given[link].spheres)} sphere(s)"))
+            described.append((link, f"task: {len(spheres)} sphere(s)" if link in given else fit_summary(fits[link])))
             continue
         mine = [k for k, owner in enumerate(geometry.link) if owner == link]
         for k in mine:
@@ -213,6 +266,12 @@ def _robot_scene(
     return scene, tuple(described)
 
 
+def fit_summary(fit: FittedLink) -> str:
+    """``mesh: 12 spheres fitted to link1.stl (largest overshoot 24.1 mm)``: how `trajplan check` lists a fit."""
+    files = ", ".join(dict.fromkeys(Path(f).name for f in fit.files))
+    return f"mesh: {len(fit.spheres)} spheres fitted to {files} (largest overshoot {1e3 * fit.overshoot:.1f} mm)"
+
+
 def _fixed_configurations(start: np.ndarray, goal: np.ndarray, via: ViaPoints | None) -> list[tuple[str, np.ndarray]]:
     """The configurations every profile passes, with their task fields: the ends and the exact via points."""
     fixed = [("motion.start", start), ("motion.goal", goal)]
@@ -257,7 +316,7 @@ ALWAYS_SEED = 21
 
 
 def bind_self_collision(
-    task: Task, model: RobotModel, start: np.ndarray, goal: np.ndarray
+    task: Task, model: RobotModel, start: np.ndarray, goal: np.ndarray, fits: dict[str, FittedLink] | None = None
 ) -> tuple[SelfCollision | None, tuple[str, ...]]:
     """The pairs of the robot's primitives that keep the margin from each other (README §Self-collision), or None
     when the task does not check self-collision; and the notes `trajplan check` prints as warnings.
@@ -276,8 +335,7 @@ def bind_self_collision(
         The SRDF or the allowed collision matrix names a pair of links of which one is no link of the URDF.
     """
     collision = task.collision
-    wanted = collision.self_collision if collision.self_collision is not None else task.srdf is not None
-    if not wanted:
+    if not self_collision_wanted(task):
         return None, ()
     geometry = model.collision
     links = set(geometry.link_names)
@@ -300,7 +358,9 @@ def bind_self_collision(
     if task.scene is not None:
         # world objects in the matrix are not honoured: every obstacle keeps the margin from every link (README)
         disabled |= {frozenset(pair) for pair in task.scene.allowed if set(pair) <= links}
-    scene, _ = _robot_scene(task, model, Obstacles(), (), with_base=True, needed="when self-collision is checked")
+    scene, _ = _robot_scene(
+        task, model, Obstacles(), (), with_base=True, needed="when self-collision is checked", fits=fits or {}
+    )
     primitive_links = scene.primitive_links
 
     def checked(a: str, b: str) -> bool:

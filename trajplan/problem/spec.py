@@ -13,6 +13,7 @@ from typing import Literal
 import numpy as np
 
 from trajplan.errors import TaskError, shorten
+from trajplan.robot.meshes import DEFAULT_MESH_SPHERES
 from trajplan.terms import Ends, PlotFormat, Survival
 
 if sys.version_info >= (3, 11):
@@ -390,6 +391,8 @@ class CollisionSettings:
     links: tuple[LinkSpheres, ...] = ()
     # ``self``: whether the robot's bodies keep the margin from each other; None (not given): when an SRDF is given
     self_collision: bool | None = None
+    # ``mesh_spheres``: the most spheres fitted to a link that collides by meshes only (`trajplan.robot.meshes`)
+    mesh_spheres: int = DEFAULT_MESH_SPHERES
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from trajplan.errors import RobotError
-from trajplan.robot.model import CollisionGeometry, combine_rigid
+from trajplan.robot.model import CollisionGeometry, MeshCollision, combine_rigid
 
 ACTUATED = ("revolute", "continuous", "prismatic")
 # Relative tolerance on principal moments for the realisability check: CAD exports and decimal tables
@@ -165,12 +165,22 @@ def collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.nd
     The sizes were checked on the raw XML (`_check_collisions`): one finite number > 0 each.
     """
     body, kind, poses, size, link_of, meshes, uncovered, frames = [], [], [], [], [], [], [], []
+    mesh_collisions = []
     for name, link in links.items():
         n_found = 0
         for collision in link.collisions:
             geometry = collision.geometry
             if geometry.mesh is not None:
                 meshes.append(name)
+                scale = geometry.mesh.scale
+                mesh_collisions.append(
+                    MeshCollision(
+                        link=name,
+                        filename=str(geometry.mesh.filename),
+                        scale=None if scale is None else tuple(float(x) for x in np.atleast_1d(scale)),
+                        origin=origin_matrix(collision.origin),
+                    )
+                )
                 continue
             if geometry.box is not None:
                 kind.append("box")
@@ -206,6 +216,7 @@ def collision_geometry(links: dict, owner: dict[str, int], pose: dict[str, np.nd
         mesh_links=tuple(dict.fromkeys(meshes)),
         uncovered_links=tuple(uncovered),
         frame_links=tuple(frames),
+        meshes=tuple(mesh_collisions),
     )
 
 

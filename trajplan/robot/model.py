@@ -21,6 +21,17 @@ PrimitiveKind = Literal["sphere", "capsule", "box"]
 
 
 @dataclass(frozen=True, eq=False)
+class MeshCollision:
+    """A ``<collision>`` ``<mesh>`` as the URDF writes it: read only when a task needs the link's geometry
+    (`trajplan.robot.meshes`)."""
+
+    link: str
+    filename: str  # as written: package://…, relative to the URDF, or absolute
+    scale: tuple[float, ...] | None  # <mesh scale>, as yourdfpy read it (None: absent); checked when the mesh is read
+    origin: np.ndarray  # (4, 4): the collision frame in the link's frame
+
+
+@dataclass(frozen=True, eq=False)
 class CollisionGeometry:
     """The collision primitives of a robot, each fixed in the frame of the body that carries it.
 
@@ -45,10 +56,11 @@ class CollisionGeometry:
     link_names: tuple[str, ...]  # every link of the URDF, file order
     link_bodies: np.ndarray  # (n_links,) int: the body that carries each link
     link_frames: np.ndarray  # (n_links, 4, 4): each link's frame in its body's frame
-    mesh_links: tuple[str, ...]  # links with a <collision> <mesh> (skipped, never loaded)
+    mesh_links: tuple[str, ...]  # links with a <collision> <mesh> (not primitives: `meshes` records them)
     uncovered_links: tuple[str, ...]  # links with no primitive: only meshes, or no <collision> at all
     # uncovered links with no <visual> and no mass either: frames (a tool flange, a TCP), not bodies
     frame_links: tuple[str, ...] = ()
+    meshes: tuple[MeshCollision, ...] = ()  # every <collision> <mesh>, file order
 
     def __post_init__(self) -> None:
         for name, dtype in (
