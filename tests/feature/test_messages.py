@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -73,14 +74,28 @@ def test_a_start_inside_an_obstacle_names_the_task_file(tmp_path: Path) -> None:
         trajplan.check(_task(tmp_path, body))
 
 
-def test_checks_mesh_only_refusal_names_every_such_link(tmp_path: Path) -> None:
+def test_check_lists_the_spheres_fitted_to_every_mesh_only_link(tmp_path: Path, monkeypatch) -> None:
     from data import panda_task
 
+    monkeypatch.setenv("TRAJPLAN_CACHE", str(tmp_path / "cache"))  # not the user's cache
     path = panda_task(tmp_path, '[[obstacle]]\nshape = "sphere"\ncenter = [2.0, 0.0, 0.0]\nradius = 0.1\n')
     done = runner.invoke(app, ["check", str(path)])
-    assert done.exit_code == 1 and str(path) in done.output
-    for i in range(1, 8):  # the Panda's URDF has meshes only, on every moving link
-        assert f"'panda_link{i}' (only meshes)" in done.output
+    assert done.exit_code == 0, done.output
+    for name in ("link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand"):  # the Panda's mesh links
+        link = "panda_hand" if name == "hand" else f"panda_{name}"
+        assert f"  link {link}: mesh: 12 spheres fitted to {name}.stl (largest overshoot " in done.output
+    # the fits, printed as [[collision.link]] tables: a task that pastes them binds the same spheres (rounded up)
+    pasted = "\n".join(
+        line for line in done.output.splitlines() if line.startswith(("[[collision.link]]", "name = ", "spheres = "))
+    )
+    problem = trajplan.check(panda_task(tmp_path, pasted + "\n" + OBSTACLE_FAR, "pasted.toml")).problem
+    fitted = trajplan.check(path).problem.scene
+    # printed to 6 decimals: 0.5 µm per axis in the link's frame, up to √3 · 0.5 µm per axis once rotated
+    np.testing.assert_allclose(problem.scene.sphere_center, fitted.sphere_center, rtol=0, atol=9e-7)
+    assert np.all(problem.scene.sphere_radius >= fitted.sphere_radius)
+
+
+OBSTACLE_FAR = '[[obstacle]]\nshape = "sphere"\ncenter = [2.0, 0.0, 0.0]\nradius = 0.1\n'
 
 
 def test_infeasibility_names_the_limits_the_closest_profile_breaks_and_by_how_much(tmp_path: Path) -> None:

@@ -95,6 +95,17 @@ def obstacle_set(obstacles: tuple[Obstacle, ...]) -> tuple[Obstacles, tuple[str,
     )
 
 
+def _check_named_links(task: Task, model: RobotModel) -> None:
+    """Refuse a ``[[collision.link]]`` naming no link of the URDF (before any mesh is read for the others)."""
+    geometry = model.collision
+    for entry in task.collision.links:
+        if entry.name not in geometry.link_names:
+            raise TaskError(
+                task.path, f"{entry.field}.name", f"a link of {model.path.name} ({', '.join(geometry.link_names)})",
+                entry.name,
+            )  # fmt: skip
+
+
 def self_collision_wanted(task: Task) -> bool:
     """``[collision] self``, or when it is not given, whether an SRDF is (README §Self-collision)."""
     collision = task.collision
@@ -113,6 +124,7 @@ def fit_meshes(task: Task, model: RobotModel, stored: dict[str, FittedLink] | No
     RobotError
         A mesh file missing or unreadable, naming the URDF, the link and the path it resolved to.
     """
+    _check_named_links(task, model)
     geometry = model.collision
     with_base = self_collision_wanted(task)
     if not (task.all_obstacles or with_base):
@@ -151,13 +163,7 @@ def bind_scene(
         move) with no geometry (and no fitted spheres) that is not a bare frame. Links fixed to the base are not
         checked.
     """
-    geometry = model.collision
-    for entry in task.collision.links:
-        if entry.name not in geometry.link_names:
-            raise TaskError(
-                task.path, f"{entry.field}.name", f"a link of {model.path.name} ({', '.join(geometry.link_names)})",
-                entry.name,
-            )  # fmt: skip
+    _check_named_links(task, model)
     if not task.all_obstacles:
         return None, ()
     obstacles, names = obstacle_set(task.all_obstacles)

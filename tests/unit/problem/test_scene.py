@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.errors import InfeasibleTaskError, TaskError
+from trajplan.errors import InfeasibleTaskError, RobotError, TaskError
 from trajplan.io.toml_task import load_task
 from trajplan.problem.bind import build_problem
 from trajplan.robot.collision import scene_distance_jacobians, scene_distances, scene_primitives
@@ -135,10 +135,11 @@ def test_an_unknown_link_in_collision_link_is_refused(tmp_path: Path) -> None:
         _problem(tmp_path, OBSTACLES + '[[collision.link]]\nname = "nope"\nspheres = [[0, 0, 0, 0.1]]\n')
 
 
-def test_a_mesh_only_link_is_refused_when_there_are_obstacles(tmp_path: Path) -> None:
-    with pytest.raises(TaskError, match=r"task\.toml: collision\.link: .*1 link\(s\) lack it: 'l3' \(only meshes\)"):
+def test_a_mesh_only_link_s_mesh_is_read_when_there_are_obstacles(tmp_path: Path) -> None:
+    # l3's mesh is named package://example-robot-data/… relative to no folder above tests/data: it is not found
+    with pytest.raises(RobotError, match=r"collision_arm\.urdf: link 'l3' <collision> <mesh filename=.*wrist3\.stl"):
         _problem(tmp_path, OBSTACLES)
-    assert _problem(tmp_path, L3_SPHERES).scene is None  # without obstacles nothing is checked
+    assert _problem(tmp_path, "").scene is None  # without obstacles no mesh is read
 
 
 def test_a_goal_inside_an_obstacle_is_infeasible_naming_link_and_obstacle(tmp_path: Path) -> None:
