@@ -1,4 +1,4 @@
-"""Paths to the project's robots, tasks and test data; no global state."""
+"""Paths to the project's robots, tasks and test data; no global state but the session's own mesh cache."""
 
 from __future__ import annotations
 
@@ -7,6 +7,21 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _mesh_cache(tmp_path_factory: pytest.TempPathFactory):
+    """The fitted spheres' cache (`trajplan.robot.meshes`) in a folder of the session's own: the suite neither reads a
+    user's cache nor writes into it, and each mesh is fitted once per session. Subprocesses inherit it."""
+    import os
+
+    saved = os.environ.get("TRAJPLAN_CACHE")
+    os.environ["TRAJPLAN_CACHE"] = str(tmp_path_factory.mktemp("mesh-cache"))
+    yield
+    if saved is None:
+        del os.environ["TRAJPLAN_CACHE"]
+    else:
+        os.environ["TRAJPLAN_CACHE"] = saved
 
 
 @pytest.fixture
