@@ -86,6 +86,19 @@ def test_a_solve_keeps_the_margin_between_its_own_links_under_verify(tmp_path: P
     assert (solution.self_clearance.link, solution.self_clearance.obstacle) == ("link1", "link3")
     assert solution.clearance is None  # no obstacle
     assert verify_solution(solution).ok
+    # the arm view draws it: a segment from link1's sphere to link3's at that sample, in the motion's plane (z = 0)
+    from trajplan.plots.arm import figure_arm
+
+    fig = figure_arm(solution)
+    (segment,) = [line for line in fig.axes[0].lines if line.get_gid() == "self-clearance"]
+    ends = np.column_stack(segment.get_data())
+    spheres, _ = scene_primitives(problem.robot, own.scene, solution.trajectory.q[solution.self_clearance.sample])
+    centers = spheres.center[:, :2]  # link1's sphere, link2's, link3's
+    np.testing.assert_allclose(np.linalg.norm(ends[0] - centers[0]), 0.15, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ends[1] - centers[2]), 0.08, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ends[1] - ends[0]), solution.self_clearance.distance, rtol=0, atol=1e-12)
+    legend = [text.get_text() for text in fig.legends[0].get_texts()]
+    assert any(text.startswith("closest self approach, ") and "link 'link1' to link 'link3'" in text for text in legend)
     # the result file keeps it, and reads back to the same; verify re-checks it from the file
     from trajplan import save
 
@@ -107,6 +120,42 @@ def test_a_solve_keeps_the_margin_between_its_own_links_under_verify(tmp_path: P
     with h5py.File(old, "a") as f:
         del f["self_clearance"]
     assert read_solution(old, bind=False).self_clearance is None
+
+
+def test_the_closest_points_of_two_capsules_of_the_robot_lie_on_them_a_distance_apart(tmp_path: Path) -> None:
+    from trajplan.robot.collision import self_closest_points
+
+    # the arm with a collision cylinder along each link (as capsules: link1's and link3's pair is checked)
+    urdf = ARM.read_text()
+    for link, length, radius in (("link1", 0.7, 0.06), ("link2", 0.5, 0.03), ("link3", 0.5, 0.05)):
+        cylinder = (
+            f'<collision><origin xyz="{length / 2} 0 0" rpy="0 1.5707963267948966 0"/>'
+            f'<geometry><cylinder radius="{radius}" length="{length}"/></geometry></collision>'
+        )
+        urdf = urdf.replace(f'<link name="{link}">', f'<link name="{link}">{cylinder}', 1)
+    (tmp_path / "arm.urdf").write_text(urdf)
+    text = FOLD.split("[[collision.link]]")[0].replace(str(ARM), str(tmp_path / "arm.urdf"))
+    text = text.replace("start = [0.0, 1.2, 2.35]", "start = [0.0, 1.2, 1.6]").replace(
+        "goal = [0.3, 2.35, 1.85]", "goal = [0.3, 2.2, 1.2]"
+    )
+    task = load_task(_task(tmp_path, text))
+    problem = build_problem(task, load_task_robot(task))
+    own = problem.self_collision
+    share = np.linspace(0.0, 1.0, 100001)[:, None]
+    for q in (problem.start, problem.goal, 0.5 * (problem.start + problem.goal)):
+        closest = self_closest_points(problem.robot, own, q)
+        spheres, capsules = scene_primitives(problem.robot, own.scene, q)
+        d = self_distances(spheres, capsules, own.pairs)
+        assert closest.distance == d.min() and (closest.link, closest.obstacle_name) == ("link1", "link 'link3'")
+        np.testing.assert_allclose(np.linalg.norm(closest.robot - closest.obstacle), abs(d.min()), rtol=0, atol=1e-12)
+        # each point on its capsule's surface: its distance to the capsule's axis (sampled at 10⁵ points: within
+        # ~1e-6 m of the exact) is the capsule's radius
+        capsule_links = own.scene.primitive_links[spheres.center.shape[0] :]
+        for point, link in ((closest.robot, "link1"), (closest.obstacle, "link3")):
+            i = capsule_links.index(link)
+            axis = capsules.a[i] + share * (capsules.b[i] - capsules.a[i])
+            gap = np.linalg.norm(axis - point, axis=1).min()
+            np.testing.assert_allclose(gap, own.scene.capsule_radius[i], rtol=0, atol=1e-6)
 
 
 def test_a_start_in_self_collision_is_refused_before_the_search_exit_3(tmp_path: Path) -> None:

@@ -11,7 +11,13 @@ import numpy as np
 
 from trajplan.plan.solution import Solution
 from trajplan.plots.style import COLORS, FONT_SIZE, figure_title, page_figure, panel_width, with_style
-from trajplan.robot.collision import closest_approach, closest_points, scene_primitives
+from trajplan.robot.collision import (
+    closest_approach,
+    closest_points,
+    closest_self_approach,
+    scene_primitives,
+    self_closest_points,
+)
 from trajplan.robot.dynamics import link_poses
 
 if TYPE_CHECKING:
@@ -514,33 +520,37 @@ def via_layer(points: np.ndarray, times: np.ndarray, poses: np.ndarray | None = 
     return ArmLayer(draw=draw, label="via points", legend=legend, extent=lambda view: project(view, points))
 
 
-def clearance_layer(closest: ClosestPoints, t: float) -> ArmLayer:
+def clearance_layer(closest: ClosestPoints, t: float, own: bool = False) -> ArmLayer:
     """The closest approach to the obstacles, for `figure_arm`: the segment between the robot's and the obstacle's
     closest points at that instant (`closest_points`), labelled with its signed distance in mm; the legend entry
-    gives the time, the link and the obstacle too.
+    gives the time, the link and the obstacle too. With ``own``, the closest approach between two of the robot's
+    own bodies (`self_closest_points`), in its own colour.
 
-    Gids ``clearance`` (the segment) and ``clearance-label``.
+    Gids ``clearance`` (the segment) and ``clearance-label``; with ``own``, ``self-clearance`` and
+    ``self-clearance-label``.
     """
     ends = np.stack([closest.robot, closest.obstacle])  # (2, 3), m, root frame
-    color = COLORS["clearance"]
+    gid = "self-clearance" if own else "clearance"
+    color = COLORS[gid]
     text = f"{1e3 * closest.distance:.1f} mm"  # short beside the segment: the legend says where and when
 
     def draw(ax: Axes, view: ArmView) -> None:
         shown = project(view, ends)
-        ax.plot(*shown.T, color=color, linewidth=1.4, marker="o", markersize=3.0, gid="clearance", zorder=7)
+        ax.plot(*shown.T, color=color, linewidth=1.4, marker="o", markersize=3.0, gid=gid, zorder=7)
         middle = shown.mean(axis=0)
         if view.planar:
             ax.annotate(text, tuple(middle), xytext=(5, 5), textcoords="offset points", fontsize=FONT_SIZE - 1,
-                        color=color, bbox=VIA_LABEL_BOX, gid="clearance-label", zorder=7)  # fmt: skip
+                        color=color, bbox=VIA_LABEL_BOX, gid=f"{gid}-label", zorder=7)  # fmt: skip
         else:  # towards the box's middle on the page, so that the label stays clear of the tick labels beside it
             from mpl_toolkits.mplot3d.proj3d import proj_transform
 
             centre = [np.mean(limits) for limits in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
             right = proj_transform(*middle, ax.get_proj())[0] <= proj_transform(*centre, ax.get_proj())[0]
             ax.text(*middle, f"  {text}  ", ha="left" if right else "right", fontsize=FONT_SIZE - 1, color=color,
-                    gid="clearance-label", zorder=7)  # fmt: skip
+                    gid=f"{gid}-label", zorder=7)  # fmt: skip
 
-    label = f"closest approach, {text} at t = {t:.3g} s: link '{closest.link}' to {closest.obstacle_name}"
+    what = "closest self approach" if own else "closest approach"
+    label = f"{what}, {text} at t = {t:.3g} s: link '{closest.link}' to {closest.obstacle_name}"
     legend = dict(color=color, linewidth=1.4, marker="o", markersize=3.0)
     return ArmLayer(draw=draw, label=label, legend=legend, extent=lambda view: project(view, ends))
 
@@ -566,6 +576,12 @@ def _task_layers(solution: Solution, problem: object, robot: RobotModel) -> list
             sample = (stored if stored is not None else closest_approach(robot, scene, q)).sample
             t = float(solution.trajectory.t[sample])
             layers.append(clearance_layer(closest_points(robot, scene, q[sample]), t))
+    own = getattr(problem, "self_collision", None)
+    if own is not None and own.n_pairs > 0:
+        stored = getattr(solution, "self_clearance", None)
+        sample = (stored if stored is not None else closest_self_approach(robot, own, q)).sample
+        t = float(solution.trajectory.t[sample])
+        layers.append(clearance_layer(self_closest_points(robot, own, q[sample]), t, own=True))
     via, via_xi = getattr(problem, "via", None), getattr(solution, "via_xi", None)
     if via is not None and via_xi is not None and np.size(via_xi) > 0:
         times = np.asarray(via_xi, dtype=float) * solution.T
@@ -593,8 +609,9 @@ def figure_arm(
 
     The task's own layers come first, by themselves: when the problem has a scene with obstacles, the robot's
     collision bodies at the start and the goal (`body_layer`), the obstacles (`obstacle_layer`) and the closest
-    approach between them along the motion (`clearance_layer`); when it has
-    via points and the solution their passing times (``via_xi``), the via points and the arm there (`via_layer`).
+    approach between them along the motion (`clearance_layer`); when it checks self-collision, the closest approach
+    between the robot's own bodies; when it has via points and the solution their passing times (``via_xi``), the via
+    points and the arm there (`via_layer`).
 
     Parameters
     ----------

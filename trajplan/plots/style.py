@@ -71,6 +71,7 @@ COLORS = {
     "obstacle": "0.6",  # fill; the outline is OBSTACLE_EDGE
     "via": "C2",  # the via points' markers and the poses at them
     "clearance": "C3",  # the closest approach to the obstacles
+    "self-clearance": "C4",  # the closest approach between the robot's own bodies
 }
 
 

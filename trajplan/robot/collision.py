@@ -1360,6 +1360,36 @@ def self_distance_jacobians(
     return d, dd
 
 
+def self_closest_points(model: RobotModel, self_collision: SelfCollision, q: np.ndarray) -> ClosestPoints:
+    """Return the closest pair of points of two of the robot's own bodies (a listed pair) at joint positions q (n_dof,).
+
+    As `closest_points`: p₁, p₂ the closest points of the two cores (`_self_pairs`) and n the unit vector from p₂ to
+    p₁, the first body's point is p₁ − r₁ n and the second's p₂ + r₂ n. ``robot`` is on the first link's body,
+    ``obstacle`` on the second's, whose name is ``obstacle_name`` (``"link 'panda_link7'"``).
+    """
+    spheres, capsules = scene_primitives(model, self_collision.scene, np.asarray(q, dtype=float))
+    pairs = self_collision.pairs
+    d, parts = _self_pairs(spheres, capsules, pairs)
+    m = int(np.argmin(d))
+    kind, at = next((kind, np.flatnonzero(part[0] == m)) for kind, part in parts.items() if np.any(part[0] == m))
+    _, n, s, t = parts[kind]
+    n, s, t = n[at[0]], float(s[at[0]]), float(t[at[0]])
+    n_s = spheres.center.shape[-2]
+
+    def core(row: int, share: float) -> tuple[np.ndarray, float]:  # the closest point of a core and its radius
+        if row < n_s:
+            return spheres.center[row], float(self_collision.scene.sphere_radius[row])
+        c = row - n_s
+        a, b = capsules.a[c], capsules.b[c]
+        return a + share * (b - a), float(self_collision.scene.capsule_radius[c])
+
+    (p1, r1), (p2, r2) = core(int(pairs[m, 0]), s), core(int(pairs[m, 1]), t)
+    first, second = self_collision.pair_links[m]
+    return ClosestPoints(
+        distance=float(d[m]), robot=p1 - r1 * n, obstacle=p2 + r2 * n, link=first, obstacle_name=f"link '{second}'"
+    )
+
+
 def closest_self_approach(model: RobotModel, self_collision: SelfCollision, q: np.ndarray) -> ClosestApproach:
     """The smallest signed distance between the robot's own listed primitive pairs over samples q (n_t, n_dof): the
     link, the other link (in ``obstacle``) and the sample."""
