@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -160,7 +161,7 @@ def main(
             print(f"    {r['reason']}")
     print(f"solved and verified: {solved} of {len(tasks)}")
     if ratios:
-        print(f"T / T_TOPP-RA: median {sorted(ratios)[len(ratios) // 2]:.4f} over {len(ratios)} solved")
+        print(f"T / T_TOPP-RA: median {statistics.median(ratios):.4f} over {len(ratios)} solved")
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
 
 
