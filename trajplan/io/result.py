@@ -133,8 +133,27 @@ def verify_result(path: Path, robot: RobotModel | None = None, robot_file: Path 
     solution = read_solution(path, robot, robot_file=robot_file)
     check = verify_solution(solution)
     manifest = manifest_problems(path.parent)
-    problems = check.problems + integrity_problems(path) + (manifest or ())
+    problems = check.problems + _mesh_problems(solution) + integrity_problems(path) + (manifest or ())
     return dataclasses.replace(check, problems=problems, manifest=manifest is not None)
+
+
+def _mesh_problems(solution: object) -> tuple[str, ...]:
+    """The meshes whose stored spheres were fitted to other bytes than the file now at their path: the result stands
+    (it is checked against the stored spheres), but a solve from that file would see another robot. A mesh no longer
+    there is no problem: a result travels without its meshes."""
+    problems = []
+    for fit in getattr(solution.problem, "fits", ()):
+        for file, sha256 in zip(fit.files, fit.sha256, strict=True):
+            try:
+                data = Path(file).read_bytes()
+            except OSError:
+                continue
+            if hashlib.sha256(data).hexdigest() != sha256:
+                problems.append(
+                    f"/files/mesh_spheres: link '{fit.link}': the mesh {file} changed since the solve (its SHA-256 "
+                    "differs): the stored spheres were fitted to the one before"
+                )
+    return tuple(problems)
 
 
 RESULT_H5 = "trajectory.h5"  # the trajectory file of a result folder
