@@ -239,6 +239,18 @@ def test_the_estimate_counts_the_obstacles_within_a_factor_2(tmp_path: Path) -> 
     assert 0.5 * peak <= estimate.peak <= 2.0 * peak, (estimate.peak, peak)
 
 
+@pytest.mark.slow  # the UR5 over its box under tracemalloc: ~10 s
+def test_a_refinement_among_obstacles_stays_within_its_estimate() -> None:
+    # The UR5 of tasks/examples (spheres given in the task) over a box, α = 1: the refinement's stages reach 65 knots
+    # with the box's pairs' rows. Estimate / measured peak: 1.29 here (the estimate prices the clearance rows' values
+    # by the pairs' kinds and their Jacobian for the rows screening passes alone). Below 1 the model underestimates;
+    # above 2 it lost its calibration (it was 4 GiB for a Panda cell whose refinement peaks at 70 MiB).
+    task = load_task(Path(__file__).resolve().parents[2] / "tasks" / "examples" / "ur5-over-box.toml")
+    checked = check_task(task, load_robot(task.robot_path, task.tip_link), bound=2**62)
+    peak = _traced_peak(checked.problem)
+    assert peak <= checked.memory.peak <= 2.0 * peak, (checked.memory.peak, peak)
+
+
 def _measured_peak(text: str, tmp_path: Path) -> tuple[int, int]:
     """(estimated, measured) bytes of one solve: tracemalloc's peak of `solve_problem`, numpy's arrays included."""
     task = load_task(_write(tmp_path, text))

@@ -16,6 +16,8 @@ import os
 import re
 from dataclasses import dataclass
 
+import numpy as np
+
 from trajplan.errors import TaskError
 from trajplan.plan.evaluate import DENSE_FACTOR
 from trajplan.plan.limits import CLEARANCE, CLEARANCE_BLOCK
@@ -23,7 +25,7 @@ from trajplan.plan.solve import RECHECK_CANDIDATES
 from trajplan.plan.stage import CLEARANCE_REFINE, SAMPLES_PER_PIECE
 from trajplan.problem.bind import Problem, build_problem, ends_notes
 from trajplan.problem.spec import OptimizerSettings, Task
-from trajplan.robot.collision import EXACT_CHUNK
+from trajplan.robot.collision import EXACT_CHUNK, obstacle_kinds
 from trajplan.robot.model import RobotModel
 
 FLOAT_BYTES = 8  # bytes of a float64
@@ -50,6 +52,15 @@ BASIS_VALUES = 8  # float64 per sample and knot while a basis is built
 # re-check compute them by blocks of CLEARANCE_BLOCK pair-samples; the refinement's distance rows, on a grid
 # CLEARANCE_REFINE times denser, at once, with their Jacobian per variable.
 CLEARANCE_PER_PAIR = 330
+# By kind, measured again with tracemalloc on the refinement's distances (`pair_distances_at`, 500-5000 samples):
+# a capsule against a box 340, against a cylinder 57, against a sphere or a capsule 30-34; a sphere against any
+# obstacle 23-33 (a spherized Panda at a table and a shelf, 116-580 pairs). A spherized robot's pairs cost a tenth of
+# what CLEARANCE_PER_PAIR prices: the estimate of a Panda cell was 4 GiB for a measured refinement peak of 53-70 MiB.
+# The clearance rows' Jacobian is made only for the rows screening passes (`trajplan.method.local.RowsOnDemand`), and
+# SLSQP copies them: at most this many rows a round, the most seen (7,985, a Panda at a table at 63 knots, a round
+# restarted with every row broken where the one before ran away), rounded up.
+MOST_ROWS = 10_000
+PAIR_COST = {"capsule-box": 340, "capsule-cylinder": 60, "capsule": 60, "sphere": 60}  # float64 per pair-sample
 # The broad phase (`near_distances`) before them: ~5.4 float64 per pair-sample measured with tracemalloc on the Panda
 # at a table (58 × 12 pairs, 14 individuals × 101 samples; 8.7 before a box's slabs were bounded only for the pairs
 # its sphere leaves near), rounded up by a third. Only the near pairs' exact distances cost CLEARANCE_PER_PAIR, by
@@ -86,7 +97,11 @@ class MemoryEstimate:
 
 
 def estimate_memory(
-    settings: OptimizerSettings, n_dof: int, n_pairs: int = 0, n_near_pairs: int | None = None
+    settings: OptimizerSettings,
+    n_dof: int,
+    n_pairs: int = 0,
+    n_near_pairs: int | None = None,
+    pair_cost: float = CLEARANCE_PER_PAIR,
 ) -> MemoryEstimate:
     """Estimate the peak memory of a solve from its sizes alone (no array is made).
 
@@ -101,6 +116,9 @@ def estimate_memory(
     n_near_pairs : int, optional
         The pairs expected near the margin (`Clearance.likely_pairs`): the search's exact distances and the rows a
         refinement stage keeps (`Clearance.stage_pairs`) are for them alone; by default every pair.
+    pair_cost : float
+        Float64 temporaries per near pair and sample while its exact distance is computed (`pair_cost`, by the
+        pairs' kinds); by default the costliest kind's, a capsule against a box.
 
     Returns
     -------
@@ -113,9 +131,11 @@ def estimate_memory(
     extra = 3 * settings.path_knots + 2 * settings.motion_knots
     per_sample = FLOAT_BYTES * (SEARCH_PER_JOINT * n_dof + SEARCH_PER_SAMPLE)
     near = 1.0 if n_near_pairs is None or n_pairs == 0 else n_near_pairs / n_pairs
-    generation = n_pop * (n_xi + extra) * per_sample + _distances(n_pop, n_xi + extra, n_pairs, near)
+    generation = n_pop * (n_xi + extra) * per_sample + _distances(n_pop, n_xi + extra, n_pairs, near, pair_cost)
     n_recheck = min(RECHECK_CANDIDATES, n_pop)
-    recheck = n_recheck * (n_dense + extra) * per_sample + _distances(n_recheck, n_dense + extra, n_pairs, near)
+    recheck = n_recheck * (n_dense + extra) * per_sample + _distances(
+        n_recheck, n_dense + extra, n_pairs, near, pair_cost
+    )
     bases = 4 * FLOAT_BYTES * (n_xi + n_dense) * settings.motion_knots
     refinement = 0
     if settings.refine:
@@ -123,14 +143,13 @@ def estimate_memory(
         pieces = n_knots - 1
         n_stage = pieces * max(SAMPLES_PER_PIECE, math.ceil((n_dense - 1) / pieces)) + 1  # the tightening re-run
         n_var = (n_knots - 2) * n_dof + 1
+        clearance_rows = CLEARANCE_REFINE * n_stage * (n_pairs if n_near_pairs is None else n_near_pairs)
         refinement = FLOAT_BYTES * int(
             REFINE_JACOBIAN * n_stage * n_dof * n_var
             + REFINE_PERTURBED * n_stage * n_dof * (1 + 5 * n_dof)
             + REFINE_ROWS * n_knots * n_dof * n_dof * n_var
-            + CLEARANCE_REFINE
-            * n_stage
-            * (n_pairs if n_near_pairs is None else n_near_pairs)
-            * (CLEARANCE_PER_PAIR + 2 * n_var)
+            + clearance_rows * pair_cost
+            + 2 * min(clearance_rows, MOST_ROWS) * n_var
         )
         # The refined profile's basis on the stage grids and the dense grid, and the one being built.
         bases += 4 * FLOAT_BYTES * (n_stage + n_dense) * n_knots
@@ -138,7 +157,7 @@ def estimate_memory(
     return MemoryEstimate(generation=generation, recheck=recheck, refinement=refinement, bases=bases)
 
 
-def _distances(n_pop: int, n_samples: int, n_pairs: int, near: float = 1.0) -> int:
+def _distances(n_pop: int, n_samples: int, n_pairs: int, near: float = 1.0, cost: float = CLEARANCE_PER_PAIR) -> int:
     """Bytes of the distances' temporaries of a population, computed by blocks of individuals (at least one): the
     broad phase over every pair of a block, the exact distances of at most EXACT_CHUNK near pairs at once (``near``:
     the share of the pairs expected near, 1 for the worst case)."""
@@ -146,7 +165,7 @@ def _distances(n_pop: int, n_samples: int, n_pairs: int, near: float = 1.0) -> i
     if per_individual == 0:
         return 0
     block = min(n_pop * per_individual, max(1, CLEARANCE_BLOCK // per_individual) * per_individual)
-    return FLOAT_BYTES * int(BROAD_PER_PAIR * block + CLEARANCE_PER_PAIR * min(near * block, EXACT_CHUNK))
+    return FLOAT_BYTES * int(BROAD_PER_PAIR * block + cost * min(near * block, EXACT_CHUNK))
 
 
 def physical_memory() -> int | None:
@@ -189,8 +208,26 @@ def format_size(size: float) -> str:
     return f"{int(size)} B"
 
 
+def pair_cost(problem: Problem, pairs: np.ndarray) -> float:
+    """The mean float64 temporaries per pair and sample of the listed (primitive, obstacle) pairs (m, 2), by their
+    kinds (PAIR_COST); CLEARANCE_PER_PAIR where none is listed."""
+    if len(pairs) == 0:
+        return float(CLEARANCE_PER_PAIR)
+    kinds = obstacle_kinds(problem.scene.obstacles)
+    n_s = problem.scene.sphere_body.size
+    costs = [
+        PAIR_COST["sphere"] if p < n_s else PAIR_COST.get(f"capsule-{kinds[o]}", PAIR_COST["capsule"]) for p, o in pairs
+    ]
+    return float(np.mean(costs))
+
+
 def check_memory(
-    task: Task, n_dof: int, bound: int | None = None, n_pairs: int = 0, n_near_pairs: int | None = None
+    task: Task,
+    n_dof: int,
+    bound: int | None = None,
+    n_pairs: int = 0,
+    n_near_pairs: int | None = None,
+    pair_cost: float = CLEARANCE_PER_PAIR,
 ) -> MemoryEstimate:
     """Refuse a task whose estimated peak memory exceeds ``bound``; return the estimate otherwise.
 
@@ -204,13 +241,15 @@ def check_memory(
         Bytes; by default `default_memory_bound` (no check where the machine's memory is unknown).
     n_pairs : int
         Robot collision primitives × obstacles (0 without obstacles).
+    n_near_pairs, pair_cost
+        As `estimate_memory`'s.
 
     Raises
     ------
     TaskError
         On field ``optimizer``: the estimate, the bound and the keys that lower it.
     """
-    estimate = estimate_memory(task.optimizer, n_dof, n_pairs, n_near_pairs)
+    estimate = estimate_memory(task.optimizer, n_dof, n_pairs, n_near_pairs, pair_cost)
     bound = default_memory_bound() if bound is None else bound
     if bound is not None and estimate.needed > bound:
         opt = task.optimizer
@@ -266,6 +305,6 @@ def check_task(task: Task, robot: RobotModel, bound: int | None = None) -> TaskC
     """
     problem = build_problem(task, robot)
     n_pairs = problem.scene.n_pairs if problem.scene is not None else 0
-    n_near = CLEARANCE.likely_pairs(problem) if CLEARANCE.active(problem) else 0
-    memory = check_memory(task, problem.robot.n_dof, bound, n_pairs, n_near)
+    near = CLEARANCE.likely_pairs(problem) if CLEARANCE.active(problem) else np.zeros((0, 2), dtype=int)
+    memory = check_memory(task, problem.robot.n_dof, bound, n_pairs, len(near), pair_cost(problem, near))
     return TaskCheck(problem=problem, memory=memory, notes=ends_notes(problem) + problem.notes)

@@ -318,17 +318,18 @@ class Clearance(Limit):
         """The pairs (m, 2) where ``near`` (one entry per distance at a sample: (n_p, n_o)) is true."""
         return np.argwhere(near)
 
-    def likely_pairs(self, problem: Problem) -> int:
-        """How many pairs a refinement stage is likely to keep rows for (`stage_pairs`), for the memory estimate
-        made before the solve: those within 3 STAGE_INFLUENCE of the margin along the straight joint path through
-        the via points (the search's first seed), 101 samples a segment."""
+    def likely_pairs(self, problem: Problem) -> np.ndarray:
+        """The pairs a refinement stage is likely to keep rows for (`stage_pairs`), for the memory estimate made
+        before the solve, (m, 2) (primitive row: spheres first; obstacle column): those within 3 STAGE_INFLUENCE of
+        the margin along the straight joint path through the via points (the search's first seed), 101 samples a
+        segment."""
         via = np.zeros((0, problem.start.size)) if problem.via is None else problem.via.q
         passed = np.concatenate([problem.start[None], via, problem.goal[None]])
         lam = np.linspace(0.0, 1.0, 101)[:, None, None]
         q = (passed[:-1] + lam * (passed[1:] - passed[:-1])).reshape(-1, problem.start.size)
         spheres, capsules = scene_primitives(problem.robot, self.scene(problem), q)
         reach = self.margin(problem) + CLEARANCE_PAD + 3 * STAGE_INFLUENCE
-        return int(np.count_nonzero(self.distances(problem, spheres, capsules, reach).min(axis=0) < reach))
+        return np.argwhere(self.distances(problem, spheres, capsules, reach).min(axis=0) < reach)
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""

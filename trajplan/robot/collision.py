@@ -494,6 +494,11 @@ def least_along_motions(
     return least
 
 
+def obstacle_kinds(obstacles: Obstacles) -> tuple[str, ...]:
+    """The kind of each column of the distance matrix: "sphere", "box", "capsule" or "cylinder"."""
+    return tuple(kind for kind, (_, count) in _obstacle_columns(obstacles).items() for _ in range(count))
+
+
 def _obstacle_columns(obstacles: Obstacles) -> dict[str, tuple[int, int]]:
     """(first column, count) of each kind of obstacle in the distance matrix."""
     columns, first = {}, 0

@@ -38,3 +38,24 @@ def test_the_default_bound_is_half_the_physical_memory() -> None:
 
     total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     assert budget.default_memory_bound() == total // 2
+
+
+def test_a_pairs_cost_follows_its_kinds() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from trajplan.plan.budget import CLEARANCE_PER_PAIR, PAIR_COST, pair_cost
+    from trajplan.robot.collision import Boxes, Obstacles, Spheres
+
+    # two robot spheres then one capsule; obstacles: one sphere, then one box (the distance matrix's column order)
+    obstacles = Obstacles(
+        spheres=Spheres(center=np.zeros((1, 3)), radius=np.array([0.1])),
+        boxes=Boxes(center=np.zeros((1, 3)), half_size=np.full((1, 3), 0.1), rotation=np.eye(3)[None]),
+    )
+    problem = SimpleNamespace(scene=SimpleNamespace(obstacles=obstacles, sphere_body=np.array([1, 2])))
+    assert pair_cost(problem, np.array([[0, 1], [1, 0]])) == PAIR_COST["sphere"]  # a sphere, whatever it faces
+    assert pair_cost(problem, np.array([[2, 1]])) == PAIR_COST["capsule-box"] == 340
+    assert pair_cost(problem, np.array([[2, 0]])) == PAIR_COST["capsule"]
+    assert pair_cost(problem, np.array([[0, 1], [2, 1]])) == (PAIR_COST["sphere"] + 340) / 2
+    assert pair_cost(problem, np.zeros((0, 2), dtype=int)) == CLEARANCE_PER_PAIR  # none listed: the costliest
