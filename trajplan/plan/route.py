@@ -26,7 +26,6 @@ COARSE = 0.05  # m: an edge's states are first checked this far apart (bodies' l
 FINE = 0.001  # m: an interval this short between two free states is taken as free (the pad covers it)
 TURN = np.pi  # rad: the search range on either side of the ends for a joint without position limits
 MAX_NODES = 2000  # per tree: beyond it the cell is taken to have no way through for this seed
-ATTEMPTS = 2  # extensions tried at most, per node allowed: a tree that cannot grow ends the search too
 PADDED_NODES = 300  # per tree, while the path keeps the pad too
 SHORTCUTS = 60  # attempts to replace a stretch of the path by a straight edge
 ROUTES = 3  # ways around planned per solve
@@ -208,13 +207,10 @@ def _connect(
     rng: np.random.Generator,
     max_nodes: int,
 ) -> np.ndarray | None:
-    """RRT-Connect from a to b within [lower, upper], the smaller tree extended first: the path (n, n_dof), or None
-    when a tree has max_nodes or ATTEMPTS × max_nodes extensions were tried."""
+    """RRT-Connect from a to b within [lower, upper]: the path (n, n_dof), or None when a tree has max_nodes."""
     grow = GROW * float(np.linalg.norm(upper - lower))
     trees = [_Tree(a, max_nodes), _Tree(b, max_nodes)]
-    for _ in range(ATTEMPTS * max_nodes):
-        if max(tree.size for tree in trees) >= max_nodes:
-            break
+    while max(tree.size for tree in trees) < max_nodes:
         k = trees[0].extend(check, rng.uniform(lower, upper), grow)
         if k is not None:
             new = trees[0].nodes[k]
@@ -222,10 +218,7 @@ def _connect(
                 if np.array_equal(trees[1].nodes[j], new):
                     path = np.concatenate([trees[0].branch(k), trees[1].branch(j)[::-1]])
                     return path if np.array_equal(path[0], a) else path[::-1]
-        # The smaller tree grows next (balanced RRT-Connect): a goal in a cage or deep in a shelf, whose tree most
-        # extensions fail to grow, gets the tries, instead of the open side's tree filling its nodes. In the cages of
-        # MotionBenchMaker, alternating found no way in two of three (2,000 nodes against 8 in the goal's tree).
-        trees.sort(key=lambda tree: tree.size)
+        trees.reverse()
     return None
 
 
