@@ -213,12 +213,11 @@ def pair_cost(problem: Problem, pairs: np.ndarray) -> float:
     kinds (PAIR_COST); CLEARANCE_PER_PAIR where none is listed."""
     if len(pairs) == 0:
         return float(CLEARANCE_PER_PAIR)
-    kinds = obstacle_kinds(problem.scene.obstacles)
-    n_s = problem.scene.sphere_body.size
-    costs = [
-        PAIR_COST["sphere"] if p < n_s else PAIR_COST.get(f"capsule-{kinds[o]}", PAIR_COST["capsule"]) for p, o in pairs
-    ]
-    return float(np.mean(costs))
+    capsule = np.array(
+        [PAIR_COST.get(f"capsule-{kind}", PAIR_COST["capsule"]) for kind in obstacle_kinds(problem.scene.obstacles)]
+    )
+    sphere = pairs[:, 0] < problem.scene.sphere_body.size
+    return float(np.mean(np.where(sphere, PAIR_COST["sphere"], capsule[pairs[:, 1]])))
 
 
 def check_memory(

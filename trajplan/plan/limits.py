@@ -329,7 +329,7 @@ class Clearance(Limit):
         q = (passed[:-1] + lam * (passed[1:] - passed[:-1])).reshape(-1, problem.start.size)
         spheres, capsules = scene_primitives(problem.robot, self.scene(problem), q)
         reach = self.margin(problem) + CLEARANCE_PAD + 3 * STAGE_INFLUENCE
-        return np.argwhere(self.distances(problem, spheres, capsules, reach).min(axis=0) < reach)
+        return self.listed(problem, self.distances(problem, spheres, capsules, reach).min(axis=0) < reach)
 
     def usage(self, problem: Problem, trajectory: Trajectory) -> ClosestApproach:
         """Verification face: the closest approach of any body to any obstacle on the trajectory's samples."""

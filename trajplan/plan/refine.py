@@ -262,11 +262,12 @@ def optimise_stage(
     chosen = {field: limit.stage_pairs(problem, grid, ordinates) for limit, field in families}
     for _ in range(PAIR_ROUNDS):
         grid = dataclasses.replace(grid, **chosen)
-        # J relative to its start value: SLSQP's ftol is then relative.
-        scale = max(stage_criterion(stage_state(problem, grid, ordinates, T))[0], 1e-12)
+        # J relative to its start value: SLSQP's ftol is then relative; the metric from the same point's torques
+        at_start = stage_state(problem, grid, ordinates, T, via_xi)
+        scale = max(stage_criterion(at_start)[0], 1e-12)
         model = stage_model(problem, grid, start, goal, scale, n_via)
         restore = bool(families) or n_via > 0
-        metric = criterion_metric(stage_state(problem, grid, ordinates, T, via_xi), scale, n_via)
+        metric = criterion_metric(at_start, scale, n_via)
         if free is None:
             result = _stage_optimum(model, x0, lower, upper, max_iterations, restore, metric)
         else:
