@@ -180,6 +180,7 @@ def minimize_constrained(
     screen: float = 0.5,
     max_rounds: int = 6,
     metric: np.ndarray | None = None,
+    max_work: float = np.inf,
 ) -> LocalResult:
     """Minimise f(x) subject to g(x) ≥ 0, c(x) = 0, lower ≤ x ≤ upper, from x0, by SLSQP with screened rows.
 
@@ -209,6 +210,10 @@ def minimize_constrained(
         A positive definite estimate of f's Hessian (e.g. Gauss-Newton's), given to SLSQP as the start of its
         quasi-Newton Hessian in every round (`_Frame`): the bounds are then rows. Ignored where not positive
         definite. On a 7-joint arm at α = 0.5 it cut the refinement's iterations from 300 to 80.
+    max_work : float
+        Rows × variables², summed over the iterations of every round, at most: SLSQP's dense subproblem costs about
+        that many operations an iteration, so the whole run's cost is bounded whatever the rows its
+        rounds gather; a round that the rest would not pay one iteration of is not run ("iteration limit").
 
     Returns
     -------
@@ -243,9 +248,15 @@ def minimize_constrained(
             return np.concatenate([x[low] - lower[low], upper[high] - x[high]])
 
     rows = _screened(values(x), screen)
-    iterations, message, status, rounds = 0, "", "stalled", 0
+    iterations, message, status, rounds, work = 0, "", "stalled", 0, 0.0
     for rounds in range(1, max_rounds + 1):  # noqa: B007 - the count is reported
         selected = np.flatnonzero(rows)
+        n_rows = selected.size + values(x).equality.size + (0 if scaling is None else box_rows.shape[0])
+        affordable = np.inf if np.isinf(max_work) else (max_work - work) // max(n_rows * x.size**2, 1)
+        if affordable < 1:
+            rounds -= 1
+            status, message = "iteration limit", "the work bound (rows × variables²) is spent"
+            break
         frame = _Frame(x, scaling)
         settled = _Settled(lambda z, f=frame: values(f.x(z)), selected, tolerance, feasibility)
         constraints = [
@@ -272,11 +283,12 @@ def minimize_constrained(
             method="SLSQP",
             bounds=bounds if scaling is None else None,
             constraints=constraints if selected.size else constraints[1:],
-            options={"maxiter": max_iterations, "ftol": tolerance},
+            options={"maxiter": int(min(max_iterations, affordable)), "ftol": tolerance},
             callback=settled,
         )
         result.x = frame.x(result.x)
         iterations += int(result.nit)
+        work += int(result.nit) * n_rows * x.size**2
         message = str(result.message)
         landed = np.clip(result.x, lower, upper)
         at = values(landed)

@@ -71,6 +71,11 @@ SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on t
 # of the largest diagonal entry: the least curvature `criterion_metric` gives a direction (no result of the thesis's
 # examples or a Panda changes between 1e-9 and 1e-6; at 1e-3 the Panda took 50 % more iterations)
 METRIC_FLOOR = 1e-6
+# rows × variables² over a stage's SLSQP iterations (`minimize_constrained`'s max_work), at most: 4·10⁹ is 10-15 s
+# here. The Panda's stages against Ruckig take up to 2.7·10⁹; in a cell, a round that runs away through the gaps
+# between its rows (T to its bound) comes back with every row broken in, and ran 8,000 rows × 325 variables at
+# 4 s an iteration (MotionBenchMaker's table_pick 3: 85 s in one stage, for J 10⁻⁷ lower than its second round's).
+STAGE_WORK = 4e9
 SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
 TIE = 1e-4  # relative J: first-stage optima this close are one (the first kept)
@@ -334,6 +339,7 @@ def _stage_optimum(
         tolerance=SQP_TOLERANCE,
         screen=SCREEN,
         metric=metric,
+        max_work=STAGE_WORK,
     )
 
 

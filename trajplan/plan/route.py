@@ -26,9 +26,10 @@ COARSE = 0.05  # m: an edge's states are first checked this far apart (bodies' l
 FINE = 0.001  # m: an interval this short between two free states is taken as free (the pad covers it)
 TURN = np.pi  # rad: the search range on either side of the ends for a joint without position limits
 MAX_NODES = 2000  # per tree: beyond it the cell is taken to have no way through for this seed
-PADDED_NODES = 300  # per tree, while the path keeps the pad too
+PADDED_NODES = 300  # per tree, while the path keeps the pad too, and for every way after the first
 SHORTCUTS = 60  # attempts to replace a stretch of the path by a straight edge
 ROUTES = 3  # ways around planned per solve
+MIN_STEP = 1e-3  # rad or m: a tree does not grow by a shorter edge (it is stopped there)
 GROW = 0.2  # the longest edge a tree grows by, as a share of the joint box's diagonal
 
 
@@ -67,7 +68,9 @@ def routes_around(problem: Problem, rng: np.random.Generator, count: int = ROUTE
         check = checks[0]
         segments = []
         for a, b in ends:
-            path = _connect(check, a, b, lower, upper, rng, PADDED_NODES if check is padded else MAX_NODES)
+            # MAX_NODES for the first way only: the others are extra seeds, not worth as long a search
+            nodes = PADDED_NODES if check is padded or routes else MAX_NODES
+            path = _connect(check, a, b, lower, upper, rng, nodes)
             if path is None:
                 break
             segments.append(_shortened(check, path, rng))
@@ -144,17 +147,35 @@ class _Checker:
             slack = np.minimum(slack, 0.5 * (d.min(axis=-1, initial=np.inf) - self.clearance))
         return slack
 
+    def reach(self, a: np.ndarray, b: np.ndarray) -> float:
+        """How far along the straight edge from a (free) to b the way is certified free: the share s ∈ [0, 1] of the
+        edge, 1 when all of it is; else the last coarse state before the first one inside the clearance, where the
+        edge up to it is free, or 0."""
+        s, slack = self._coarse(a, b)
+        blocked = np.flatnonzero(slack < 0)
+        if blocked.size == 0:
+            return 1.0 if self._free(a, b, s, slack) else 0.0
+        last = s[blocked[0] - 1] if blocked[0] > 0 else 0.0
+        return float(last) if last > 0 and self.edge(a, a + last * (b - a)) else 0.0
+
     def edge(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the straight edge from a to b keeps the clearance at every instant.
+        """Whether the straight edge from a to b keeps the clearance at every instant."""
+        return self._free(a, b, *self._coarse(a, b))
+
+    def _coarse(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The edge's states COARSE of body motion apart, as shares of it (n + 1,), and their slacks."""
+        n = max(int(np.ceil(float(self.levers @ np.abs(b - a)) / COARSE)), 1)
+        s = np.linspace(0.0, 1.0, n + 1)
+        return s, self.slack(a + s[:, None] * (b - a))
+
+    def _free(self, a: np.ndarray, b: np.ndarray, s: np.ndarray, slack: np.ndarray) -> bool:
+        """Whether the edge is free, from its coarse states' slacks.
 
         Two states whose slacks add up to more than the bodies' largest displacement between them certify the
         interval between; where they do not, its midpoint is checked, down to intervals of FINE.
         """
         length = float(self.levers @ np.abs(b - a))
-        n = max(int(np.ceil(length / COARSE)), 1)
-        s = np.linspace(0.0, 1.0, n + 1)
-        slack = self.slack(a + s[:, None] * (b - a))
-        lo, hi, at_lo, at_hi, spacing = s[:-1], s[1:], slack[:-1], slack[1:], length / n
+        lo, hi, at_lo, at_hi, spacing = s[:-1], s[1:], slack[:-1], slack[1:], length / (s.size - 1)
         while slack.min() >= 0:
             open_ = at_lo + at_hi < spacing
             if not open_.any() or spacing < FINE:
@@ -177,17 +198,26 @@ class _Tree:
     def nearest(self, q: np.ndarray) -> int:
         return int(np.argmin(np.sum((self.nodes[: self.size] - q) ** 2, axis=-1)))
 
-    def extend(self, check: _Checker, target: np.ndarray, grow: float) -> int | None:
-        """Grow by one edge from the nearest node towards target, at most ``grow`` long: the new node, or None."""
+    def extend(self, check: _Checker, target: np.ndarray, grow: float) -> tuple[int, bool] | None:
+        """Grow by one edge from the nearest node towards target, at most ``grow`` long, and as far along it as the
+        way is free: the new node and whether it is the whole step (target reached, or ``grow`` gone), or None.
+
+        Stopping at the first blocked state, rather than dropping the step, lets a tree rooted deep in a shelf or a
+        cage grow out of it: there nearly every whole step towards a random state is blocked.
+        """
         near = self.nearest(target)
         step = target - self.nodes[near]
         length = float(np.linalg.norm(step))
         new = target if length <= grow else self.nodes[near] + step * (grow / length)
-        if self.size == len(self.nodes) or not check.edge(self.nodes[near], new):
+        if self.size == len(self.nodes):
             return None
-        self.nodes[self.size], self.parent[self.size] = new, near
+        share = check.reach(self.nodes[near], new)
+        if share * min(length, grow) < MIN_STEP:
+            return None
+        self.nodes[self.size] = new if share == 1.0 else self.nodes[near] + share * (new - self.nodes[near])
+        self.parent[self.size] = near
         self.size += 1
-        return self.size - 1
+        return self.size - 1, share == 1.0
 
     def branch(self, k: int) -> np.ndarray:
         """The nodes from the root to node k."""
@@ -211,13 +241,17 @@ def _connect(
     grow = GROW * float(np.linalg.norm(upper - lower))
     trees = [_Tree(a, max_nodes), _Tree(b, max_nodes)]
     while max(tree.size for tree in trees) < max_nodes:
-        k = trees[0].extend(check, rng.uniform(lower, upper), grow)
-        if k is not None:
-            new = trees[0].nodes[k]
-            while (j := trees[1].extend(check, new, grow)) is not None:  # CONNECT: the other tree heads for it
+        grown = trees[0].extend(check, rng.uniform(lower, upper), grow)
+        if grown is not None:
+            new = trees[0].nodes[grown[0]]
+            # CONNECT: the other tree heads for it, step by step, until it arrives or is stopped
+            while (joined := trees[1].extend(check, new, grow)) is not None:
+                j, whole = joined
                 if np.array_equal(trees[1].nodes[j], new):
-                    path = np.concatenate([trees[0].branch(k), trees[1].branch(j)[::-1]])
+                    path = np.concatenate([trees[0].branch(grown[0]), trees[1].branch(j)[::-1]])
                     return path if np.array_equal(path[0], a) else path[::-1]
+                if not whole:
+                    break
         trees.reverse()
     return None
 

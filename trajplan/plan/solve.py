@@ -322,13 +322,14 @@ def _solve_problem(
     # constraints' gradients, then starts from its least infeasible ones (`refine_search`).
     constrained = problem.via is not None or any(limit.active(problem) for limit in CLEARANCES)
     if settings.refine and (best is not None or constrained):
-        # The ways around are in the search's population; as starts of their own only when it found nothing feasible.
+        # The ways around are in the search's population; the first is a start of its own too (another basin, maybe:
+        # the pick-and-place at seed 5), and all are when the search found nothing feasible.
         refined, stages, basins = refine_search(
             problem,
             layout,
             result.population_genes,
             result.population_fitness,
-            around if best is None else around[:0],
+            around if best is None else around[:1],
             np.concatenate([folds, result.population_genes]) if folds.size else folds,
         )
         if refined is not None and (best is None or refined[1].value[0] < best[1].value[0]):  # never worse
@@ -380,9 +381,9 @@ def refine_search(
     around: np.ndarray,
     folded: np.ndarray | None = None,
 ) -> tuple[tuple[SplineProfile, Evaluation, np.ndarray] | None, tuple[RefinementStage, ...], int]:
-    """Refine the final population's best distinct profiles and the straight line (README §Refinement), and, given
-    ``folded`` profiles (genes, e.g. the folded seeds and the final population), the best of up to BASINS of their
-    basins that none of those starts is in (`fold_basins`).
+    """Refine the final population's best distinct profiles, the straight line and the ways around the obstacles
+    (``around``, genes; README §Refinement), and, given ``folded`` profiles (genes, e.g. the folded seeds and the
+    final population), the best of up to BASINS of their basins that none of those starts is in (`fold_basins`).
 
     Returns the refined profile with its evaluation on the dense grid, where it is feasible (README §4), and the ξ
     of its via points, the stages and the number of distinct starts refined (the basins). A refined profile that

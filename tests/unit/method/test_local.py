@@ -120,3 +120,22 @@ def test_a_metric_that_is_not_positive_definite_is_ignored() -> None:
     plain = minimize_constrained(model, np.zeros(2), *bounds, tolerance=1e-14)
     odd = minimize_constrained(model, np.zeros(2), *bounds, tolerance=1e-14, metric=np.diag([1.0, -1.0]))
     np.testing.assert_array_equal(odd.x, plain.x)
+
+
+def test_the_work_bound_stops_the_iterations_and_keeps_the_best_feasible_point() -> None:
+    # The 12-variable problem above, without its metric (25 iterations to the optimum, one row in every round):
+    # a bound of k · rows · n² lets SLSQP take k iterations in all; one that buys no iteration runs no round.
+    n = 12
+    a, centre, normal = np.logspace(0, 6, n), np.full(n, 0.3), np.ones(n)
+    lower, upper = np.concatenate([[0.5], np.full(n - 1, -np.inf)]), np.full(n, np.inf)
+    model = _scaled_quadratic(a, centre, normal, 1.0)
+    x0 = np.full(n, 0.04) + np.eye(n)[0] * 0.46  # feasible: Σx = 0.94, x₀ = 0.5
+    free = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf)
+    assert free.iterations > 10
+    for k in (3, 7):
+        bounded = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf, max_work=k * n**2)
+        assert bounded.iterations == k and bounded.status == "iteration limit"
+        assert bounded.violation <= 1e-6 and free.value < bounded.value < model(x0).value
+    none = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf, max_work=n**2 - 1)
+    assert none.iterations == 0 and none.status == "iteration limit"
+    np.testing.assert_array_equal(none.x, x0)

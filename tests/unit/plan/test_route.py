@@ -10,14 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trajplan.io.toml_task import load_task
-from trajplan.plan.route import ROUTE_PAD, _Checker, _joint_box, _levers, routes_around
-from trajplan.problem.bind import Problem, build_problem
+from trajplan.io.toml_task import load_task, moveit_task, with_task_overrides
+from trajplan.plan.route import COARSE, ROUTE_PAD, _Checker, _joint_box, _levers, routes_around
+from trajplan.plan.solve import ROUTE_STREAM
+from trajplan.problem.bind import Problem, build_problem, load_task_robot
 from trajplan.robot.collision import scene_distances, scene_primitives
 from trajplan.robot.urdf import load_robot
 
 ROOT = Path(__file__).resolve().parents[3]
 PICK_PLACE = ROOT / "tasks" / "examples" / "planar3r-pick-place.toml"
+MOVEIT = ROOT / "tests" / "data" / "moveit"
 FINE = 2000  # samples per route edge for the independent check
 
 
@@ -112,3 +114,47 @@ def test_an_edge_called_free_is_free_on_a_fine_grid(pick_place: Problem) -> None
         else:
             blocked += 1
     assert free > 5 and blocked > 5  # both answers met, so the test can fail either way
+
+
+def test_an_edge_is_free_as_far_as_it_reaches_and_blocked_just_beyond(pick_place: Problem) -> None:
+    # `reach`: a tree's step stops at the first blocked state instead of being dropped; the part it keeps must be free
+    # on a fine grid, and where it stops short, the way must really close within the next coarse step
+    problem = pick_place
+    lower, upper = _joint_box(problem, np.array([problem.start, problem.goal]))
+    check = _Checker(problem, problem.scene.margin, _levers(problem, lower, upper))
+    rng = np.random.default_rng(3)
+    whole = stopped = 0
+    for _ in range(60):
+        a, b = rng.uniform(lower, upper), rng.uniform(lower, upper)
+        if check.slack(a[None])[0] < 0:
+            continue
+        share = check.reach(a, b)
+        assert 0.0 <= share <= 1.0
+        assert (share == 1.0) == check.edge(a, b)
+        if share > 0:
+            assert _fine_distance(problem, np.array([a, a + share * (b - a)])) >= problem.scene.margin - 1e-3
+        if 0 < share < 1:
+            stopped += 1
+            coarse = 1.0 / max(int(np.ceil(check.levers @ np.abs(b - a) / COARSE)), 1)
+            beyond = np.array([a + share * (b - a), a + min(share + coarse, 1.0) * (b - a)])
+            assert _fine_distance(problem, beyond) < problem.scene.margin
+        whole += share == 1.0
+    assert whole > 5 and stopped > 5  # both kinds of step met
+
+
+@pytest.mark.slow
+def test_a_way_out_of_the_cage_is_found_and_keeps_the_margin() -> None:
+    # MotionBenchMaker's cage 0001: the Panda's goal is inside a cage, where nearly every whole step towards a random
+    # state is blocked. With steps dropped there, the goal's tree stayed at 8 nodes while the start's reached
+    # MAX_NODES = 2000, and no way was found; with steps stopped at the first blocked state, three are.
+    task = moveit_task(
+        MOVEIT / "cage-request0001.yaml", MOVEIT / "panda_spherized.urdf", MOVEIT / "cage-scene0001.yaml"
+    )
+    task = with_task_overrides(task, collision={"margin": 0.0})
+    problem = build_problem(task, load_task_robot(task))
+    routes = routes_around(problem, np.random.default_rng([task.optimizer.seed, ROUTE_STREAM]))
+    assert routes is not None and len(routes) >= 1
+    for route in routes:
+        (segment,) = route.segments
+        np.testing.assert_array_equal(segment[[0, -1]], [problem.start, problem.goal])
+        assert _fine_distance(problem, segment) >= -1e-3  # FINE of body motion, as the checker takes it
