@@ -212,8 +212,8 @@ def minimize_constrained(
         definite. On a 7-joint arm at α = 0.5 it cut the refinement's iterations from 300 to 80.
     max_work : float
         Rows × variables², summed over the iterations of every round, at most: SLSQP's dense subproblem costs about
-        that many operations an iteration, so the whole run's cost is bounded whatever the rows its
-        rounds gather; a round that the rest would not pay one iteration of is not run ("iteration limit").
+        that many operations an iteration, so the run's cost is bounded whatever rows its rounds gather. A round is
+        not run when what is left cannot pay for one of its iterations ("iteration limit").
 
     Returns
     -------
