@@ -98,16 +98,21 @@ def test_the_levers_bound_how_far_any_body_moves(pick_place: Problem) -> None:
         assert travelled <= levers @ np.abs(b - a) + 1e-9
 
 
-def test_an_edge_called_free_is_free_on_a_fine_grid(pick_place: Problem) -> None:
-    problem = pick_place
+def _checked_edges(problem: Problem, seed: int, count: int = 60) -> tuple[_Checker, list[tuple[np.ndarray, ...]]]:
+    """The checker at the margin, and of ``count`` random straight edges within the joint box those whose first end
+    keeps the margin (as a tree's node does)."""
     lower, upper = _joint_box(problem, np.array([problem.start, problem.goal]))
     check = _Checker(problem, problem.scene.margin, _levers(problem, lower, upper))
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(seed)
+    edges = [(rng.uniform(lower, upper), rng.uniform(lower, upper)) for _ in range(count)]
+    return check, [(a, b) for a, b in edges if check.slack(a[None])[0] >= 0]
+
+
+def test_an_edge_called_free_is_free_on_a_fine_grid(pick_place: Problem) -> None:
+    problem = pick_place
+    check, edges = _checked_edges(problem, seed=1)
     free = blocked = 0
-    for _ in range(60):
-        a, b = rng.uniform(lower, upper), rng.uniform(lower, upper)
-        if check.slack(a[None])[0] < 0:
-            continue
+    for a, b in edges:
         if check.edge(a, b):
             free += 1
             assert _fine_distance(problem, np.array([a, b])) >= problem.scene.margin - 1e-3
@@ -120,14 +125,9 @@ def test_an_edge_is_free_as_far_as_it_reaches_and_blocked_just_beyond(pick_place
     # `reach`: a tree's step stops at the first blocked state instead of being dropped; the part it keeps must be free
     # on a fine grid, and where it stops short, the way must really close within the next coarse step
     problem = pick_place
-    lower, upper = _joint_box(problem, np.array([problem.start, problem.goal]))
-    check = _Checker(problem, problem.scene.margin, _levers(problem, lower, upper))
-    rng = np.random.default_rng(3)
+    check, edges = _checked_edges(problem, seed=3)
     whole = stopped = 0
-    for _ in range(60):
-        a, b = rng.uniform(lower, upper), rng.uniform(lower, upper)
-        if check.slack(a[None])[0] < 0:
-            continue
+    for a, b in edges:
         share = check.reach(a, b)
         assert 0.0 <= share <= 1.0
         assert (share == 1.0) == check.edge(a, b)
