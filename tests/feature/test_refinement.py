@@ -93,11 +93,11 @@ def test_the_starts_refined_are_counted_and_the_search_alone_refines_none() -> N
     assert alone.history.basins == 0
 
 
-@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::trajplan.robot.chain.InertiaWarning")
 def test_example_4_reaches_the_folded_optimum() -> None:
     # J* = 0.1605 folds the arm (joints 2-4 up to 3 rad from the start); the straight line's basins end at 0.1775
-    # (README §Refinement, folded basins). Measured 0.16077 on seeds 0-3, about 6 s a solve.
+    # (README §Refinement, folded basins). Measured 0.16077 on seeds 0-3, about 2 s a solve. Refined from the folded
+    # profile itself instead of from where its screen ended, the same basin's bottom was 0.1691.
     task = load_task(ROOT / "tasks" / "thesis" / "ex4-puma560-4dof.toml")
     solution = solve_problem(build_problem(task, load_robot(task.robot_path)))
     assert solution.J <= 0.1610 and solution.history.basins >= 3

@@ -33,10 +33,9 @@ RUNAWAY = 0.05  # a round whose left-out rows are broken by more than this is re
 # round's rows. SLSQP's own test also wants its multipliers settled: on a Panda in a cell it went on for 10-25
 # iterations at the same J (to 7 digits), 0.3 s each.
 SETTLED = 3
-# normalised: a round is ended at once where a row it left out is broken by this much (a use of 11 times the
-# limit): SLSQP, blind to it, has run away through the gaps between its rows (T shrinking to its bound, rows broken by
-# 10⁹: 30-50 iterations at 9 knots in a cell), and the round's end restarts from its start anyway. Smaller breaks are
-# often passing: at 1 (200 %), example 4's basins were ranked otherwise and it ended 3.5 % above its optimum.
+# normalised: a round is ended at once where an iterate breaks a row the round left out by this much (a use of 11 times
+# the limit): it has left the region the round's rows describe, and the round's end restarts from its start anyway.
+# Smaller breaks are often passing (the rounds' ends take them in).
 ADRIFT = 10.0
 
 
@@ -258,7 +257,7 @@ def minimize_constrained(
             status, message = "iteration limit", "the work bound (rows × variables²) is spent"
             break
         frame = _Frame(x, scaling)
-        settled = _Settled(lambda z, f=frame: values(f.x(z)), selected, tolerance, feasibility)
+        settled = _Settled(selected, tolerance, feasibility)
         constraints = [
             {
                 "type": "ineq",
@@ -276,36 +275,38 @@ def minimize_constrained(
             )
         if scaling is not None:  # the bounds on x are rows in z
             constraints.append({"type": "ineq", "fun": lambda z, f=frame: box(f.x(z)), "jac": lambda z: box_rows})
-        result = minimize(
-            lambda z, f=frame: values(f.x(z)).value,
-            frame.start,
-            jac=lambda z, f=frame: f.chain(values(f.x(z)).gradient),
-            method="SLSQP",
-            bounds=bounds if scaling is None else None,
-            constraints=constraints if selected.size else constraints[1:],
-            options={"maxiter": int(min(max_iterations, affordable)), "ftol": tolerance},
-            callback=settled,
-        )
-        result.x = frame.x(result.x)
-        iterations += int(result.nit)
-        work += int(result.nit) * n_rows * x.size**2
-        message = str(result.message)
-        landed = np.clip(result.x, lower, upper)
+
+        def gradient(z: np.ndarray, f: _Frame = frame, watch: _Settled = settled) -> np.ndarray:
+            v = values(f.x(z))
+            watch(z, v)  # SLSQP asks for ∇f at its start and at every iterate its line search accepts
+            return f.chain(v.gradient)
+
+        try:
+            result = minimize(
+                lambda z, f=frame: values(f.x(z)).value,
+                frame.start,
+                jac=gradient,
+                method="SLSQP",
+                bounds=bounds if scaling is None else None,
+                constraints=constraints if selected.size else constraints[1:],
+                options={"maxiter": int(min(max_iterations, affordable)), "ftol": tolerance},
+            )
+            ended, nit, code, message = result.x, int(result.nit), int(result.status), str(result.message)
+        except _RoundEnd as end:
+            ended, nit, code, message = settled.z, settled.accepted - 1, -1, str(end)
+        result_x = frame.x(ended)
+        iterations += nit
+        work += nit * n_rows * x.size**2
+        landed = np.clip(result_x, lower, upper)
         at = values(landed)
         missed = (at.inequality < 0.0) & ~rows  # any broken row left out: SLSQP never saw it
-        status = (
-            "converged"
-            if result.status == 0 or settled.stopped
-            else "iteration limit"
-            if result.status == 9
-            else "stalled"
-        )
+        status = "converged" if code == 0 or settled.stopped else "iteration limit" if code == 9 else "stalled"
         rows |= _screened(at, screen)  # the rows that came near or broke join the next round
         if not np.any(missed):
             x = landed
             break
-        # A round that broke its left-out rows badly has run away through the gaps between the rows it had
-        # (a torque peak moved between samples); the next one starts again where this one did.
+        # A round that broke its left-out rows badly has gone through the gaps between the rows it had (a torque
+        # peak moved between samples, a body into an obstacle): the next one starts again where this one did.
         if -np.min(at.inequality[missed]) < RUNAWAY:
             x = landed
     if best[0] is None:
@@ -351,21 +352,33 @@ class _Frame:
         return derivative if self.scaling is None else derivative @ self.scaling
 
 
-class _Settled:
-    """SLSQP's callback that ends a round early: once f has moved by less than ``tolerance`` (relative, at least
-    absolute) over SETTLED iterations at a point that keeps the round's rows (``selected``) and the equalities to
-    ``feasibility`` ("converged"), or as soon as a row the round left out is broken by more than ADRIFT."""
+class _RoundEnd(Exception):  # noqa: N818 - a signal that ends a round, not an error
+    """`_Settled` ends a round from inside SLSQP: the round ends at the accepted iterate it judged."""
 
-    def __init__(self, values: Callable[[np.ndarray], ModelValues], selected: np.ndarray, tolerance: float,
-                 feasibility: float) -> None:  # fmt: skip
-        self.values, self.selected, self.tolerance, self.feasibility = values, selected, tolerance, feasibility
+
+class _Settled:
+    """Watches a round's accepted iterates and ends the round (`_RoundEnd`) once f has moved by less than
+    ``tolerance`` (relative, at least absolute) over SETTLED iterations at a point that keeps the round's rows
+    (``selected``) and the equalities to ``feasibility`` ("converged"), or as soon as a row the round left out is
+    broken by more than ADRIFT.
+
+    It is called where SLSQP asks for ∇f, which it does at its start and at every iterate its line search accepts.
+    scipy's callback would not do: it reports each iteration's first trial point, the full step, before the line
+    search judges it (scipy issue 17648). A trial ran T to its bound and broke rows by 10¹⁶ where the line search went a
+    short way; a round ended there took every row broken there in, thousands.
+    """
+
+    def __init__(self, selected: np.ndarray, tolerance: float, feasibility: float) -> None:
+        self.selected, self.tolerance, self.feasibility = selected, tolerance, feasibility
         self.f: list[float] = []
+        self.z: np.ndarray | None = None  # the last accepted iterate, in the round's variables
+        self.accepted = 0
         self.stopped = False
 
-    def __call__(self, intermediate_result: object) -> None:
-        v = self.values(intermediate_result.x)
+    def __call__(self, z: np.ndarray, v: ModelValues) -> None:
+        self.z, self.accepted = np.array(z, dtype=float), self.accepted + 1
         if np.min(np.delete(v.inequality, self.selected), initial=np.inf) < -ADRIFT:
-            raise StopIteration  # the round's end restarts from its start, with the rows broken here
+            raise _RoundEnd("a row the round left out is broken beyond ADRIFT")
         self.f.append(v.value)
         if len(self.f) <= SETTLED:
             return
@@ -377,7 +390,7 @@ class _Settled:
         if v.equality.size and np.max(np.abs(v.equality)) > self.feasibility:
             return
         self.stopped = True
-        raise StopIteration
+        raise _RoundEnd("f settled at a point that keeps the round's rows")
 
 
 def dense_rows(jacobian: np.ndarray | sp.spmatrix | sp.sparray | StackedRows, rows: np.ndarray) -> np.ndarray:

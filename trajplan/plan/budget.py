@@ -58,7 +58,8 @@ CLEARANCE_PER_PAIR = 330
 # what CLEARANCE_PER_PAIR prices: the estimate of a Panda cell was 4 GiB for a measured refinement peak of 53-70 MiB.
 # The clearance rows' Jacobian is made only for the rows screening passes (`trajplan.method.local.RowsOnDemand`), and
 # SLSQP copies them: at most this many rows a round, the most seen (7,985, a Panda at a table at 63 knots, a round
-# restarted with every row broken where the one before ran away), rounded up.
+# restarted with every row broken at a trial point of SLSQP's, before rounds were judged at accepted iterates),
+# rounded up.
 MOST_ROWS = 10_000
 PAIR_COST = {"capsule-box": 340, "capsule-cylinder": 60, "capsule": 60, "sphere": 60}  # float64 per pair-sample
 # The broad phase (`near_distances`) before them: ~5.4 float64 per pair-sample measured with tracemalloc on the Panda

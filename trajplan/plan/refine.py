@@ -72,9 +72,9 @@ SQP_TOLERANCE = 1e-6  # SLSQP's accuracy: on the change of J (relative) and on t
 # examples or a Panda changes between 1e-9 and 1e-6; at 1e-3 the Panda took 50 % more iterations)
 METRIC_FLOOR = 1e-6
 # rows × variables² over a stage's SLSQP iterations (`minimize_constrained`'s max_work), at most: 4·10⁹ is 10-15 s
-# here. The Panda's stages against Ruckig take up to 2.7·10⁹; in a cell, a round that runs away through the gaps
-# between its rows (T to its bound) comes back with every row broken in, and ran 8,000 rows × 325 variables at
-# 4 s an iteration (MotionBenchMaker's table_pick 3: 85 s in one stage, for J 10⁻⁷ lower than its second round's).
+# here. Set when rounds ended at SLSQP's trial points and restarted with every row broken there in (MotionBenchMaker's
+# table_pick 3: 8,000 rows × 325 variables at 4 s an iteration, 85 s in one stage for J 10⁻⁷ lower); it stays as a
+# bound on what one stage may cost. The Panda's stages against Ruckig took up to 2.7·10⁹ even then.
 STAGE_WORK = 4e9
 SCREEN = 0.2  # a stage starts with the peaks of the limits used above 80 % (`trajplan.local`, screening)
 CARRY = 0.05  # first-stage optima within this of the best (relative J) also go on to the finer stages
@@ -592,21 +592,26 @@ def rest_idle_joints(
     return C, T, J
 
 
-def screen_seeds(problem: Problem, seeds: list[tuple[np.ndarray, float, np.ndarray]]) -> np.ndarray:
+def screen_seeds(
+    problem: Problem, seeds: list[tuple[np.ndarray, float, np.ndarray]]
+) -> tuple[np.ndarray, list[tuple[np.ndarray, float, np.ndarray]]]:
     """Rank seeds by a cheap first stage: J after one stage of at most SCREEN_ITERATIONS on SCREEN_SAMPLES samples
     (README §Refinement).
 
     ``seeds``: as `refine_profile` takes them, on SCREEN_KNOTS knots (`spline_seeds`). Returns the J each reached,
-    shape (n_seeds,), inf where the stage found nothing feasible.
+    shape (n_seeds,), inf where the stage found nothing feasible, and where each stage ended, as seeds on the same
+    knots: a basin's refinement starts there, already part of the way down.
     """
     reached = np.full(len(seeds), np.inf)
+    ends = []
     for k, (ordinates, T, via_xi) in enumerate(seeds):
-        _, _, J, result, _, _ = optimise_stage(
+        C, T_reached, J, result, _, via_reached = optimise_stage(
             problem, ordinates, T, SCREEN_SAMPLES, max_iterations=SCREEN_ITERATIONS, via_xi=via_xi
         )
+        ends.append((C, T_reached, via_reached))
         if result.status != "infeasible":
             reached[k] = J
-    return reached
+    return reached, ends
 
 
 def spline_seeds(

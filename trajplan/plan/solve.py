@@ -33,6 +33,7 @@ from trajplan.method.profile import (
     Profile,
     SplineProfile,
     motion_times,
+    resample_spline,
     xi_grid,
 )
 from trajplan.plan.evaluate import (
@@ -47,7 +48,7 @@ from trajplan.plan.evaluate import (
     trajectory_usage,
 )
 from trajplan.plan.limits import CLEARANCE, CLEARANCES, SELF_CLEARANCE, VIA
-from trajplan.plan.refine import SCREEN_KNOTS, refine_profile, screen_seeds, spline_seeds
+from trajplan.plan.refine import FIRST_KNOTS, SCREEN_KNOTS, refine_profile, screen_seeds, spline_seeds
 from trajplan.plan.route import routes_around
 from trajplan.plan.solution import History, RefinementStage, Solution, SolveSettings
 from trajplan.problem.bind import Problem, build_problem
@@ -400,20 +401,19 @@ def refine_search(
     candidates = np.concatenate([genes[order[:1]], seed_individuals(layout)[:1], around, genes[order[1:]]])
     path, motion = decode(layout, candidates)
     T = evaluate_profiles(problem, path, motion, settings.samples).duration
-    n_starts = REFINE_STARTS + len(around)
+    basins: list[tuple[np.ndarray, float, np.ndarray]] = []
     if folded is not None and folded.size and np.isfinite(T).any():
         head = min(order.size, 1) + 1  # the search's best (if any) and the straight line
-        seeds = fold_basins(problem, layout, folded, candidates[:head])
-        candidates = np.concatenate([candidates[:head], around, seeds, candidates[head + len(around) :]])
-        n_starts += len(seeds)
-        path, motion = decode(layout, candidates)
-        T = evaluate_profiles(problem, path, motion, settings.samples).duration
+        basins = fold_basins(problem, layout, folded, candidates[:head])
     if constrained and not np.isfinite(T).any():
         # No feasible profile: the least infeasible ones go on, with the best T they would have without the
         # obstacles (SLSQP starts from an infeasible point as well as from a feasible one).
         T = evaluate_profiles(free_of_collision(problem), path, motion, settings.samples).duration
     feasible = np.isfinite(T)
-    seeds = spline_seeds(path[feasible], motion[feasible], T[feasible], n_starts, problem.ends, layout.via_lam)
+    seeds = spline_seeds(
+        path[feasible], motion[feasible], T[feasible], REFINE_STARTS + len(around), problem.ends, layout.via_lam
+    )
+    seeds += basins
     refinement = refine_profile(
         problem,
         seeds,
@@ -472,14 +472,18 @@ def folding_joints(problem: Problem) -> np.ndarray:
     return free & moved
 
 
-def fold_basins(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """The best profile of each of up to BASINS basins among ``genes`` that no profile of ``starts`` is in, best first
-    (README §Refinement).
+def fold_basins(
+    problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, starts: np.ndarray
+) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Up to BASINS basins among ``genes`` that no profile of ``starts`` is in, best first, each as the spline seed
+    (ordinates on FIRST_KNOTS knots, T, via ξ) where its screen ended (README §Refinement).
 
     A profile's basin is the way it folds each joint: the sign of its path's largest departure from the straight line,
     or 0 where that stays below FOLD/2 (`trajplan.method.chromosome.FOLD`). The feasible profile of lowest J of each
     basin is its best; the SCREENED best of those are screened (`trajplan.plan.refine.screen_seeds`: one cheap stage
-    each) and the BASINS lowest after it kept.
+    each) and the BASINS lowest after it kept. Their refinement starts where the screen ended, not from the profile
+    again: SLSQP's first step from a folded profile is long (its torques are far from their optimum), and where it
+    lands decided the basin's bottom (example 4: J 0.1691 or 0.1608 from the same profile, by the rows SLSQP had).
     """
     path, motion = decode(layout, genes)
     evaluation = evaluate_profiles(problem, path, motion, problem.task.optimizer.samples)
@@ -494,14 +498,18 @@ def fold_basins(problem: Problem, layout: ChromosomeLayout, genes: np.ndarray, s
             taken.add(tuple(keys[p]))
             chosen.append(int(p))
     if not chosen:
-        return genes[:0]
+        return []
     T = evaluation.duration[chosen]
     seeds = spline_seeds(
         path[chosen], motion[chosen], T, len(chosen), problem.ends, layout.via_lam, n_knots=SCREEN_KNOTS, distinct=0.0
     )
-    reached = screen_seeds(problem, seeds)
+    reached, ends = screen_seeds(problem, seeds)
     best = np.argsort(reached, kind="stable")[:BASINS]
-    return genes[np.asarray(chosen)[best[np.isfinite(reached[best])]]]
+    return [
+        (resample_spline(ends[b][0], FIRST_KNOTS, problem.ends), ends[b][1], ends[b][2])
+        for b in best
+        if np.isfinite(reached[b])
+    ]
 
 
 def _fold_keys(layout: ChromosomeLayout, genes: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trajplan.method.local import ModelValues, minimize_constrained
+from trajplan.method.local import ADRIFT, ModelValues, minimize_constrained
 
 
 def _quadratic_over_halfspaces(centre: np.ndarray, normals: np.ndarray, offsets: np.ndarray):
@@ -139,3 +139,31 @@ def test_the_work_bound_stops_the_iterations_and_keeps_the_best_feasible_point()
     none = minimize_constrained(model, x0, lower, upper, tolerance=1e-14, screen=np.inf, max_work=n**2 - 1)
     assert none.iterations == 0 and none.status == "iteration limit"
     np.testing.assert_array_equal(none.x, x0)
+
+
+def test_a_round_is_judged_at_the_iterates_slsqp_accepts_not_at_its_trial_steps() -> None:
+    # min 100 (x - 1)² with x ≤ 5 left out of the first round (g = 5 - x is slack beyond the screen at x = 0). SLSQP's
+    # first step from B = I is the full gradient step, x = 200, which breaks the left-out row by 195, far beyond
+    # ADRIFT; its line search rejects it and moves to x near 1. scipy's callback reports that trial before the line
+    # search judges it: a round ended there restarted from x = 0 with the row in (two rounds). Judged at the accepted
+    # iterates, the one round ends at the optimum, where no left-out row is broken.
+    def model(x: np.ndarray) -> ModelValues:
+        return ModelValues(
+            value=float(100.0 * (x[0] - 1.0) ** 2),
+            gradient=np.array([200.0 * (x[0] - 1.0)]),
+            inequality=np.array([5.0 - x[0]]),
+            inequality_jacobian=np.array([[-1.0]]),
+            equality=np.zeros(0),
+            equality_jacobian=np.zeros((0, 1)),
+        )
+
+    evaluated: list[float] = []
+
+    def recording(x: np.ndarray) -> ModelValues:
+        evaluated.append(float(x[0]))
+        return model(x)
+
+    result = minimize_constrained(recording, np.zeros(1), np.full(1, -1e3), np.full(1, 1e3), tolerance=1e-12)
+    assert max(evaluated) > 5.0 + ADRIFT  # the trial step was taken: the case this test is about
+    assert result.rounds == 1 and result.status == "converged"
+    np.testing.assert_allclose(result.x, [1.0], rtol=0, atol=1e-6)
