@@ -294,10 +294,9 @@ def minimize_constrained(
             ended, nit, code, message = result.x, int(result.nit), int(result.status), str(result.message)
         except _RoundEnd as end:
             ended, nit, code, message = settled.z, settled.accepted - 1, -1, str(end)
-        result_x = frame.x(ended)
         iterations += nit
         work += nit * n_rows * x.size**2
-        landed = np.clip(result_x, lower, upper)
+        landed = np.clip(frame.x(ended), lower, upper)
         at = values(landed)
         missed = (at.inequality < 0.0) & ~rows  # any broken row left out: SLSQP never saw it
         status = "converged" if code == 0 or settled.stopped else "iteration limit" if code == 9 else "stalled"
