@@ -205,12 +205,12 @@ class _Tree:
         Stopping at the first blocked state, rather than dropping the step, lets a tree rooted deep in a shelf or a
         cage grow out of it: there nearly every whole step towards a random state is blocked.
         """
+        if self.size == len(self.nodes):
+            return None
         near = self.nearest(target)
         step = target - self.nodes[near]
         length = float(np.linalg.norm(step))
         new = target if length <= grow else self.nodes[near] + step * (grow / length)
-        if self.size == len(self.nodes):
-            return None
         share = check.reach(self.nodes[near], new)
         if share * min(length, grow) < MIN_STEP:
             return None
